@@ -1,0 +1,155 @@
+// The CANDIDE-3 head: blendshape deformation, pose, shading and wireframe.
+//
+// Deformation: p = base[v] + Σ_k weight_k · delta[unit_k · n + v] over the active units
+// (AUs and SUs with a non-zero weight), then the pose matrix. Normals are recomputed from
+// the deformed positions of each vertex's triangle fan, so lighting follows the shape.
+
+struct Uniforms {
+    view_proj: mat4x4<f32>,
+    model: mat4x4<f32>,
+    eye: vec4<f32>,
+    // Direction toward the key light (world space), w unused.
+    light: vec4<f32>,
+    skin: vec4<f32>,
+    hair: vec4<f32>,
+    // x: vertices, y: active units, z: 1 to draw the wireframe only, w unused.
+    counts: vec4<u32>,
+    wire_colour: vec4<f32>,
+};
+
+struct ActiveUnit {
+    unit: u32,
+    weight: f32,
+};
+
+@group(0) @binding(0) var<uniform> u: Uniforms;
+@group(0) @binding(1) var<storage, read> base: array<vec4<f32>>;
+@group(0) @binding(2) var<storage, read> deltas: array<vec4<f32>>;
+@group(0) @binding(3) var<storage, read> active_units: array<ActiveUnit>;
+@group(0) @binding(4) var<storage, read> fan_offsets: array<u32>;
+@group(0) @binding(5) var<storage, read> fan_pairs: array<vec2<u32>>;
+@group(0) @binding(6) var face_texture: texture_2d<f32>;
+@group(0) @binding(7) var face_sampler: sampler;
+
+fn local_position(v: u32) -> vec3<f32> {
+    let n = u.counts.x;
+    var p = base[v].xyz;
+    for (var k = 0u; k < u.counts.y; k++) {
+        let a = active_units[k];
+        p += a.weight * deltas[a.unit * n + v].xyz;
+    }
+    return p;
+}
+
+fn local_normal(v: u32, p: vec3<f32>) -> vec3<f32> {
+    var s = vec3<f32>(0.0);
+    for (var i = fan_offsets[v]; i < fan_offsets[v + 1u]; i++) {
+        let pair = fan_pairs[i];
+        s += cross(local_position(pair.x) - p, local_position(pair.y) - p);
+    }
+    let l = length(s);
+    if l < 1e-12 {
+        return vec3<f32>(0.0, 0.0, 1.0);
+    }
+    return s / l;
+}
+
+struct Deformed {
+    world: vec3<f32>,
+    normal: vec3<f32>,
+};
+
+fn deform(v: u32) -> Deformed {
+    let p = local_position(v);
+    let n = local_normal(v, p);
+    var out: Deformed;
+    out.world = (u.model * vec4<f32>(p, 1.0)).xyz;
+    out.normal = normalize((u.model * vec4<f32>(n, 0.0)).xyz);
+    return out;
+}
+
+struct VsOut {
+    @builtin(position) clip: vec4<f32>,
+    @location(0) world: vec3<f32>,
+    @location(1) normal: vec3<f32>,
+    @location(2) uv: vec2<f32>,
+    @location(3) surface: vec4<f32>,
+};
+
+@vertex
+fn vs_main(
+    @builtin(vertex_index) v: u32,
+    @location(0) uv: vec2<f32>,
+    @location(1) surface: vec4<f32>,
+) -> VsOut {
+    let d = deform(v);
+    var out: VsOut;
+    out.clip = u.view_proj * vec4<f32>(d.world, 1.0);
+    out.world = d.world;
+    out.normal = d.normal;
+    out.uv = uv;
+    out.surface = surface;
+    return out;
+}
+
+const MOUTH: vec3<f32> = vec3<f32>(0.09, 0.015, 0.02);
+const TEETH: vec3<f32> = vec3<f32>(0.62, 0.58, 0.5);
+
+@fragment
+fn fs_main(in: VsOut) -> @location(0) vec4<f32> {
+    let tex = textureSample(face_texture, face_sampler, in.uv).rgb;
+    var material = mix(u.skin.rgb, u.hair.rgb, in.surface.y);
+    material = mix(material, MOUTH, in.surface.z);
+    material = mix(material, TEETH, in.surface.w);
+    let albedo = mix(tex, material, in.surface.x);
+
+    let n = normalize(in.normal);
+    let view = normalize(u.eye.xyz - in.world);
+    let key = normalize(u.light.xyz);
+    // A fill light from the other side and a sky/ground ambient keep the shadow side readable.
+    let fill = normalize(vec3<f32>(-key.x, 0.2, key.z));
+    let diffuse = max(dot(n, key), 0.0) * 0.85 + max(dot(n, fill), 0.0) * 0.25;
+    let ambient = mix(0.10, 0.22, n.y * 0.5 + 0.5);
+    let half_vec = normalize(key + view);
+    // Skin is only a little glossy; hair and the mouth's inside less so.
+    let gloss = 0.22 * (1.0 - 0.7 * in.surface.y) * (1.0 - in.surface.z);
+    let specular = gloss * pow(max(dot(n, half_vec), 0.0), 32.0);
+    let colour = albedo * (ambient + diffuse) + vec3<f32>(specular);
+    return vec4<f32>(colour, 1.0);
+}
+
+@vertex
+fn vs_wire(@builtin(vertex_index) v: u32) -> @builtin(position) vec4<f32> {
+    let d = deform(v);
+    var clip = u.view_proj * vec4<f32>(d.world, 1.0);
+    // Pull the lines a little toward the camera so they win the depth test on their faces.
+    clip.z -= 0.002 * clip.w;
+    return clip;
+}
+
+@fragment
+fn fs_wire() -> @location(0) vec4<f32> {
+    return u.wire_colour;
+}
+
+// The same deformation for the CPU/GPU agreement test: world position, normal and
+// clip-space position of every vertex.
+struct DeformedOut {
+    world: vec4<f32>,
+    normal: vec4<f32>,
+    clip: vec4<f32>,
+};
+
+@group(1) @binding(0) var<storage, read_write> deformed: array<DeformedOut>;
+
+@compute @workgroup_size(64)
+fn cs_deform(@builtin(global_invocation_id) id: vec3<u32>) {
+    let v = id.x;
+    if v >= u.counts.x {
+        return;
+    }
+    let d = deform(v);
+    deformed[v].world = vec4<f32>(d.world, 1.0);
+    deformed[v].normal = vec4<f32>(d.normal, 0.0);
+    deformed[v].clip = u.view_proj * vec4<f32>(d.world, 1.0);
+}

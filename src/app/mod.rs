@@ -1,0 +1,3 @@
+//! The interactive viewer.
+mod viewer;
+pub use viewer::{run_viewer, ViewArgs};

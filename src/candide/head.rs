@@ -1,0 +1,457 @@
+//! The closed head drawn around the CANDIDE-3 mask.
+//!
+//! The mask is an open surface: its outer rim runs over the skull, past the ears and
+//! under the chin, and the lips leave a hole when the jaw drops. To look like a head from
+//! any angle the mesh adds
+//!
+//! * a **shell** swept from every rim vertex around the back to a pole behind the head,
+//!   with radii easing from the rim onto an ellipsoid,
+//! * a **mouth pocket** behind the inner lip contour (teeth-coloured rim, dark inside),
+//! * a **neck**, a capped elliptic cylinder under the skull.
+//!
+//! Every added vertex is deformed by the same linear basis as the mask: shell and pocket
+//! vertices carry the interpolated deltas of the rim vertices they hang from, fading out
+//! toward the pole, so a taller head or a dropped jaw stays closed.
+
+use std::collections::HashMap;
+
+use glam::{Vec2, Vec3};
+
+use super::{CandideModel, DeformBasis, VertexFans};
+
+/// Which part of the head a vertex or triangle belongs to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MeshPart {
+    Mask,
+    Shell,
+    Mouth,
+    Neck,
+}
+
+/// The drawable head: the mask's vertices first, in model order, then the added ones.
+#[derive(Debug, Clone)]
+pub struct HeadMesh {
+    /// Deformation basis over all head vertices (AUs then SUs).
+    pub basis: DeformBasis,
+    pub uvs: Vec<Vec2>,
+    /// Per vertex: `[material, hair, mouth, teeth]` weights. `material` blends from the
+    /// texture (0) to the flat material colour (1); the other three pick that colour.
+    pub surface: Vec<[f32; 4]>,
+    /// Counter-clockwise seen from outside. The first `mask_triangles` are the model's.
+    pub triangles: Vec<[u32; 3]>,
+    pub mask_triangles: usize,
+    pub n_model_vertices: usize,
+    pub fans: VertexFans,
+    pub parts: Vec<MeshPart>,
+}
+
+/// Centre and radii of the ellipsoid the skull shell settles onto, in model units.
+const SKULL_CENTRE: Vec3 = Vec3::new(0.0, 0.15, -0.55);
+const SKULL_RADIUS_X: f32 = 0.68;
+const SKULL_RADIUS_UP: f32 = 0.98;
+const SKULL_RADIUS_DOWN: f32 = 0.8;
+const SKULL_RADIUS_BACK: f32 = 0.95;
+const SHELL_RINGS: usize = 8;
+const SHELL_SLOTS_PER_EDGE: usize = 3;
+
+struct Builder {
+    base: Vec<Vec3>,
+    /// Per vertex, the model vertices whose deltas it carries, with weights.
+    carries: Vec<Vec<(u32, f32)>>,
+    uvs: Vec<Vec2>,
+    surface: Vec<[f32; 4]>,
+    parts: Vec<MeshPart>,
+    triangles: Vec<[u32; 3]>,
+}
+
+impl Builder {
+    fn vertex(
+        &mut self,
+        p: Vec3,
+        carries: Vec<(u32, f32)>,
+        uv: Vec2,
+        surface: [f32; 4],
+        part: MeshPart,
+    ) -> u32 {
+        self.base.push(p);
+        self.carries.push(carries);
+        self.uvs.push(uv);
+        self.surface.push(surface);
+        self.parts.push(part);
+        (self.base.len() - 1) as u32
+    }
+
+    /// Adds a triangle, turning it so that its normal points away from `inside`.
+    fn outward(&mut self, t: [u32; 3], inside: Vec3) {
+        let [a, b, c] = t.map(|i| self.base[i as usize]);
+        let n = (b - a).cross(c - a);
+        let centroid = (a + b + c) / 3.0;
+        if n.dot(centroid - inside) >= 0.0 {
+            self.triangles.push(t);
+        } else {
+            self.triangles.push([t[0], t[2], t[1]]);
+        }
+    }
+}
+
+impl HeadMesh {
+    /// Builds the head around `model` (whose vertices and texture coordinates may come
+    /// from an edited OBJ; see [`super::import_neutral_obj`]).
+    pub fn build(model: &CandideModel) -> HeadMesh {
+        let n = model.vertices.len();
+        let uvs = complete_uvs(model);
+        let mut b = Builder {
+            base: model.vertices.clone(),
+            carries: (0..n as u32).map(|v| vec![(v, 1.0)]).collect(),
+            uvs,
+            surface: vec![[0.0; 4]; n],
+            parts: vec![MeshPart::Mask; n],
+            triangles: Vec::new(),
+        };
+
+        // The .wfm lists its triangles clockwise seen from the front; draw them the other
+        // way round, deciding by the majority so that a re-wound edited mesh also works.
+        let front_facing = model
+            .faces
+            .iter()
+            .filter(|f| {
+                let [a, b, c] = f.map(|i| model.vertices[i as usize]);
+                (b - a).cross(c - a).z > 0.0
+            })
+            .count();
+        let flip = front_facing * 2 < model.faces.len();
+        for f in &model.faces {
+            b.triangles.push(if flip { [f[0], f[2], f[1]] } else { *f });
+        }
+        let mask_triangles = b.triangles.len();
+
+        let loops = boundary_loops(&b.triangles);
+        // The longest rim (by length) is the outer one; the others are openings.
+        let length = |l: &Vec<u32>| -> f32 {
+            (0..l.len())
+                .map(|i| b.base[l[i] as usize].distance(b.base[l[(i + 1) % l.len()] as usize]))
+                .sum()
+        };
+        let mut loops = loops;
+        loops.sort_by(|a, c| length(c).total_cmp(&length(a)));
+        if let Some(outer) = loops.first() {
+            add_shell(&mut b, outer);
+        }
+        for opening in loops.iter().skip(1) {
+            add_mouth_pocket(&mut b, opening);
+        }
+        add_neck(&mut b);
+
+        // Extend the basis: added vertices carry weighted model deltas.
+        let model_basis = DeformBasis::from_model(model);
+        let total = b.base.len();
+        let n_units = model_basis.n_units();
+        let mut deltas = vec![Vec3::ZERO; n_units * total];
+        for u in 0..n_units {
+            for (v, carries) in b.carries.iter().enumerate() {
+                deltas[u * total + v] = carries
+                    .iter()
+                    .map(|&(m, w)| w * model_basis.delta(u, m as usize))
+                    .sum();
+            }
+        }
+        let basis = DeformBasis {
+            base: b.base,
+            deltas,
+            n_au: model_basis.n_au,
+            n_su: model_basis.n_su,
+        };
+        let fans = VertexFans::new(total, &b.triangles);
+        HeadMesh {
+            basis,
+            uvs: b.uvs,
+            surface: b.surface,
+            triangles: b.triangles,
+            mask_triangles,
+            n_model_vertices: n,
+            fans,
+            parts: b.parts,
+        }
+    }
+
+    pub fn n_vertices(&self) -> usize {
+        self.basis.n_vertices()
+    }
+
+    /// The mask's edges, each once, for the wireframe.
+    pub fn mask_edges(&self) -> Vec<[u32; 2]> {
+        let mut edges: Vec<[u32; 2]> = self.triangles[..self.mask_triangles]
+            .iter()
+            .flat_map(|&[a, b, c]| [[a, b], [b, c], [c, a]])
+            .map(|[a, b]| [a.min(b), a.max(b)])
+            .collect();
+        edges.sort_unstable();
+        edges.dedup();
+        edges
+    }
+}
+
+/// Closed loops of edges that only one triangle uses, following the triangles' direction.
+fn boundary_loops(triangles: &[[u32; 3]]) -> Vec<Vec<u32>> {
+    let mut directed: HashMap<(u32, u32), usize> = HashMap::new();
+    for &[a, b, c] in triangles {
+        for e in [(a, b), (b, c), (c, a)] {
+            *directed.entry(e).or_default() += 1;
+        }
+    }
+    let mut next: HashMap<u32, u32> = HashMap::new();
+    let mut starts: Vec<u32> = Vec::new();
+    for &(a, b) in directed.keys() {
+        if !directed.contains_key(&(b, a)) {
+            next.insert(a, b);
+            starts.push(a);
+        }
+    }
+    starts.sort_unstable();
+    let mut seen = std::collections::HashSet::new();
+    let mut loops = Vec::new();
+    for s in starts {
+        if seen.contains(&s) {
+            continue;
+        }
+        let mut l = Vec::new();
+        let mut v = s;
+        while seen.insert(v) {
+            l.push(v);
+            match next.get(&v) {
+                Some(&w) => v = w,
+                None => break,
+            }
+        }
+        if l.len() >= 3 && v == s {
+            loops.push(l);
+        }
+    }
+    loops
+}
+
+/// Texture coordinates for every vertex; untextured ones get the affine map from (x, y)
+/// to (u, v) fitted to the textured ones, so nothing samples the texture's corner.
+fn complete_uvs(model: &CandideModel) -> Vec<Vec2> {
+    let fit = affine_uv_map(model);
+    (0..model.vertices.len())
+        .map(|i| {
+            if model.textured.get(i).copied().unwrap_or(false) {
+                model.uvs[i]
+            } else {
+                let p = model.vertices[i];
+                fit.map_or(Vec2::splat(0.5), |(cu, cv)| {
+                    Vec2::new(
+                        cu.dot(Vec3::new(p.x, p.y, 1.0)),
+                        cv.dot(Vec3::new(p.x, p.y, 1.0)),
+                    )
+                })
+            }
+        })
+        .collect()
+}
+
+fn affine_uv_map(model: &CandideModel) -> Option<(Vec3, Vec3)> {
+    let mut ata = glam::Mat3::ZERO;
+    let mut atu = Vec3::ZERO;
+    let mut atv = Vec3::ZERO;
+    let mut count = 0;
+    for (i, p) in model.vertices.iter().enumerate() {
+        if !model.textured.get(i).copied().unwrap_or(false) {
+            continue;
+        }
+        let a = Vec3::new(p.x, p.y, 1.0);
+        ata += glam::Mat3::from_cols(a * a.x, a * a.y, a * a.z);
+        atu += a * model.uvs[i].x;
+        atv += a * model.uvs[i].y;
+        count += 1;
+    }
+    if count < 3 || ata.determinant().abs() < 1e-9 {
+        return None;
+    }
+    let inv = ata.inverse();
+    Some((inv * atu, inv * atv))
+}
+
+fn smoothstep(e0: f32, e1: f32, x: f32) -> f32 {
+    let t = ((x - e0) / (e1 - e0)).clamp(0.0, 1.0);
+    t * t * (3.0 - 2.0 * t)
+}
+
+fn ellipsoid_radius(dir: Vec3) -> f32 {
+    let ry = if dir.y >= 0.0 {
+        SKULL_RADIUS_UP
+    } else {
+        SKULL_RADIUS_DOWN
+    };
+    let rz = if dir.z <= 0.0 {
+        SKULL_RADIUS_BACK
+    } else {
+        SKULL_RADIUS_X
+    };
+    let q = (dir.x / SKULL_RADIUS_X).powi(2) + (dir.y / ry).powi(2) + (dir.z / rz).powi(2);
+    1.0 / q.sqrt()
+}
+
+/// Spherical interpolation between unit vectors, taking the shorter arc.
+fn slerp(a: Vec3, b: Vec3, t: f32) -> Vec3 {
+    let cos = a.dot(b).clamp(-1.0, 1.0);
+    let angle = cos.acos();
+    if angle < 1e-4 {
+        return a.lerp(b, t).normalize();
+    }
+    ((a * ((1.0 - t) * angle).sin() + b * (t * angle).sin()) / angle.sin()).normalize()
+}
+
+/// How much of a direction from the skull centre is covered by hair.
+fn hair_weight(dir: Vec3) -> f32 {
+    let back = (-dir.z).max(0.0);
+    smoothstep(0.0, 0.25, dir.y - 0.45 + 0.75 * back)
+}
+
+fn add_shell(b: &mut Builder, rim: &[u32]) {
+    let m = rim.len();
+    let slots = m * SHELL_SLOTS_PER_EDGE;
+    let back = Vec3::NEG_Z;
+    let pole_point = SKULL_CENTRE + back * ellipsoid_radius(back);
+    let mut rings: Vec<Vec<u32>> = Vec::new();
+    for k in 1..SHELL_RINGS {
+        let t = k as f32 / SHELL_RINGS as f32;
+        let mut ring = Vec::with_capacity(slots);
+        for s in 0..slots {
+            let j = s / SHELL_SLOTS_PER_EDGE;
+            let f = (s % SHELL_SLOTS_PER_EDGE) as f32 / SHELL_SLOTS_PER_EDGE as f32;
+            let (va, vb) = (rim[j], rim[(j + 1) % m]);
+            let (pa, pb) = (b.base[va as usize], b.base[vb as usize]);
+            let (da, db) = (pa - SKULL_CENTRE, pb - SKULL_CENTRE);
+            let rim_dir = slerp(da.normalize(), db.normalize(), f);
+            let rim_radius = da.length() * (1.0 - f) + db.length() * f;
+            let dir = slerp(rim_dir, back, t);
+            let radius =
+                rim_radius + (ellipsoid_radius(dir) - rim_radius) * smoothstep(0.0, 0.45, t);
+            let p = SKULL_CENTRE + dir * radius;
+            let fade = (1.0 - t) * (1.0 - t);
+            let carries = vec![(va, fade * (1.0 - f)), (vb, fade * f)];
+            let uv = b.uvs[va as usize].lerp(b.uvs[vb as usize], f);
+            let material = smoothstep(0.0, 0.3, t);
+            let surface = [material, hair_weight(dir), 0.0, 0.0];
+            ring.push(b.vertex(p, carries, uv, surface, MeshPart::Shell));
+        }
+        rings.push(ring);
+    }
+    let pole = b.vertex(
+        pole_point,
+        vec![],
+        b.uvs[rim[0] as usize],
+        [1.0, hair_weight(back), 0.0, 0.0],
+        MeshPart::Shell,
+    );
+
+    let inside = SKULL_CENTRE;
+    // Rim to the first ring: each rim edge faces SHELL_SLOTS_PER_EDGE ring edges.
+    let r1 = &rings[0];
+    for j in 0..m {
+        let (va, vb) = (rim[j], rim[(j + 1) % m]);
+        let first = j * SHELL_SLOTS_PER_EDGE;
+        let half = SHELL_SLOTS_PER_EDGE / 2;
+        for s in 0..SHELL_SLOTS_PER_EDGE {
+            let (x, y) = (r1[first + s], r1[(first + s + 1) % slots]);
+            let apex = if s < half { va } else { vb };
+            b.outward([apex, x, y], inside);
+        }
+        b.outward([va, r1[first + half], vb], inside);
+    }
+    for k in 0..rings.len() - 1 {
+        let (ra, rb) = (&rings[k], &rings[k + 1]);
+        for s in 0..slots {
+            let s1 = (s + 1) % slots;
+            b.outward([ra[s], rb[s], rb[s1]], inside);
+            b.outward([ra[s], rb[s1], ra[s1]], inside);
+        }
+    }
+    let last = rings.last().expect("the shell has rings");
+    for s in 0..slots {
+        b.outward([last[s], pole, last[(s + 1) % slots]], inside);
+    }
+}
+
+fn add_mouth_pocket(b: &mut Builder, opening: &[u32]) {
+    let centroid: Vec3 =
+        opening.iter().map(|&v| b.base[v as usize]).sum::<Vec3>() / opening.len() as f32;
+    let mut rim = Vec::with_capacity(opening.len());
+    for &v in opening {
+        let p = b.base[v as usize];
+        let q = centroid + (p - centroid) * 0.85 + Vec3::new(0.0, 0.0, -0.04);
+        let uv = b.uvs[v as usize];
+        rim.push(b.vertex(q, vec![(v, 1.0)], uv, [1.0, 0.0, 0.0, 1.0], MeshPart::Mouth));
+    }
+    let carries: Vec<(u32, f32)> = opening
+        .iter()
+        .map(|&v| (v, 1.0 / opening.len() as f32))
+        .collect();
+    let deep = centroid + Vec3::new(0.0, 0.0, -0.22);
+    let uv = b.uvs[opening[0] as usize];
+    let bottom = b.vertex(deep, carries, uv, [1.0, 0.0, 1.0, 0.0], MeshPart::Mouth);
+    // The pocket's inside is what is seen, so its normals point toward the mouth centre.
+    let outside = centroid + Vec3::new(0.0, 0.0, -0.6);
+    let n = opening.len();
+    for i in 0..n {
+        let j = (i + 1) % n;
+        b.outward([opening[i], rim[i], rim[j]], outside);
+        b.outward([opening[i], rim[j], opening[j]], outside);
+        b.outward([rim[i], bottom, rim[j]], outside);
+    }
+}
+
+fn add_neck(b: &mut Builder) {
+    const SEGMENTS: usize = 24;
+    const TOP: f32 = -0.3;
+    const BOTTOM: f32 = -1.75;
+    const RINGS: usize = 4;
+    let centre = Vec3::new(0.0, 0.0, SKULL_CENTRE.z + 0.05);
+    let mut rings = Vec::new();
+    for r in 0..=RINGS {
+        let y = TOP + (BOTTOM - TOP) * r as f32 / RINGS as f32;
+        // A little wider at the base, where the neck meets the shoulders.
+        let widen = 1.0 + 0.25 * smoothstep(0.6, 1.0, r as f32 / RINGS as f32);
+        let ring: Vec<u32> = (0..SEGMENTS)
+            .map(|s| {
+                let a = s as f32 / SEGMENTS as f32 * std::f32::consts::TAU;
+                let p = Vec3::new(0.4 * widen * a.cos(), y, centre.z + 0.42 * widen * a.sin());
+                b.vertex(
+                    p,
+                    vec![],
+                    Vec2::splat(0.5),
+                    [1.0, 0.0, 0.0, 0.0],
+                    MeshPart::Neck,
+                )
+            })
+            .collect();
+        rings.push(ring);
+    }
+    for r in 0..RINGS {
+        let y_mid = TOP + (BOTTOM - TOP) * (r as f32 + 0.5) / RINGS as f32;
+        let axis = Vec3::new(0.0, y_mid, centre.z);
+        for s in 0..SEGMENTS {
+            let s1 = (s + 1) % SEGMENTS;
+            let (a, c) = (&rings[r], &rings[r + 1]);
+            b.outward([a[s], c[s], c[s1]], axis);
+            b.outward([a[s], c[s1], a[s1]], axis);
+        }
+    }
+    let cap_centre = Vec3::new(0.0, BOTTOM, centre.z);
+    let cap = b.vertex(
+        cap_centre,
+        vec![],
+        Vec2::splat(0.5),
+        [1.0, 0.0, 0.0, 0.0],
+        MeshPart::Neck,
+    );
+    let last = rings.last().expect("the neck has rings").clone();
+    for s in 0..SEGMENTS {
+        b.outward(
+            [last[s], cap, last[(s + 1) % SEGMENTS]],
+            cap_centre + Vec3::Y,
+        );
+    }
+}

@@ -1,0 +1,97 @@
+//! The CANDIDE-3 parameterised face: the model read from a `.wfm`, its parameters,
+//! the CPU reference of deformation and projection, the closed head built around the
+//! mask, its default texture and OBJ import and export.
+//!
+//! The geometry follows Ahlberg's report: a neutral vertex vector `g`, shape units `S` and
+//! animation units `A`, and a global motion,
+//!
+//! ```text
+//! g(σ, α) = R · s · (g + S σ + A α) + t
+//! ```
+//!
+//! Model axes: x to the viewer's right when the face looks at the viewer, y up, z out of
+//! the face (the nose tip has the largest z).
+
+mod deform;
+mod head;
+mod obj;
+mod params;
+mod texture;
+mod wfm;
+
+pub use deform::{rotation_matrix, vertex_normals, DeformBasis, VertexFans};
+pub use head::{HeadMesh, MeshPart};
+pub use obj::{export_obj, import_neutral_obj, ObjError};
+pub use params::{Params, ParamsError, Pose, UnitKind};
+pub use texture::{paint_default_texture, skin_tone};
+pub use wfm::{parse_wfm, read_wfm, WfmError};
+
+use glam::{Vec2, Vec3};
+
+/// One animation or shape unit: a named set of vertex displacements per unit weight.
+/// A vertex may be listed more than once; its displacements add up.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Unit {
+    pub name: String,
+    pub deltas: Vec<(u32, Vec3)>,
+}
+
+/// The model as the `.wfm` file defines it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CandideModel {
+    pub vertices: Vec<Vec3>,
+    pub faces: Vec<[u32; 3]>,
+    /// Animation units in file order (the `au` parameters).
+    pub aus: Vec<Unit>,
+    /// Shape units in file order (the `su` parameters).
+    pub sus: Vec<Unit>,
+    /// Texture coordinates per vertex: u to the right, v down, in [0, 1].
+    pub uvs: Vec<Vec2>,
+    /// False for vertices the file leaves untextured (`0 0`).
+    pub textured: Vec<bool>,
+    /// The animation parameter values stored in the file.
+    pub default_au: Vec<f32>,
+    /// The shape parameter values stored in the file.
+    pub default_su: Vec<f32>,
+    /// The texture file the `.wfm` names, if any.
+    pub texture_file: Option<String>,
+}
+
+impl CandideModel {
+    /// Reads a model from a `.wfm` file.
+    pub fn load(path: &std::path::Path) -> Result<Self, WfmError> {
+        read_wfm(path)
+    }
+
+    /// The index of the animation unit with this name (case-insensitive).
+    pub fn au_index(&self, name: &str) -> Option<usize> {
+        find_unit(&self.aus, name)
+    }
+
+    /// The index of the shape unit with this name (case-insensitive).
+    pub fn su_index(&self, name: &str) -> Option<usize> {
+        find_unit(&self.sus, name)
+    }
+
+    pub fn au_names(&self) -> impl Iterator<Item = &str> {
+        self.aus.iter().map(|u| u.name.as_str())
+    }
+
+    pub fn su_names(&self) -> impl Iterator<Item = &str> {
+        self.sus.iter().map(|u| u.name.as_str())
+    }
+
+    /// Identity pose, unit scale, and the parameter values stored in the file.
+    pub fn neutral_params(&self) -> Params {
+        Params {
+            pose: Pose::default(),
+            au: self.default_au.clone(),
+            su: self.default_su.clone(),
+        }
+    }
+}
+
+fn find_unit(units: &[Unit], name: &str) -> Option<usize> {
+    let name = name.trim();
+    units.iter().position(|u| u.name.eq_ignore_ascii_case(name))
+}

@@ -1,0 +1,76 @@
+//! Command-line argument types shared by the subcommands.
+
+use std::path::PathBuf;
+
+use clap::Args;
+
+use crate::candide::{CandideModel, Params, ParamsError, UnitKind};
+
+/// Parses `WIDTHxHEIGHT`, both at least 1.
+pub fn parse_size(s: &str) -> Result<(u32, u32), String> {
+    let (w, h) = s
+        .split_once(['x', 'X'])
+        .ok_or_else(|| format!("`{s}`: expected WIDTHxHEIGHT, e.g. 800x800"))?;
+    let w: u32 = w
+        .trim()
+        .parse()
+        .map_err(|_| format!("`{s}`: width is not a whole number"))?;
+    let h: u32 = h
+        .trim()
+        .parse()
+        .map_err(|_| format!("`{s}`: height is not a whole number"))?;
+    if w == 0 || h == 0 {
+        return Err(format!("`{s}`: width and height must be at least 1"));
+    }
+    Ok((w, h))
+}
+
+/// Parses a multisample count: 1 (off) or 4.
+pub fn parse_msaa(s: &str) -> Result<u32, String> {
+    match s.trim() {
+        "1" => Ok(1),
+        "4" => Ok(4),
+        _ => Err(format!("`{s}`: MSAA must be 1 (off) or 4")),
+    }
+}
+
+/// Model parameters from the command line: a params file, then single units over it.
+#[derive(Debug, Clone, Args, Default)]
+pub struct ParamArgs {
+    /// Parameters file in the params JSON format (the first object of a JSON-lines file).
+    #[arg(long, value_name = "FILE.json")]
+    pub params: Option<PathBuf>,
+    /// Set an animation unit, e.g. --au "Jaw drop=0.7" (repeatable).
+    #[arg(long = "au", value_name = "NAME=VALUE")]
+    pub au: Vec<String>,
+    /// Set a shape unit, e.g. --su "Head height=0.3" (repeatable).
+    #[arg(long = "su", value_name = "NAME=VALUE")]
+    pub su: Vec<String>,
+}
+
+impl ParamArgs {
+    pub fn resolve(&self, model: &CandideModel) -> Result<Params, ParamsError> {
+        let mut p = match &self.params {
+            Some(path) => Params::load_json(model, path)?,
+            None => model.neutral_params(),
+        };
+        for a in &self.au {
+            p.assign(model, UnitKind::Au, a)?;
+        }
+        for s in &self.su {
+            p.assign(model, UnitKind::Su, s)?;
+        }
+        Ok(p)
+    }
+}
+
+/// The head's look: mesh and texture replacements.
+#[derive(Debug, Clone, Args, Default)]
+pub struct LookArgs {
+    /// Face texture image in the CANDIDE-3 UV layout (default: painted by facemirror).
+    #[arg(long, value_name = "IMAGE")]
+    pub texture: Option<PathBuf>,
+    /// Neutral mesh OBJ with the model's vertex order (e.g. edited from export-obj).
+    #[arg(long, value_name = "FILE.obj")]
+    pub mesh: Option<PathBuf>,
+}

@@ -1,0 +1,8 @@
+//! facemirror: mirror a face onto a textured 3-D CANDIDE-3 head.
+pub mod app;
+pub mod bench;
+pub mod candide;
+pub mod cli;
+pub mod data;
+pub mod render;
+pub mod scene;

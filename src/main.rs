@@ -1,0 +1,174 @@
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::{bail, Context, Result};
+use clap::{Parser, Subcommand};
+
+use facemirror::candide::{export_obj, Pose};
+use facemirror::cli::{parse_size, LookArgs, ParamArgs};
+use facemirror::data::DataDirs;
+use facemirror::render::{render_image, Gpu, OrbitCamera, SnapshotOptions, Wireframe};
+use facemirror::scene::HeadScene;
+
+/// facemirror: mirror a face onto a textured 3-D CANDIDE-3 head.
+#[derive(Parser)]
+#[command(version, about)]
+struct Cli {
+    /// Folder holding the third-party data (candide3/, faces68/, photos/).
+    #[arg(long, global = true, value_name = "DIR")]
+    data: Option<PathBuf>,
+    #[command(subcommand)]
+    command: Option<Command>,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Open the viewer window (the default).
+    View(facemirror::app::ViewArgs),
+    /// Render the head to a PNG without any window or display server.
+    Render(RenderArgs),
+    /// Write the deformed head as an OBJ with texture coordinates, normals and a .mtl.
+    ExportObj(ExportArgs),
+    /// Time one head frame (with and without MSAA) against an empty frame.
+    Bench(facemirror::bench::BenchArgs),
+}
+
+#[derive(clap::Args)]
+struct RenderArgs {
+    /// Output PNG.
+    #[arg(long, value_name = "FILE.png")]
+    out: PathBuf,
+    /// Image size.
+    #[arg(long, default_value = "800x800", value_parser = parse_size, value_name = "WxH")]
+    size: (u32, u32),
+    /// Camera yaw around the head, degrees (positive: toward the face's left).
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    yaw: f32,
+    /// Camera pitch, degrees (positive: from above).
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    pitch: f32,
+    /// Camera distance from the head, in model units.
+    #[arg(long)]
+    distance: Option<f32>,
+    #[command(flatten)]
+    params: ParamArgs,
+    #[command(flatten)]
+    look: LookArgs,
+    /// Draw the CANDIDE triangles over the shading.
+    #[arg(long)]
+    wireframe: bool,
+    /// Draw the CANDIDE triangles alone.
+    #[arg(long, conflicts_with = "wireframe")]
+    wireframe_only: bool,
+    /// Multisampling: 1 (off) or 4.
+    #[arg(long, default_value_t = 4, value_parser = facemirror::cli::parse_msaa)]
+    msaa: u32,
+}
+
+#[derive(clap::Args)]
+struct ExportArgs {
+    /// Output OBJ (the .mtl is written beside it).
+    #[arg(long, value_name = "FILE.obj")]
+    out: PathBuf,
+    #[command(flatten)]
+    params: ParamArgs,
+    /// Neutral mesh OBJ with the model's vertex order.
+    #[arg(long, value_name = "FILE.obj")]
+    mesh: Option<PathBuf>,
+    /// Texture file name to put in the .mtl (written as given).
+    #[arg(long, value_name = "IMAGE")]
+    texture: Option<String>,
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match run(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("facemirror: error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(cli: Cli) -> Result<()> {
+    let data = DataDirs::new(cli.data.as_deref());
+    match cli.command.unwrap_or(Command::View(Default::default())) {
+        Command::View(args) => facemirror::app::run_viewer(&data, &args)?,
+        Command::Render(args) => render(&data, &args)?,
+        Command::ExportObj(args) => {
+            let scene = HeadScene::load(&data, args.mesh.as_deref(), None)?;
+            let params = args.params.resolve(&scene.model)?;
+            export_obj(
+                &scene.head,
+                &params,
+                &Pose::default(),
+                &args.out,
+                args.texture.as_deref(),
+            )?;
+            println!(
+                "wrote {} ({} vertices, {} triangles)",
+                args.out.display(),
+                scene.head.n_vertices(),
+                scene.head.triangles.len()
+            );
+        }
+        Command::Bench(args) => facemirror::bench::run(&data, &args)?,
+    }
+    Ok(())
+}
+
+fn render(data: &DataDirs, args: &RenderArgs) -> Result<()> {
+    if let Some(d) = args.distance {
+        if !(d.is_finite() && (OrbitCamera::MIN_DISTANCE..=OrbitCamera::MAX_DISTANCE).contains(&d))
+        {
+            bail!(
+                "--distance {d}: must be between {} and {}",
+                OrbitCamera::MIN_DISTANCE,
+                OrbitCamera::MAX_DISTANCE
+            );
+        }
+    }
+    if !args.yaw.is_finite() || !args.pitch.is_finite() || args.pitch.abs() > 89.0 {
+        bail!("--yaw must be finite and --pitch within ±89 degrees");
+    }
+    let scene = HeadScene::load(
+        data,
+        args.look.mesh.as_deref(),
+        args.look.texture.as_deref(),
+    )?;
+    let params = args.params.resolve(&scene.model)?;
+    let mut camera = OrbitCamera {
+        yaw_deg: args.yaw,
+        pitch_deg: args.pitch,
+        ..Default::default()
+    };
+    if let Some(d) = args.distance {
+        camera.distance = d;
+    }
+    let wireframe = match (args.wireframe, args.wireframe_only) {
+        (_, true) => Wireframe::Only,
+        (true, _) => Wireframe::Overlay,
+        _ => Wireframe::Off,
+    };
+    let gpu = Gpu::headless()?;
+    let options = SnapshotOptions {
+        width: args.size.0,
+        height: args.size.1,
+        msaa: args.msaa,
+        wireframe,
+        ..Default::default()
+    };
+    let image = render_image(&gpu, &scene, &params, &camera, options)?;
+    image
+        .save(&args.out)
+        .with_context(|| format!("{}: cannot write the PNG", args.out.display()))?;
+    println!(
+        "wrote {} ({}x{}, {})",
+        args.out.display(),
+        args.size.0,
+        args.size.1,
+        gpu.describe()
+    );
+    Ok(())
+}

@@ -1,0 +1,692 @@
+//! The head renderer: mesh buffers, the blendshape storage buffers, pipelines and draws.
+//!
+//! Per frame only the uniforms and the list of active unit weights are written; the mesh
+//! and the deltas stay on the GPU from creation on.
+
+use bytemuck::{Pod, Zeroable};
+use glam::{Mat4, Vec3, Vec4};
+use image::RgbaImage;
+use wgpu::util::DeviceExt;
+
+use crate::candide::{HeadMesh, Params};
+
+use super::{Gpu, OrbitCamera};
+
+/// The colour format of headless renders and screenshots (sRGB-encoded 8-bit RGBA).
+pub const COLOR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8UnormSrgb;
+pub const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
+
+/// How the CANDIDE triangles are drawn.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Wireframe {
+    /// Shaded head only.
+    #[default]
+    Off,
+    /// Mask edges over the shaded head.
+    Overlay,
+    /// Mask edges alone.
+    Only,
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Pod, Zeroable)]
+struct Uniforms {
+    view_proj: [[f32; 4]; 4],
+    model: [[f32; 4]; 4],
+    eye: [f32; 4],
+    light: [f32; 4],
+    skin: [f32; 4],
+    hair: [f32; 4],
+    counts: [u32; 4],
+    wire_colour: [f32; 4],
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Pod, Zeroable)]
+struct ActiveUnit {
+    unit: u32,
+    weight: f32,
+}
+
+/// One vertex as the GPU deformed it (see [`HeadRenderer::deform_on_gpu`]).
+#[repr(C)]
+#[derive(Clone, Copy, Pod, Zeroable, Debug)]
+pub struct GpuVertex {
+    pub world: [f32; 4],
+    pub normal: [f32; 4],
+    pub clip: [f32; 4],
+}
+
+/// Multisampled colour (when MSAA is on) and depth attachments of one size.
+pub struct FrameTargets {
+    pub width: u32,
+    pub height: u32,
+    pub samples: u32,
+    msaa: Option<wgpu::TextureView>,
+    depth: wgpu::TextureView,
+}
+
+impl FrameTargets {
+    pub fn new(
+        device: &wgpu::Device,
+        width: u32,
+        height: u32,
+        format: wgpu::TextureFormat,
+        samples: u32,
+    ) -> Self {
+        let size = wgpu::Extent3d {
+            width,
+            height,
+            depth_or_array_layers: 1,
+        };
+        let make = |label, format, samples| {
+            device
+                .create_texture(&wgpu::TextureDescriptor {
+                    label: Some(label),
+                    size,
+                    mip_level_count: 1,
+                    sample_count: samples,
+                    dimension: wgpu::TextureDimension::D2,
+                    format,
+                    usage: wgpu::TextureUsages::RENDER_ATTACHMENT,
+                    view_formats: &[],
+                })
+                .create_view(&Default::default())
+        };
+        FrameTargets {
+            width,
+            height,
+            samples,
+            msaa: (samples > 1).then(|| make("msaa colour", format, samples)),
+            depth: make("depth", DEPTH_FORMAT, samples),
+        }
+    }
+
+    /// Begins a pass that clears to `background` and resolves into `output`.
+    pub fn begin_pass<'e>(
+        &'e self,
+        encoder: &'e mut wgpu::CommandEncoder,
+        output: &'e wgpu::TextureView,
+        background: wgpu::Color,
+    ) -> wgpu::RenderPass<'e> {
+        let (view, resolve_target) = match &self.msaa {
+            Some(m) => (m, Some(output)),
+            None => (output, None),
+        };
+        encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+            label: Some("head pass"),
+            color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                view,
+                depth_slice: None,
+                resolve_target,
+                ops: wgpu::Operations {
+                    load: wgpu::LoadOp::Clear(background),
+                    store: wgpu::StoreOp::Store,
+                },
+            })],
+            depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                view: &self.depth,
+                depth_ops: Some(wgpu::Operations {
+                    load: wgpu::LoadOp::Clear(1.0),
+                    store: wgpu::StoreOp::Discard,
+                }),
+                stencil_ops: None,
+            }),
+            timestamp_writes: None,
+            occlusion_query_set: None,
+            multiview_mask: None,
+        })
+    }
+}
+
+/// Draws a [`HeadMesh`] deformed by [`Params`] from an [`OrbitCamera`].
+pub struct HeadRenderer {
+    shaded: wgpu::RenderPipeline,
+    wire: wgpu::RenderPipeline,
+    compute: wgpu::ComputePipeline,
+    layout0: wgpu::BindGroupLayout,
+    bind_group: wgpu::BindGroup,
+    uniforms: wgpu::Buffer,
+    active: wgpu::Buffer,
+    base: wgpu::Buffer,
+    deltas: wgpu::Buffer,
+    fan_offsets: wgpu::Buffer,
+    fan_pairs: wgpu::Buffer,
+    sampler: wgpu::Sampler,
+    texture_view: wgpu::TextureView,
+    vertex_attrs: wgpu::Buffer,
+    indices: wgpu::Buffer,
+    edges: wgpu::Buffer,
+    n_indices: u32,
+    n_edge_indices: u32,
+    n_vertices: u32,
+    n_units: usize,
+    n_au: usize,
+    /// Linear RGB of the shell and neck, matched to the texture's skin.
+    pub skin: Vec3,
+    pub hair: Vec3,
+    pub wire_colour: Vec4,
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Pod, Zeroable)]
+struct VertexAttrs {
+    uv: [f32; 2],
+    surface: [f32; 4],
+}
+
+const SHADER: &str = include_str!("../../shaders/head.wgsl");
+
+impl HeadRenderer {
+    pub fn new(
+        gpu: &Gpu,
+        head: &HeadMesh,
+        texture: &RgbaImage,
+        skin: Vec3,
+        format: wgpu::TextureFormat,
+        samples: u32,
+    ) -> Self {
+        let device = &gpu.device;
+        let storage = |label: &str, bytes: &[u8]| {
+            device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some(label),
+                contents: bytes,
+                usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
+            })
+        };
+        let basis = &head.basis;
+        let base: Vec<[f32; 4]> = basis
+            .base
+            .iter()
+            .map(|p| p.extend(1.0).to_array())
+            .collect();
+        let deltas: Vec<[f32; 4]> = if basis.deltas.is_empty() {
+            vec![[0.0; 4]]
+        } else {
+            basis
+                .deltas
+                .iter()
+                .map(|d| d.extend(0.0).to_array())
+                .collect()
+        };
+        let base = storage("base vertices", bytemuck::cast_slice(&base));
+        let deltas = storage("unit deltas", bytemuck::cast_slice(&deltas));
+        let active_zero = vec![
+            ActiveUnit {
+                unit: 0,
+                weight: 0.0
+            };
+            basis.n_units().max(1)
+        ];
+        let active = storage("active units", bytemuck::cast_slice(&active_zero));
+        let fan_offsets = storage("fan offsets", bytemuck::cast_slice(&head.fans.offsets));
+        let pairs: Vec<u32> = head.fans.pairs.iter().flatten().copied().collect();
+        let fan_pairs = storage("fan pairs", bytemuck::cast_slice(&pairs));
+        let uniforms = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("head uniforms"),
+            size: std::mem::size_of::<Uniforms>() as u64,
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let attrs: Vec<VertexAttrs> = head
+            .uvs
+            .iter()
+            .zip(&head.surface)
+            .map(|(uv, s)| VertexAttrs {
+                uv: uv.to_array(),
+                surface: *s,
+            })
+            .collect();
+        let vertex_attrs = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("vertex attributes"),
+            contents: bytemuck::cast_slice(&attrs),
+            usage: wgpu::BufferUsages::VERTEX,
+        });
+        let tri: Vec<u32> = head.triangles.iter().flatten().copied().collect();
+        let indices = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("triangles"),
+            contents: bytemuck::cast_slice(&tri),
+            usage: wgpu::BufferUsages::INDEX,
+        });
+        let edge_list: Vec<u32> = head.mask_edges().into_iter().flatten().collect();
+        let edges = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("mask edges"),
+            contents: bytemuck::cast_slice(&edge_list),
+            usage: wgpu::BufferUsages::INDEX,
+        });
+        let sampler = device.create_sampler(&wgpu::SamplerDescriptor {
+            label: Some("face sampler"),
+            address_mode_u: wgpu::AddressMode::ClampToEdge,
+            address_mode_v: wgpu::AddressMode::ClampToEdge,
+            mag_filter: wgpu::FilterMode::Linear,
+            min_filter: wgpu::FilterMode::Linear,
+            mipmap_filter: wgpu::MipmapFilterMode::Linear,
+            ..Default::default()
+        });
+        let texture_view = upload_texture(gpu, texture);
+
+        let all =
+            wgpu::ShaderStages::VERTEX | wgpu::ShaderStages::FRAGMENT | wgpu::ShaderStages::COMPUTE;
+        let storage_entry = |binding| wgpu::BindGroupLayoutEntry {
+            binding,
+            visibility: all,
+            ty: wgpu::BindingType::Buffer {
+                ty: wgpu::BufferBindingType::Storage { read_only: true },
+                has_dynamic_offset: false,
+                min_binding_size: None,
+            },
+            count: None,
+        };
+        let layout0 = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("head layout"),
+            entries: &[
+                wgpu::BindGroupLayoutEntry {
+                    binding: 0,
+                    visibility: all,
+                    ty: wgpu::BindingType::Buffer {
+                        ty: wgpu::BufferBindingType::Uniform,
+                        has_dynamic_offset: false,
+                        min_binding_size: None,
+                    },
+                    count: None,
+                },
+                storage_entry(1),
+                storage_entry(2),
+                storage_entry(3),
+                storage_entry(4),
+                storage_entry(5),
+                wgpu::BindGroupLayoutEntry {
+                    binding: 6,
+                    visibility: wgpu::ShaderStages::FRAGMENT,
+                    ty: wgpu::BindingType::Texture {
+                        sample_type: wgpu::TextureSampleType::Float { filterable: true },
+                        view_dimension: wgpu::TextureViewDimension::D2,
+                        multisampled: false,
+                    },
+                    count: None,
+                },
+                wgpu::BindGroupLayoutEntry {
+                    binding: 7,
+                    visibility: wgpu::ShaderStages::FRAGMENT,
+                    ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering),
+                    count: None,
+                },
+            ],
+        });
+        let layout1 = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("deform output layout"),
+            entries: &[wgpu::BindGroupLayoutEntry {
+                binding: 0,
+                visibility: wgpu::ShaderStages::COMPUTE,
+                ty: wgpu::BindingType::Buffer {
+                    ty: wgpu::BufferBindingType::Storage { read_only: false },
+                    has_dynamic_offset: false,
+                    min_binding_size: None,
+                },
+                count: None,
+            }],
+        });
+        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("head.wgsl"),
+            source: wgpu::ShaderSource::Wgsl(SHADER.into()),
+        });
+        let render_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("head pipeline layout"),
+            bind_group_layouts: &[Some(&layout0)],
+            immediate_size: 0,
+        });
+        let compute_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("deform pipeline layout"),
+            bind_group_layouts: &[Some(&layout0), Some(&layout1)],
+            immediate_size: 0,
+        });
+        let attributes = wgpu::vertex_attr_array![0 => Float32x2, 1 => Float32x4];
+        let vertex_layout = wgpu::VertexBufferLayout {
+            array_stride: std::mem::size_of::<VertexAttrs>() as u64,
+            step_mode: wgpu::VertexStepMode::Vertex,
+            attributes: &attributes,
+        };
+        let depth = |write: bool, compare| {
+            Some(wgpu::DepthStencilState {
+                format: DEPTH_FORMAT,
+                depth_write_enabled: Some(write),
+                depth_compare: Some(compare),
+                stencil: Default::default(),
+                bias: Default::default(),
+            })
+        };
+        let multisample = wgpu::MultisampleState {
+            count: samples,
+            ..Default::default()
+        };
+        let target = [Some(wgpu::ColorTargetState {
+            format,
+            blend: None,
+            write_mask: wgpu::ColorWrites::ALL,
+        })];
+        let shaded = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+            label: Some("shaded head"),
+            layout: Some(&render_layout),
+            vertex: wgpu::VertexState {
+                module: &module,
+                entry_point: Some("vs_main"),
+                compilation_options: Default::default(),
+                buffers: &[Some(vertex_layout)],
+            },
+            primitive: wgpu::PrimitiveState {
+                topology: wgpu::PrimitiveTopology::TriangleList,
+                front_face: wgpu::FrontFace::Ccw,
+                cull_mode: Some(wgpu::Face::Back),
+                ..Default::default()
+            },
+            depth_stencil: depth(true, wgpu::CompareFunction::Less),
+            multisample,
+            fragment: Some(wgpu::FragmentState {
+                module: &module,
+                entry_point: Some("fs_main"),
+                compilation_options: Default::default(),
+                targets: &target,
+            }),
+            multiview_mask: None,
+            cache: None,
+        });
+        let wire = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+            label: Some("wireframe"),
+            layout: Some(&render_layout),
+            vertex: wgpu::VertexState {
+                module: &module,
+                entry_point: Some("vs_wire"),
+                compilation_options: Default::default(),
+                buffers: &[],
+            },
+            primitive: wgpu::PrimitiveState {
+                topology: wgpu::PrimitiveTopology::LineList,
+                ..Default::default()
+            },
+            depth_stencil: depth(true, wgpu::CompareFunction::LessEqual),
+            multisample,
+            fragment: Some(wgpu::FragmentState {
+                module: &module,
+                entry_point: Some("fs_wire"),
+                compilation_options: Default::default(),
+                targets: &target,
+            }),
+            multiview_mask: None,
+            cache: None,
+        });
+        let compute = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+            label: Some("deform"),
+            layout: Some(&compute_layout),
+            module: &module,
+            entry_point: Some("cs_deform"),
+            compilation_options: Default::default(),
+            cache: None,
+        });
+        let buffers = [&uniforms, &base, &deltas, &active, &fan_offsets, &fan_pairs];
+        let bind_group = head_bind_group(device, &layout0, buffers, &texture_view, &sampler);
+        HeadRenderer {
+            shaded,
+            wire,
+            compute,
+            bind_group,
+            layout0,
+            uniforms,
+            active,
+            base,
+            deltas,
+            fan_offsets,
+            fan_pairs,
+            sampler,
+            texture_view,
+            vertex_attrs,
+            indices,
+            edges,
+            n_indices: tri.len() as u32,
+            n_edge_indices: edge_list.len() as u32,
+            n_vertices: basis.n_vertices() as u32,
+            n_units: basis.n_units(),
+            n_au: basis.n_au,
+            skin,
+            hair: Vec3::new(0.035, 0.018, 0.01),
+            wire_colour: Vec4::new(0.02, 0.35, 0.12, 1.0),
+        }
+    }
+
+    fn rebuild_bind_group(&mut self, device: &wgpu::Device) {
+        let buffers = [
+            &self.uniforms,
+            &self.base,
+            &self.deltas,
+            &self.active,
+            &self.fan_offsets,
+            &self.fan_pairs,
+        ];
+        self.bind_group = head_bind_group(
+            device,
+            &self.layout0,
+            buffers,
+            &self.texture_view,
+            &self.sampler,
+        );
+    }
+
+    /// Replaces the face texture (same UV layout), e.g. with the user's own face.
+    pub fn set_texture(&mut self, gpu: &Gpu, texture: &RgbaImage, skin: Vec3) {
+        self.texture_view = upload_texture(gpu, texture);
+        self.skin = skin;
+        self.rebuild_bind_group(&gpu.device);
+    }
+
+    /// Writes this frame's uniforms and active unit weights. The 3-D view applies the
+    /// pose's rotation only: translation and scale place the face in a camera image,
+    /// while the orbit camera frames the head itself.
+    pub fn update(
+        &self,
+        queue: &wgpu::Queue,
+        params: &Params,
+        camera: &OrbitCamera,
+        aspect: f32,
+        wire_only: bool,
+    ) {
+        let model = params.pose.rotation_only().matrix();
+        self.write(
+            queue,
+            params,
+            camera.view_proj(aspect),
+            model,
+            camera.eye(),
+            camera.light_direction(),
+            wire_only,
+        );
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn write(
+        &self,
+        queue: &wgpu::Queue,
+        params: &Params,
+        view_proj: Mat4,
+        model: Mat4,
+        eye: Vec3,
+        light: Vec3,
+        wire_only: bool,
+    ) {
+        let au = params.au.iter().take(self.n_au).enumerate();
+        let su = params.su.iter().take(self.n_units - self.n_au).enumerate();
+        let active: Vec<ActiveUnit> = au
+            .map(|(i, w)| (i, *w))
+            .chain(su.map(|(i, w)| (self.n_au + i, *w)))
+            .filter(|(_, w)| *w != 0.0 && w.is_finite())
+            .map(|(unit, weight)| ActiveUnit {
+                unit: unit as u32,
+                weight,
+            })
+            .collect();
+        let u = Uniforms {
+            view_proj: view_proj.to_cols_array_2d(),
+            model: model.to_cols_array_2d(),
+            eye: eye.extend(1.0).to_array(),
+            light: light.extend(0.0).to_array(),
+            skin: self.skin.extend(1.0).to_array(),
+            hair: self.hair.extend(1.0).to_array(),
+            counts: [self.n_vertices, active.len() as u32, wire_only as u32, 0],
+            wire_colour: self.wire_colour.to_array(),
+        };
+        queue.write_buffer(&self.uniforms, 0, bytemuck::bytes_of(&u));
+        if !active.is_empty() {
+            queue.write_buffer(&self.active, 0, bytemuck::cast_slice(&active));
+        }
+    }
+
+    /// Records the draws of the head into `pass`.
+    pub fn draw(&self, pass: &mut wgpu::RenderPass<'_>, wireframe: Wireframe) {
+        pass.set_bind_group(0, &self.bind_group, &[]);
+        if wireframe != Wireframe::Only {
+            pass.set_pipeline(&self.shaded);
+            pass.set_vertex_buffer(0, self.vertex_attrs.slice(..));
+            pass.set_index_buffer(self.indices.slice(..), wgpu::IndexFormat::Uint32);
+            pass.draw_indexed(0..self.n_indices, 0, 0..1);
+        }
+        if wireframe != Wireframe::Off {
+            pass.set_pipeline(&self.wire);
+            pass.set_index_buffer(self.edges.slice(..), wgpu::IndexFormat::Uint32);
+            pass.draw_indexed(0..self.n_edge_indices, 0, 0..1);
+        }
+    }
+
+    /// Runs the vertex shader's deformation in a compute pass and reads back every
+    /// vertex's world position, normal and clip position: the test of the GPU against
+    /// the CPU reference.
+    pub fn deform_on_gpu(
+        &self,
+        gpu: &Gpu,
+        params: &Params,
+        view_proj: Mat4,
+        model: Mat4,
+    ) -> Result<Vec<GpuVertex>, super::RenderError> {
+        self.write(
+            &gpu.queue,
+            params,
+            view_proj,
+            model,
+            Vec3::Z,
+            Vec3::Z,
+            false,
+        );
+        let size = (self.n_vertices as usize * std::mem::size_of::<GpuVertex>()) as u64;
+        let out = gpu.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("deformed"),
+            size,
+            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
+            mapped_at_creation: false,
+        });
+        let readback = gpu.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("deformed readback"),
+            size,
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let group1 = gpu.device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: None,
+            layout: &self.compute.get_bind_group_layout(1),
+            entries: &[wgpu::BindGroupEntry {
+                binding: 0,
+                resource: out.as_entire_binding(),
+            }],
+        });
+        let mut encoder = gpu.device.create_command_encoder(&Default::default());
+        {
+            let mut pass = encoder.begin_compute_pass(&Default::default());
+            pass.set_pipeline(&self.compute);
+            pass.set_bind_group(0, &self.bind_group, &[]);
+            pass.set_bind_group(1, &group1, &[]);
+            pass.dispatch_workgroups(self.n_vertices.div_ceil(64), 1, 1);
+        }
+        encoder.copy_buffer_to_buffer(&out, 0, &readback, 0, size);
+        gpu.queue.submit([encoder.finish()]);
+        let bytes = super::offscreen::map_read(gpu, &readback)?;
+        Ok(bytemuck::cast_slice(&bytes).to_vec())
+    }
+}
+
+fn head_bind_group(
+    device: &wgpu::Device,
+    layout: &wgpu::BindGroupLayout,
+    buffers: [&wgpu::Buffer; 6],
+    texture: &wgpu::TextureView,
+    sampler: &wgpu::Sampler,
+) -> wgpu::BindGroup {
+    let mut entries: Vec<wgpu::BindGroupEntry> = buffers
+        .iter()
+        .enumerate()
+        .map(|(i, b)| wgpu::BindGroupEntry {
+            binding: i as u32,
+            resource: b.as_entire_binding(),
+        })
+        .collect();
+    entries.push(wgpu::BindGroupEntry {
+        binding: 6,
+        resource: wgpu::BindingResource::TextureView(texture),
+    });
+    entries.push(wgpu::BindGroupEntry {
+        binding: 7,
+        resource: wgpu::BindingResource::Sampler(sampler),
+    });
+    device.create_bind_group(&wgpu::BindGroupDescriptor {
+        label: Some("head bind group"),
+        layout,
+        entries: &entries,
+    })
+}
+
+/// Uploads an sRGB texture with a full mip chain.
+fn upload_texture(gpu: &Gpu, image: &RgbaImage) -> wgpu::TextureView {
+    let (w, h) = image.dimensions();
+    let levels = 32 - w.max(h).max(1).leading_zeros();
+    let texture = gpu.device.create_texture(&wgpu::TextureDescriptor {
+        label: Some("face texture"),
+        size: wgpu::Extent3d {
+            width: w,
+            height: h,
+            depth_or_array_layers: 1,
+        },
+        mip_level_count: levels,
+        sample_count: 1,
+        dimension: wgpu::TextureDimension::D2,
+        format: COLOR_FORMAT,
+        usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+        view_formats: &[],
+    });
+    let mut level_image = image.clone();
+    for level in 0..levels {
+        let (lw, lh) = level_image.dimensions();
+        gpu.queue.write_texture(
+            wgpu::TexelCopyTextureInfo {
+                texture: &texture,
+                mip_level: level,
+                origin: wgpu::Origin3d::ZERO,
+                aspect: wgpu::TextureAspect::All,
+            },
+            level_image.as_raw(),
+            wgpu::TexelCopyBufferLayout {
+                offset: 0,
+                bytes_per_row: Some(4 * lw),
+                rows_per_image: Some(lh),
+            },
+            wgpu::Extent3d {
+                width: lw,
+                height: lh,
+                depth_or_array_layers: 1,
+            },
+        );
+        if level + 1 < levels {
+            level_image = image::imageops::resize(
+                &level_image,
+                (lw / 2).max(1),
+                (lh / 2).max(1),
+                image::imageops::FilterType::Triangle,
+            );
+        }
+    }
+    texture.create_view(&Default::default())
+}

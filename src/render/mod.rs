@@ -1,0 +1,14 @@
+//! GPU rendering with wgpu: device setup (window or headless), the head renderer, the
+//! orbit camera and offscreen capture to images.
+
+mod camera;
+mod gpu;
+mod head;
+mod offscreen;
+
+pub use camera::OrbitCamera;
+pub use gpu::{Gpu, RenderError};
+pub use head::{FrameTargets, GpuVertex, HeadRenderer, Wireframe, COLOR_FORMAT, DEPTH_FORMAT};
+pub use offscreen::Offscreen;
+mod snapshot;
+pub use snapshot::{render_image, SnapshotOptions, Snapshotter, BACKGROUND};

@@ -1,0 +1,86 @@
+//! Everything the renderer needs about the head, loaded once: the model, the closed head
+//! mesh, and the face texture with its skin tone.
+
+use std::path::{Path, PathBuf};
+
+use glam::Vec3;
+use image::RgbaImage;
+
+use crate::candide::{
+    import_neutral_obj, paint_default_texture, skin_tone, CandideModel, HeadMesh, ObjError,
+    WfmError,
+};
+use crate::data::{DataDirs, DataNotFound};
+
+/// Side of the default painted texture, in texels.
+pub const DEFAULT_TEXTURE_SIZE: u32 = 1024;
+
+/// Why the head could not be assembled.
+#[derive(Debug, thiserror::Error)]
+pub enum SceneError {
+    #[error(transparent)]
+    Data(#[from] DataNotFound),
+    #[error(transparent)]
+    Model(#[from] WfmError),
+    #[error(transparent)]
+    Mesh(#[from] ObjError),
+    #[error("{path}: cannot read the texture image: {message}")]
+    Texture { path: PathBuf, message: String },
+}
+
+/// The model, its closed head and the texture it wears.
+pub struct HeadScene {
+    pub model: CandideModel,
+    pub head: HeadMesh,
+    pub texture: RgbaImage,
+    /// Linear RGB skin colour of the texture, for the shell and neck.
+    pub skin: Vec3,
+}
+
+impl HeadScene {
+    /// Loads the CANDIDE-3 model from the data directories, optionally replacing its
+    /// neutral mesh by an OBJ and its texture by an image in the same UV layout.
+    pub fn load(
+        data: &DataDirs,
+        mesh: Option<&Path>,
+        texture: Option<&Path>,
+    ) -> Result<Self, SceneError> {
+        let mut model = CandideModel::load(&data.candide()?)?;
+        if let Some(obj) = mesh {
+            model = import_neutral_obj(&model, obj)?;
+        }
+        let texture = match texture {
+            Some(p) => load_texture(p)?,
+            None => paint_default_texture(&model, DEFAULT_TEXTURE_SIZE),
+        };
+        Ok(Self::from_parts(model, texture))
+    }
+
+    pub fn from_parts(model: CandideModel, texture: RgbaImage) -> Self {
+        let head = HeadMesh::build(&model);
+        let skin = skin_tone(&model, &texture);
+        HeadScene {
+            model,
+            head,
+            texture,
+            skin,
+        }
+    }
+}
+
+/// Reads an image file as RGBA, with the file named in the error.
+pub fn load_texture(path: &Path) -> Result<RgbaImage, SceneError> {
+    let err = |message: String| SceneError::Texture {
+        path: path.to_path_buf(),
+        message,
+    };
+    let reader = image::ImageReader::open(path)
+        .map_err(|e| err(e.to_string()))?
+        .with_guessed_format()
+        .map_err(|e| err(e.to_string()))?;
+    let img = reader.decode().map_err(|e| err(e.to_string()))?;
+    if img.width() == 0 || img.height() == 0 {
+        return Err(err("the image is empty".into()));
+    }
+    Ok(img.to_rgba8())
+}
