@@ -93,7 +93,7 @@ fn vs_main(
 }
 
 const MOUTH: vec3<f32> = vec3<f32>(0.09, 0.015, 0.02);
-const TEETH: vec3<f32> = vec3<f32>(0.62, 0.58, 0.5);
+const TEETH: vec3<f32> = vec3<f32>(0.42, 0.39, 0.32);
 
 @fragment
 fn fs_main(in: VsOut) -> @location(0) vec4<f32> {

@@ -1,8 +1,8 @@
 //! Where third-party data is found at run time.
 //!
-//! Search order: `--data DIR`, then `$FACEMIRROR_DATA`, then `../shared/data` beside the
-//! current directory or beside this checkout, then `shared/data` below the current
-//! directory.
+//! An explicit `--data DIR` is the only place searched. Otherwise the search order is
+//! `$FACEMIRROR_DATA`, then `../shared/data` beside the current directory or beside this
+//! checkout, then `shared/data` below the current directory.
 
 use std::path::{Path, PathBuf};
 
@@ -26,7 +26,9 @@ impl DataDirs {
     pub fn new(explicit: Option<&Path>) -> Self {
         let mut dirs = Vec::new();
         if let Some(d) = explicit {
-            dirs.push(d.to_path_buf());
+            return DataDirs {
+                dirs: vec![d.to_path_buf()],
+            };
         }
         if let Some(d) = std::env::var_os("FACEMIRROR_DATA") {
             dirs.push(PathBuf::from(d));

@@ -1,6 +1,513 @@
+//! The viewer window: the head under an orbit camera, driven by a demo that plays each
+//! AU in turn or by a params file (reloaded when it changes).
+//!
+//! Controls: left drag orbits, right or middle drag (or shift + left drag) pans, the
+//! wheel zooms, `R` resets the view, `W` cycles the wireframe, `S` saves a PNG
+//! screenshot, `Space` pauses the demo, `Esc` or `Q` quits.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::{Duration, Instant, SystemTime};
+
+use winit::application::ApplicationHandler;
+use winit::event::{ElementState, MouseButton, MouseScrollDelta, WindowEvent};
+use winit::event_loop::{ActiveEventLoop, ControlFlow, EventLoop};
+use winit::keyboard::{Key, ModifiersState, NamedKey};
+use winit::window::{Window, WindowId};
+
+use crate::candide::{CandideModel, Params, ParamsError};
+use crate::cli::{LookArgs, ParamArgs};
 use crate::data::DataDirs;
+use crate::render::{
+    render_image, FrameTargets, Gpu, HeadRenderer, OrbitCamera, RenderError, SnapshotOptions,
+    Wireframe, BACKGROUND,
+};
+use crate::scene::{HeadScene, SceneError};
+
+/// Options of the viewer.
 #[derive(Debug, Clone, Default, clap::Args)]
-pub struct ViewArgs {}
-pub fn run_viewer(_d: &DataDirs, _a: &ViewArgs) -> anyhow::Result<()> {
+pub struct ViewArgs {
+    #[command(flatten)]
+    pub params: ParamArgs,
+    #[command(flatten)]
+    pub look: LookArgs,
+    /// Play the AU demo even when parameters are given.
+    #[arg(long)]
+    pub demo: bool,
+}
+
+/// Why the viewer could not run.
+#[derive(Debug, thiserror::Error)]
+pub enum ViewerError {
+    #[error(transparent)]
+    Scene(#[from] SceneError),
+    #[error(transparent)]
+    Params(#[from] ParamsError),
+    #[error(transparent)]
+    Render(#[from] RenderError),
+    #[error("the window system failed: {0}")]
+    Window(String),
+    #[error("{path}: cannot write the screenshot: {message}")]
+    Screenshot { path: PathBuf, message: String },
+}
+
+/// Seconds each AU takes in the demo (up and back down).
+const DEMO_PERIOD: f32 = 1.6;
+
+/// Opens the viewer. Without a display it says so, renders one headless image of the
+/// demo instead (`facemirror-head.png`) and returns.
+pub fn run_viewer(data: &DataDirs, args: &ViewArgs) -> Result<(), ViewerError> {
+    let scene = HeadScene::load(
+        data,
+        args.look.mesh.as_deref(),
+        args.look.texture.as_deref(),
+    )?;
+    let fixed =
+        if args.params.params.is_some() || !args.params.au.is_empty() || !args.params.su.is_empty()
+        {
+            Some(args.params.resolve(&scene.model)?)
+        } else {
+            None
+        };
+    let no_display =
+        std::env::var_os("DISPLAY").is_none() && std::env::var_os("WAYLAND_DISPLAY").is_none();
+    let event_loop = if no_display {
+        None
+    } else {
+        EventLoop::new().ok()
+    };
+    let Some(event_loop) = event_loop else {
+        return headless_fallback(&scene, fixed);
+    };
+    let demo = args.demo || fixed.is_none();
+    let mut app = Viewer {
+        scene,
+        params_file: args.params.params.clone(),
+        param_args: args.params.clone(),
+        params_mtime: None,
+        fixed,
+        demo,
+        paused: false,
+        started: Instant::now(),
+        paused_at: 0.0,
+        camera: OrbitCamera::default(),
+        wireframe: Wireframe::Off,
+        state: None,
+        error: None,
+        drag: None,
+        cursor: (0.0, 0.0),
+        modifiers: ModifiersState::default(),
+        frames: 0,
+        fps_since: Instant::now(),
+        fps: 0.0,
+        last_check: Instant::now(),
+    };
+    event_loop
+        .run_app(&mut app)
+        .map_err(|e| ViewerError::Window(e.to_string()))?;
+    match app.error {
+        Some(e) => Err(e),
+        None => Ok(()),
+    }
+}
+
+fn headless_fallback(scene: &HeadScene, fixed: Option<Params>) -> Result<(), ViewerError> {
+    eprintln!(
+        "facemirror: no display (neither DISPLAY nor WAYLAND_DISPLAY is set), so no viewer window; \
+         rendering one headless image instead (see `facemirror render --help` for more)"
+    );
+    let mut params = fixed.unwrap_or_else(|| scene.model.neutral_params());
+    if params == scene.model.neutral_params() {
+        // Show what the head can do: a smile-ish open mouth and raised brows.
+        for (name, v) in [
+            ("Jaw drop", 0.35),
+            ("Outer brow raiser", 0.6),
+            ("Lip stretcher", 0.4),
+        ] {
+            let _ = params.set(&scene.model, crate::candide::UnitKind::Au, name, v);
+        }
+    }
+    let gpu = Gpu::headless()?;
+    let camera = OrbitCamera {
+        yaw_deg: 25.0,
+        pitch_deg: 5.0,
+        ..Default::default()
+    };
+    let image = render_image(&gpu, scene, &params, &camera, SnapshotOptions::default())?;
+    let path = PathBuf::from("facemirror-head.png");
+    save_png(&image, &path)?;
+    println!("wrote {} ({})", path.display(), gpu.describe());
     Ok(())
+}
+
+fn save_png(image: &image::RgbaImage, path: &Path) -> Result<(), ViewerError> {
+    image.save(path).map_err(|e| ViewerError::Screenshot {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    })
+}
+
+struct WindowState {
+    window: Arc<Window>,
+    surface: wgpu::Surface<'static>,
+    config: wgpu::SurfaceConfiguration,
+    gpu: Gpu,
+    renderer: HeadRenderer,
+    targets: FrameTargets,
+    samples: u32,
+}
+
+struct Viewer {
+    scene: HeadScene,
+    params_file: Option<PathBuf>,
+    param_args: ParamArgs,
+    params_mtime: Option<SystemTime>,
+    fixed: Option<Params>,
+    demo: bool,
+    paused: bool,
+    started: Instant,
+    paused_at: f32,
+    camera: OrbitCamera,
+    wireframe: Wireframe,
+    state: Option<WindowState>,
+    error: Option<ViewerError>,
+    drag: Option<MouseButton>,
+    cursor: (f64, f64),
+    modifiers: ModifiersState,
+    frames: u32,
+    fps_since: Instant,
+    fps: f32,
+    last_check: Instant,
+}
+
+impl Viewer {
+    fn demo_time(&self) -> f32 {
+        if self.paused {
+            self.paused_at
+        } else {
+            self.started.elapsed().as_secs_f32()
+        }
+    }
+
+    /// The demo's parameters at time `t`: AU `k` rises and falls during period `k`.
+    fn demo_params(model: &CandideModel, t: f32) -> (Params, String) {
+        let mut p = model.neutral_params();
+        let n = model.aus.len().max(1);
+        let k = (t / DEMO_PERIOD) as usize % n;
+        let phase = (t / DEMO_PERIOD).fract();
+        let w = (phase * std::f32::consts::PI).sin();
+        if let Some(a) = p.au.get_mut(k) {
+            *a = w;
+        }
+        // A slow head turn so that the lighting and the closed head show.
+        p.pose.rotation.y = 0.35 * (t * 0.4).sin();
+        p.pose.rotation.x = 0.1 * (t * 0.3).sin();
+        let name = model.aus.get(k).map_or(String::new(), |u| u.name.clone());
+        (p, name)
+    }
+
+    fn current_params(&self) -> (Params, String) {
+        match (&self.fixed, self.demo) {
+            (Some(p), false) => (
+                p.clone(),
+                self.params_file
+                    .as_ref()
+                    .map_or("parameters".into(), |f| f.display().to_string()),
+            ),
+            _ => Self::demo_params(&self.scene.model, self.demo_time()),
+        }
+    }
+
+    /// Reloads the params file when it changed (checked twice a second).
+    fn reload_params(&mut self) {
+        let Some(path) = &self.params_file else {
+            return;
+        };
+        if self.last_check.elapsed() < Duration::from_millis(500) {
+            return;
+        }
+        self.last_check = Instant::now();
+        let mtime = std::fs::metadata(path).and_then(|m| m.modified()).ok();
+        if mtime == self.params_mtime {
+            return;
+        }
+        let first = self.params_mtime.is_none();
+        self.params_mtime = mtime;
+        if first {
+            return;
+        }
+        match self.param_args.resolve(&self.scene.model) {
+            Ok(p) => self.fixed = Some(p),
+            Err(e) => eprintln!("facemirror: keeping the previous parameters: {e}"),
+        }
+    }
+
+    fn fail(&mut self, event_loop: &ActiveEventLoop, e: ViewerError) {
+        self.error = Some(e);
+        event_loop.exit();
+    }
+
+    fn create_window(&mut self, event_loop: &ActiveEventLoop) -> Result<WindowState, ViewerError> {
+        let attrs = Window::default_attributes()
+            .with_title("facemirror")
+            .with_inner_size(winit::dpi::LogicalSize::new(900.0, 900.0));
+        let window = Arc::new(
+            event_loop
+                .create_window(attrs)
+                .map_err(|e| ViewerError::Window(e.to_string()))?,
+        );
+        let instance = Gpu::instance();
+        let surface = instance
+            .create_surface(window.clone())
+            .map_err(|e| RenderError::Surface(e.to_string()))?;
+        let gpu = Gpu::with_instance(instance, Some(&surface))?;
+        let caps = surface.get_capabilities(&gpu.adapter);
+        let format = caps
+            .formats
+            .iter()
+            .copied()
+            .find(|f| f.is_srgb())
+            .or_else(|| caps.formats.first().copied())
+            .ok_or_else(|| RenderError::Surface("the surface offers no format".into()))?;
+        let size = window.inner_size();
+        let config = wgpu::SurfaceConfiguration {
+            usage: wgpu::TextureUsages::RENDER_ATTACHMENT,
+            format,
+            color_space: wgpu::SurfaceColorSpace::Auto,
+            width: size.width.max(1),
+            height: size.height.max(1),
+            present_mode: wgpu::PresentMode::AutoVsync,
+            desired_maximum_frame_latency: 2,
+            alpha_mode: caps
+                .alpha_modes
+                .first()
+                .copied()
+                .unwrap_or(wgpu::CompositeAlphaMode::Auto),
+            view_formats: vec![],
+        };
+        surface.configure(&gpu.device, &config);
+        let samples = gpu.best_sample_count(format, 4);
+        let renderer = HeadRenderer::new(
+            &gpu,
+            &self.scene.head,
+            &self.scene.texture,
+            self.scene.skin,
+            format,
+            samples,
+        );
+        let targets = FrameTargets::new(&gpu.device, config.width, config.height, format, samples);
+        Ok(WindowState {
+            window,
+            surface,
+            config,
+            gpu,
+            renderer,
+            targets,
+            samples,
+        })
+    }
+
+    fn redraw(&mut self) -> Result<(), ViewerError> {
+        self.reload_params();
+        let (params, label) = self.current_params();
+        let Some(st) = &mut self.state else {
+            return Ok(());
+        };
+        let frame = match st.surface.get_current_texture() {
+            wgpu::CurrentSurfaceTexture::Success(f)
+            | wgpu::CurrentSurfaceTexture::Suboptimal(f) => f,
+            wgpu::CurrentSurfaceTexture::Outdated | wgpu::CurrentSurfaceTexture::Lost => {
+                st.surface.configure(&st.gpu.device, &st.config);
+                return Ok(());
+            }
+            _ => return Ok(()),
+        };
+        let view = frame.texture.create_view(&Default::default());
+        let aspect = st.config.width as f32 / st.config.height as f32;
+        st.renderer.update(
+            &st.gpu.queue,
+            &params,
+            &self.camera,
+            aspect,
+            self.wireframe == Wireframe::Only,
+        );
+        let mut encoder = st.gpu.device.create_command_encoder(&Default::default());
+        {
+            let mut pass = st.targets.begin_pass(&mut encoder, &view, BACKGROUND);
+            st.renderer.draw(&mut pass, self.wireframe);
+        }
+        st.gpu.queue.submit([encoder.finish()]);
+        st.window.pre_present_notify();
+        st.gpu.queue.present(frame);
+
+        self.frames += 1;
+        let elapsed = self.fps_since.elapsed().as_secs_f32();
+        if elapsed > 1.0 {
+            self.fps = self.frames as f32 / elapsed;
+            self.frames = 0;
+            self.fps_since = Instant::now();
+        }
+        let mode = if self.demo {
+            if self.paused {
+                "demo (paused)"
+            } else {
+                "demo"
+            }
+        } else {
+            "params"
+        };
+        st.window
+            .set_title(&format!("facemirror — {mode}: {label} — {:.0} fps — drag orbit, wheel zoom, R reset, W wireframe, S screenshot", self.fps));
+        Ok(())
+    }
+
+    fn screenshot(&self) -> Result<(), ViewerError> {
+        let Some(st) = &self.state else { return Ok(()) };
+        let (params, _) = self.current_params();
+        let options = SnapshotOptions {
+            width: st.config.width,
+            height: st.config.height,
+            msaa: st.samples,
+            wireframe: self.wireframe,
+            background: BACKGROUND,
+        };
+        let image = render_image(&st.gpu, &self.scene, &params, &self.camera, options)?;
+        let stamp = SystemTime::now()
+            .duration_since(SystemTime::UNIX_EPOCH)
+            .map_or(0, |d| d.as_millis());
+        let path = PathBuf::from(format!("facemirror-{stamp}.png"));
+        save_png(&image, &path)?;
+        println!("saved {}", path.display());
+        Ok(())
+    }
+
+    fn key(&mut self, event_loop: &ActiveEventLoop, key: &Key) {
+        match key {
+            Key::Named(NamedKey::Escape) => event_loop.exit(),
+            Key::Named(NamedKey::Space) => {
+                self.paused_at = self.demo_time();
+                self.paused = !self.paused;
+                if !self.paused {
+                    self.started = Instant::now() - Duration::from_secs_f32(self.paused_at);
+                }
+            }
+            Key::Character(c) => match c.to_lowercase().as_str() {
+                "q" => event_loop.exit(),
+                "r" => self.camera = OrbitCamera::default(),
+                "w" => {
+                    self.wireframe = match self.wireframe {
+                        Wireframe::Off => Wireframe::Overlay,
+                        Wireframe::Overlay => Wireframe::Only,
+                        Wireframe::Only => Wireframe::Off,
+                    }
+                }
+                "s" => {
+                    if let Err(e) = self.screenshot() {
+                        eprintln!("facemirror: {e}");
+                    }
+                }
+                "d" => self.demo = !self.demo || self.fixed.is_none(),
+                _ => {}
+            },
+            _ => {}
+        }
+    }
+}
+
+impl ApplicationHandler for Viewer {
+    fn resumed(&mut self, event_loop: &ActiveEventLoop) {
+        if self.state.is_some() {
+            return;
+        }
+        match self.create_window(event_loop) {
+            Ok(s) => self.state = Some(s),
+            Err(e) => self.fail(event_loop, e),
+        }
+    }
+
+    fn window_event(&mut self, event_loop: &ActiveEventLoop, _id: WindowId, event: WindowEvent) {
+        let mut changed = true;
+        match event {
+            WindowEvent::CloseRequested => event_loop.exit(),
+            WindowEvent::Resized(size) => {
+                if let Some(st) = &mut self.state {
+                    st.config.width = size.width.max(1);
+                    st.config.height = size.height.max(1);
+                    st.surface.configure(&st.gpu.device, &st.config);
+                    st.targets = FrameTargets::new(
+                        &st.gpu.device,
+                        st.config.width,
+                        st.config.height,
+                        st.config.format,
+                        st.samples,
+                    );
+                }
+            }
+            WindowEvent::RedrawRequested => {
+                changed = false;
+                if let Err(e) = self.redraw() {
+                    self.fail(event_loop, e);
+                }
+            }
+            WindowEvent::ModifiersChanged(m) => self.modifiers = m.state(),
+            WindowEvent::KeyboardInput { event, .. } if event.state == ElementState::Pressed => {
+                self.key(event_loop, &event.logical_key)
+            }
+            WindowEvent::MouseInput { state, button, .. } => {
+                self.drag = (state == ElementState::Pressed).then_some(button);
+            }
+            WindowEvent::CursorMoved { position, .. } => {
+                let (dx, dy) = (
+                    (position.x - self.cursor.0) as f32,
+                    (position.y - self.cursor.1) as f32,
+                );
+                self.cursor = (position.x, position.y);
+                let height = self.state.as_ref().map_or(1.0, |s| s.config.height as f32);
+                match self.drag {
+                    Some(MouseButton::Left) if self.modifiers.shift_key() => {
+                        self.camera.pan(dx, dy, height)
+                    }
+                    Some(MouseButton::Left) => self.camera.drag(dx, dy),
+                    Some(MouseButton::Right | MouseButton::Middle) => {
+                        self.camera.pan(dx, dy, height)
+                    }
+                    _ => changed = false,
+                }
+            }
+            WindowEvent::MouseWheel { delta, .. } => {
+                let steps = match delta {
+                    MouseScrollDelta::LineDelta(_, y) => y,
+                    MouseScrollDelta::PixelDelta(p) => p.y as f32 / 40.0,
+                };
+                self.camera.zoom(steps);
+            }
+            _ => changed = false,
+        }
+        if changed {
+            if let Some(st) = &self.state {
+                st.window.request_redraw();
+            }
+        }
+    }
+
+    fn about_to_wait(&mut self, event_loop: &ActiveEventLoop) {
+        // The demo animates: draw again after this frame (presentation paces it with
+        // vsync). A still view sleeps until input, or polls a params file twice a second.
+        let animating = self.demo && !self.paused;
+        if animating {
+            event_loop.set_control_flow(ControlFlow::Wait);
+            if let Some(st) = &self.state {
+                st.window.request_redraw();
+            }
+        } else if self.params_file.is_some() {
+            event_loop.set_control_flow(ControlFlow::WaitUntil(
+                Instant::now() + Duration::from_millis(500),
+            ));
+            if let Some(st) = &self.state {
+                st.window.request_redraw();
+            }
+        } else {
+            event_loop.set_control_flow(ControlFlow::Wait);
+        }
+    }
 }

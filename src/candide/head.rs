@@ -137,8 +137,12 @@ impl HeadMesh {
         if let Some(outer) = loops.first() {
             add_shell(&mut b, outer);
         }
+        // A lip vertex is on the lower lip if the jaw drop moves it down.
+        let jaw = model.au_index("Jaw drop").map(|i| &model.aus[i]);
+        let lower_lip =
+            |v: u32| jaw.is_some_and(|u| u.deltas.iter().any(|&(w, d)| w == v && d.y < 0.0));
         for opening in loops.iter().skip(1) {
-            add_mouth_pocket(&mut b, opening);
+            add_mouth_pocket(&mut b, opening, &lower_lip);
         }
         add_neck(&mut b);
 
@@ -306,7 +310,7 @@ fn slerp(a: Vec3, b: Vec3, t: f32) -> Vec3 {
 /// How much of a direction from the skull centre is covered by hair.
 fn hair_weight(dir: Vec3) -> f32 {
     let back = (-dir.z).max(0.0);
-    smoothstep(0.0, 0.25, dir.y - 0.45 + 0.75 * back)
+    smoothstep(0.0, 0.45, dir.y - 0.2 + 0.75 * back)
 }
 
 fn add_shell(b: &mut Builder, rim: &[u32]) {
@@ -375,7 +379,7 @@ fn add_shell(b: &mut Builder, rim: &[u32]) {
     }
 }
 
-fn add_mouth_pocket(b: &mut Builder, opening: &[u32]) {
+fn add_mouth_pocket(b: &mut Builder, opening: &[u32], lower_lip: &dyn Fn(u32) -> bool) {
     let centroid: Vec3 =
         opening.iter().map(|&v| b.base[v as usize]).sum::<Vec3>() / opening.len() as f32;
     let mut rim = Vec::with_capacity(opening.len());
@@ -383,7 +387,13 @@ fn add_mouth_pocket(b: &mut Builder, opening: &[u32]) {
         let p = b.base[v as usize];
         let q = centroid + (p - centroid) * 0.85 + Vec3::new(0.0, 0.0, -0.04);
         let uv = b.uvs[v as usize];
-        rim.push(b.vertex(q, vec![(v, 1.0)], uv, [1.0, 0.0, 0.0, 1.0], MeshPart::Mouth));
+        // Upper teeth under the upper lip; the lower rim is already the dark inside.
+        let surface = if lower_lip(v) {
+            [1.0, 0.0, 0.7, 0.0]
+        } else {
+            [1.0, 0.0, 0.0, 1.0]
+        };
+        rim.push(b.vertex(q, vec![(v, 1.0)], uv, surface, MeshPart::Mouth));
     }
     let carries: Vec<(u32, f32)> = opening
         .iter()

@@ -1,0 +1,103 @@
+//! Helpers shared by the integration tests: the real data, a seeded RNG, golden images.
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+
+use facemirror::candide::CandideModel;
+use facemirror::data::DataDirs;
+use image::{Rgba, RgbaImage};
+
+pub fn data() -> DataDirs {
+    DataDirs::new(None)
+}
+
+pub fn wfm_path() -> PathBuf {
+    data()
+        .candide()
+        .expect("the CANDIDE-3 model in ../shared/data")
+}
+
+pub fn model() -> CandideModel {
+    CandideModel::load(&wfm_path()).expect("the real model parses")
+}
+
+/// xorshift64*: small, seeded, reproducible.
+pub struct Rng(u64);
+
+impl Rng {
+    pub fn new(seed: u64) -> Self {
+        Rng(seed.max(1))
+    }
+    pub fn next_u64(&mut self) -> u64 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        self.0.wrapping_mul(0x2545_F491_4F6C_DD1D)
+    }
+    /// Uniform in [lo, hi).
+    pub fn range(&mut self, lo: f32, hi: f32) -> f32 {
+        lo + (hi - lo) * ((self.next_u64() >> 40) as f32 / (1u64 << 24) as f32)
+    }
+}
+
+pub fn output_dir() -> PathBuf {
+    let d = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/output");
+    std::fs::create_dir_all(&d).expect("tests/output is writable");
+    d
+}
+
+/// Compares `actual` with `tests/golden/NAME.png`. A missing reference is written and the
+/// check passes; on a mismatch the actual and the difference images are saved in
+/// `tests/output/` and the test fails. Lavapipe is deterministic on one machine, but
+/// driver versions differ in rasterisation details, hence the tolerance: a pixel counts
+/// as different past 40/255 in any channel, and at most 0.5 % may differ with a mean
+/// absolute difference of at most 2/255.
+pub fn assert_golden(name: &str, actual: &RgbaImage) {
+    let golden = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/golden")
+        .join(format!("{name}.png"));
+    if !golden.exists() {
+        actual.save(&golden).expect("write the golden image");
+        eprintln!("wrote missing golden image {}", golden.display());
+        return;
+    }
+    let expected = image::open(&golden)
+        .expect("read the golden image")
+        .to_rgba8();
+    assert_eq!(
+        expected.dimensions(),
+        actual.dimensions(),
+        "{name}: size differs from the golden image"
+    );
+    let mut diff = RgbaImage::new(actual.width(), actual.height());
+    let (mut bad, mut sum) = (0usize, 0u64);
+    for (x, y, a) in actual.enumerate_pixels() {
+        let e = expected.get_pixel(x, y);
+        let d: Vec<u8> = (0..3).map(|c| a[c].abs_diff(e[c])).collect();
+        let m = *d.iter().max().unwrap();
+        sum += d.iter().map(|&v| v as u64).sum::<u64>();
+        if m > 40 {
+            bad += 1;
+        }
+        diff.put_pixel(
+            x,
+            y,
+            Rgba([
+                d[0].saturating_mul(4),
+                d[1].saturating_mul(4),
+                d[2].saturating_mul(4),
+                255,
+            ]),
+        );
+    }
+    let n = (actual.width() * actual.height()) as usize;
+    let mean = sum as f64 / (3 * n) as f64;
+    if bad * 200 > n || mean > 2.0 {
+        let out = output_dir();
+        actual.save(out.join(format!("{name}-actual.png"))).unwrap();
+        diff.save(out.join(format!("{name}-diff.png"))).unwrap();
+        panic!(
+            "{name}: {bad} of {n} pixels differ from the golden image (mean difference {mean:.2}); see tests/output/{name}-actual.png and -diff.png"
+        );
+    }
+}
