@@ -72,8 +72,9 @@ pub fn export_obj(
 }
 
 /// Replaces `model`'s neutral vertices and texture coordinates by those of an OBJ with
-/// the same vertex order (one written by [`export_obj`] and edited, say). The OBJ must
-/// hold at least the model's vertices first, and its first triangles must be the model's.
+/// the same vertex order (one written by [`export_obj`] and edited, say): its first
+/// triangles must join the model's vertices as the model's triangles do. Vertices no
+/// triangle uses keep the model's position.
 pub fn import_neutral_obj(model: &CandideModel, path: &Path) -> Result<CandideModel, ObjError> {
     let options = tobj::LoadOptions {
         triangulate: true,
@@ -92,18 +93,7 @@ pub fn import_neutral_obj(model: &CandideModel, path: &Path) -> Result<CandideMo
         .first()
         .ok_or_else(|| mismatch("it holds no object".into()))?
         .mesh;
-    let n = model.vertices.len();
-    let nv = mesh.positions.len() / 3;
-    if nv < n {
-        return Err(mismatch(format!(
-            "it has {nv} vertices, the model needs at least {n}"
-        )));
-    }
-    let faces: Vec<[u32; 3]> = mesh
-        .indices
-        .chunks_exact(3)
-        .map(|c| [c[0], c[1], c[2]])
-        .collect();
+    let faces: Vec<[u32; 3]> = mesh.indices.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
     if faces.len() < model.faces.len() {
         return Err(mismatch(format!(
             "it has {} triangles, the model has {}",
@@ -111,43 +101,69 @@ pub fn import_neutral_obj(model: &CandideModel, path: &Path) -> Result<CandideMo
             model.faces.len()
         )));
     }
-    let same = |a: [u32; 3], b: [u32; 3]| {
-        let rotations = [[b[0], b[1], b[2]], [b[1], b[2], b[0]], [b[2], b[0], b[1]]];
-        let mirrored = [b[0], b[2], b[1]];
-        let mirrored = [
-            mirrored,
-            [mirrored[1], mirrored[2], mirrored[0]],
-            [mirrored[2], mirrored[0], mirrored[1]],
-        ];
-        rotations.contains(&a) || mirrored.contains(&a)
-    };
-    for (i, (&f, &g)) in faces.iter().zip(&model.faces).enumerate() {
-        if !same(f, g) {
+    // tobj renumbers vertices in the order the faces first use them, so the model's
+    // numbering is recovered by walking both triangle lists side by side: triangle i of
+    // the OBJ must join the same vertices as the model's triangle i, in either winding.
+    let n = model.vertices.len();
+    let mut to_model: Vec<Option<u32>> = vec![None; mesh.positions.len() / 3];
+    let mut from_model: Vec<Option<u32>> = vec![None; n];
+    for (i, (f, g)) in faces.iter().zip(&model.faces).enumerate() {
+        let perms = [[0, 1, 2], [1, 2, 0], [2, 0, 1], [0, 2, 1], [2, 1, 0], [1, 0, 2]];
+        let fits = |p: &[usize; 3]| {
+            (0..3).all(|k| {
+                let (obj_v, model_v) = (f[k] as usize, g[p[k]]);
+                match (to_model.get(obj_v).copied().flatten(), from_model[model_v as usize]) {
+                    (Some(m), _) => m == model_v,
+                    (None, Some(_)) => false,
+                    (None, None) => obj_v < to_model.len() && f.iter().filter(|&&w| w == f[k]).count() == 1,
+                }
+            })
+        };
+        // Where several corner orders fit (new vertices), take the one nearest the model.
+        let distance = |p: &[usize; 3]| -> f32 {
+            (0..3)
+                .map(|k| {
+                    let o = f[k] as usize;
+                    let q = glam::Vec3::from_slice(&mesh.positions[3 * o..3 * o + 3]);
+                    q.distance(model.vertices[g[p[k]] as usize])
+                })
+                .sum()
+        };
+        let best = perms
+            .iter()
+            .filter(|p| fits(p))
+            .min_by(|a, b| distance(a).total_cmp(&distance(b)));
+        let Some(p) = best else {
+            let known = f.map(|v| to_model.get(v as usize).copied().flatten().map_or(0, |m| m + 1));
             return Err(mismatch(format!(
                 "triangle {} joins vertices {:?}, the model's joins {:?}",
                 i + 1,
-                f.map(|v| v + 1),
+                known,
                 g.map(|v| v + 1)
             )));
+        };
+        for k in 0..3 {
+            to_model[f[k] as usize] = Some(g[p[k]]);
+            from_model[g[p[k]] as usize] = Some(f[k]);
         }
     }
     let mut out = model.clone();
-    for (i, v) in out.vertices.iter_mut().enumerate() {
-        let p = &mesh.positions[3 * i..3 * i + 3];
-        *v = glam::Vec3::new(p[0], p[1], p[2]);
+    for (m, obj) in from_model.iter().enumerate() {
+        let Some(obj) = obj.map(|o| o as usize) else { continue };
+        let p = &mesh.positions[3 * obj..3 * obj + 3];
+        let v = glam::Vec3::new(p[0], p[1], p[2]);
         if !v.is_finite() {
-            return Err(mismatch(format!("vertex {} is not finite", i + 1)));
+            return Err(mismatch(format!("vertex {} is not finite", m + 1)));
         }
+        out.vertices[m] = v;
     }
     if !mesh.texcoords.is_empty() && mesh.texcoord_indices.len() == mesh.indices.len() {
-        for (corner, &v) in mesh.indices.iter().enumerate() {
-            let v = v as usize;
-            if v < n {
-                let t = mesh.texcoord_indices[corner] as usize;
-                if let Some(uv) = mesh.texcoords.get(2 * t..2 * t + 2) {
-                    out.uvs[v] = glam::Vec2::new(uv[0], 1.0 - uv[1]);
-                    out.textured[v] = true;
-                }
+        for (corner, &obj) in mesh.indices.iter().enumerate() {
+            let Some(m) = to_model.get(obj as usize).copied().flatten() else { continue };
+            let t = mesh.texcoord_indices[corner] as usize;
+            if let Some(uv) = mesh.texcoords.get(2 * t..2 * t + 2) {
+                out.uvs[m as usize] = glam::Vec2::new(uv[0], 1.0 - uv[1]);
+                out.textured[m as usize] = true;
             }
         }
     }

@@ -279,8 +279,7 @@ pub fn parse_wfm(text: &str, path: &Path) -> Result<CandideModel, WfmError> {
     model.default_su = vec![0.0; n_sus];
     model.uvs = vec![Vec2::ZERO; nv];
     model.textured = vec![false; nv];
-    loop {
-        let Some(line) = c.peek() else { break };
+    while let Some(line) = c.peek() {
         if !line.is_comment() {
             let (n, t) = (line.number, line.text.to_string());
             return Err(c.error(n, format!("unexpected line `{t}` outside any section")));

@@ -60,6 +60,11 @@ impl Gpu {
             trace: wgpu::Trace::Off,
         }))
         .map_err(|e| RenderError::Device(e.to_string()))?;
+        // wgpu's default handler panics; report validation errors as one line instead.
+        device.on_uncaptured_error(std::sync::Arc::new(|e: wgpu::Error| {
+            let text = e.to_string().replace('\n', " ");
+            eprintln!("facemirror: GPU error: {text}");
+        }));
         Ok(Gpu {
             instance,
             adapter,
