@@ -62,7 +62,10 @@ pub fn run(data: &DataDirs, args: &BenchArgs) -> Result<(), BenchError> {
         shots.push(Snapshotter::new(&gpu, &scene, options)?);
     }
     println!("adapter: {}", gpu.describe());
-    println!("frame {width}x{height}, {} frames each, interleaved, submit to completion", args.frames);
+    println!(
+        "frame {width}x{height}, {} frames each, interleaved, submit to completion",
+        args.frames
+    );
     for s in &shots {
         for _ in 0..5 {
             s.frame(&gpu, &params, &camera, false)?;
@@ -82,7 +85,10 @@ pub fn run(data: &DataDirs, args: &BenchArgs) -> Result<(), BenchError> {
             times[i].push(t.elapsed().as_secs_f64() * 1e3);
         }
     }
-    println!("{:<16} {:>12} {:>13} {:>7}", "variant", "head ms", "empty ms", "ratio");
+    println!(
+        "{:<16} {:>12} {:>13} {:>7}",
+        "variant", "head ms", "empty ms", "ratio"
+    );
     for (i, (name, _)) in variants.iter().enumerate() {
         let h = median(&mut times[i]);
         let e = median(&mut empties[i]);

@@ -26,9 +26,20 @@ fn assert_fails_with(args: &[&str], needle: &str) {
     let out = facemirror(args);
     assert!(!out.status.success(), "{args:?} succeeded");
     let lines = error_lines(&out);
-    assert_eq!(lines.len(), 1, "{args:?}: expected one error line, got {lines:?}");
-    assert!(lines[0].contains(needle), "{args:?}: `{}` does not mention `{needle}`", lines[0]);
-    assert!(!String::from_utf8_lossy(&out.stderr).contains("panicked"), "{args:?} panicked");
+    assert_eq!(
+        lines.len(),
+        1,
+        "{args:?}: expected one error line, got {lines:?}"
+    );
+    assert!(
+        lines[0].contains(needle),
+        "{args:?}: `{}` does not mention `{needle}`",
+        lines[0]
+    );
+    assert!(
+        !String::from_utf8_lossy(&out.stderr).contains("panicked"),
+        "{args:?} panicked"
+    );
 }
 
 fn tmp(name: &str) -> String {
@@ -38,32 +49,71 @@ fn tmp(name: &str) -> String {
 #[test]
 fn missing_data_file_names_it_and_where_it_looked() {
     assert_fails_with(
-        &["--data", "/nonexistent-data", "render", "--out", &tmp("x.png")],
+        &[
+            "--data",
+            "/nonexistent-data",
+            "render",
+            "--out",
+            &tmp("x.png"),
+        ],
         "candide3/candide3.wfm not found (looked in: /nonexistent-data)",
     );
 }
 
 #[test]
 fn unknown_au_name_lists_the_known_ones() {
-    assert_fails_with(&["render", "--out", &tmp("x.png"), "--au", "Jaw dorp=0.5"], "unknown AU `Jaw dorp`");
-    assert_fails_with(&["render", "--out", &tmp("x.png"), "--au", "Jaw drop"], "expected NAME=VALUE");
-    assert_fails_with(&["render", "--out", &tmp("x.png"), "--su", "Head height=abc"], "expected NAME=VALUE");
+    assert_fails_with(
+        &["render", "--out", &tmp("x.png"), "--au", "Jaw dorp=0.5"],
+        "unknown AU `Jaw dorp`",
+    );
+    assert_fails_with(
+        &["render", "--out", &tmp("x.png"), "--au", "Jaw drop"],
+        "expected NAME=VALUE",
+    );
+    assert_fails_with(
+        &["render", "--out", &tmp("x.png"), "--su", "Head height=abc"],
+        "expected NAME=VALUE",
+    );
 }
 
 #[test]
 fn unreadable_texture_names_the_file() {
     let bad = tmp("not-an-image.png");
     std::fs::write(&bad, b"this is not a PNG").unwrap();
-    assert_fails_with(&["render", "--out", &tmp("x.png"), "--texture", &bad], "not-an-image.png: cannot read the texture");
-    assert_fails_with(&["render", "--out", &tmp("x.png"), "--texture", "/nonexistent.png"], "/nonexistent.png");
+    assert_fails_with(
+        &["render", "--out", &tmp("x.png"), "--texture", &bad],
+        "not-an-image.png: cannot read the texture",
+    );
+    assert_fails_with(
+        &[
+            "render",
+            "--out",
+            &tmp("x.png"),
+            "--texture",
+            "/nonexistent.png",
+        ],
+        "/nonexistent.png",
+    );
 }
 
 #[test]
 fn mismatched_obj_is_refused() {
     let obj = tmp("triangle.obj");
     std::fs::write(&obj, "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n").unwrap();
-    assert_fails_with(&["render", "--out", &tmp("x.png"), "--mesh", &obj], "does not match the CANDIDE-3 vertex order");
-    assert_fails_with(&["export-obj", "--out", &tmp("y.obj"), "--mesh", "/nonexistent.obj"], "/nonexistent.obj");
+    assert_fails_with(
+        &["render", "--out", &tmp("x.png"), "--mesh", &obj],
+        "does not match the CANDIDE-3 vertex order",
+    );
+    assert_fails_with(
+        &[
+            "export-obj",
+            "--out",
+            &tmp("y.obj"),
+            "--mesh",
+            "/nonexistent.obj",
+        ],
+        "/nonexistent.obj",
+    );
 }
 
 #[test]
@@ -71,9 +121,15 @@ fn nonsense_sizes_and_views_are_refused() {
     for size in ["0x0", "800x0", "axb", "800"] {
         let out = facemirror(&["render", "--out", &tmp("x.png"), "--size", size]);
         assert_eq!(out.status.code(), Some(2), "--size {size}");
-        assert!(String::from_utf8_lossy(&out.stderr).contains(size), "--size {size}");
+        assert!(
+            String::from_utf8_lossy(&out.stderr).contains(size),
+            "--size {size}"
+        );
     }
-    assert_fails_with(&["render", "--out", &tmp("x.png"), "--distance", "0.1"], "--distance");
+    assert_fails_with(
+        &["render", "--out", &tmp("x.png"), "--distance", "0.1"],
+        "--distance",
+    );
     let out = facemirror(&["render", "--out", &tmp("x.png"), "--msaa", "3"]);
     assert_eq!(out.status.code(), Some(2));
 }
@@ -82,22 +138,73 @@ fn nonsense_sizes_and_views_are_refused() {
 fn bad_params_file_names_file_and_line() {
     let p = tmp("bad-params.json");
     std::fs::write(&p, "{\n  \"au\": {\"Jaw drop\": 0.5,\n}").unwrap();
-    assert_fails_with(&["render", "--out", &tmp("x.png"), "--params", &p], "bad-params.json:3: not valid JSON");
+    assert_fails_with(
+        &["render", "--out", &tmp("x.png"), "--params", &p],
+        "bad-params.json:3: not valid JSON",
+    );
     std::fs::write(&p, "{\"au\": {\"Smile\": 0.5}}").unwrap();
-    assert_fails_with(&["render", "--out", &tmp("x.png"), "--params", &p], "unknown AU `Smile`");
+    assert_fails_with(
+        &["render", "--out", &tmp("x.png"), "--params", &p],
+        "unknown AU `Smile`",
+    );
 }
 
 #[test]
 fn unwritable_output_is_an_error() {
-    assert_fails_with(&["render", "--size", "32x32", "--out", "/nonexistent-dir/x.png"], "/nonexistent-dir/x.png");
+    assert_fails_with(
+        &[
+            "render",
+            "--size",
+            "32x32",
+            "--out",
+            "/nonexistent-dir/x.png",
+        ],
+        "/nonexistent-dir/x.png",
+    );
 }
 
 #[test]
 fn render_writes_the_png_it_names() {
     let out_path = tmp("cli-render.png");
     let _ = std::fs::remove_file(&out_path);
-    let out = facemirror(&["render", "--out", &out_path, "--size", "64x48", "--au", "Jaw drop=0.5", "--yaw", "-30"]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = facemirror(&[
+        "render",
+        "--out",
+        &out_path,
+        "--size",
+        "64x48",
+        "--au",
+        "Jaw drop=0.5",
+        "--yaw",
+        "-30",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let img = image::open(Path::new(&out_path)).unwrap();
     assert_eq!((img.width(), img.height()), (64, 48));
+}
+
+#[test]
+fn without_a_display_the_default_command_renders_headless_and_says_why() {
+    let dir = common::output_dir().join("no-display");
+    std::fs::create_dir_all(&dir).unwrap();
+    let _ = std::fs::remove_file(dir.join("facemirror-head.png"));
+    let out = Command::new(env!("CARGO_BIN_EXE_facemirror"))
+        .current_dir(&dir)
+        .env_remove("DISPLAY")
+        .env_remove("WAYLAND_DISPLAY")
+        .env("XDG_RUNTIME_DIR", std::env::temp_dir())
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(String::from_utf8_lossy(&out.stderr).contains("no display"));
+    let img = image::open(dir.join("facemirror-head.png")).unwrap();
+    assert_eq!(img.width(), 800);
 }

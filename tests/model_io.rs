@@ -36,13 +36,29 @@ fn obj_export_then_import_gives_the_same_neutral_mesh() {
     let m = common::model();
     let head = HeadMesh::build(&m);
     let path = common::output_dir().join("roundtrip.obj");
-    export_obj(&head, &m.neutral_params(), &Pose::default(), &path, Some("face.png")).unwrap();
+    export_obj(
+        &head,
+        &m.neutral_params(),
+        &Pose::default(),
+        &path,
+        Some("face.png"),
+    )
+    .unwrap();
     let mtl = std::fs::read_to_string(path.with_extension("mtl")).unwrap();
     assert!(mtl.contains("map_Kd face.png"));
     let text = std::fs::read_to_string(&path).unwrap();
-    assert_eq!(text.lines().filter(|l| l.starts_with("v ")).count(), head.n_vertices());
-    assert_eq!(text.lines().filter(|l| l.starts_with("vn ")).count(), head.n_vertices());
-    assert_eq!(text.lines().filter(|l| l.starts_with("f ")).count(), head.triangles.len());
+    assert_eq!(
+        text.lines().filter(|l| l.starts_with("v ")).count(),
+        head.n_vertices()
+    );
+    assert_eq!(
+        text.lines().filter(|l| l.starts_with("vn ")).count(),
+        head.n_vertices()
+    );
+    assert_eq!(
+        text.lines().filter(|l| l.starts_with("f ")).count(),
+        head.triangles.len()
+    );
     let back = import_neutral_obj(&m, &path).unwrap();
     for (a, b) in back.vertices.iter().zip(&m.vertices) {
         assert!((*a - *b).length() < 1e-5);
@@ -80,5 +96,8 @@ fn obj_with_other_triangles_is_refused() {
     lines.swap(first_face, first_face + 1);
     std::fs::write(&path, lines.join("\n")).unwrap();
     let err = import_neutral_obj(&m, &path).unwrap_err().to_string();
-    assert!(err.contains("does not match the CANDIDE-3 vertex order") && err.contains("joins vertices"), "{err}");
+    assert!(
+        err.contains("does not match the CANDIDE-3 vertex order") && err.contains("joins vertices"),
+        "{err}"
+    );
 }

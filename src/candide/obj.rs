@@ -93,7 +93,11 @@ pub fn import_neutral_obj(model: &CandideModel, path: &Path) -> Result<CandideMo
         .first()
         .ok_or_else(|| mismatch("it holds no object".into()))?
         .mesh;
-    let faces: Vec<[u32; 3]> = mesh.indices.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
+    let faces: Vec<[u32; 3]> = mesh
+        .indices
+        .chunks_exact(3)
+        .map(|c| [c[0], c[1], c[2]])
+        .collect();
     if faces.len() < model.faces.len() {
         return Err(mismatch(format!(
             "it has {} triangles, the model has {}",
@@ -108,14 +112,26 @@ pub fn import_neutral_obj(model: &CandideModel, path: &Path) -> Result<CandideMo
     let mut to_model: Vec<Option<u32>> = vec![None; mesh.positions.len() / 3];
     let mut from_model: Vec<Option<u32>> = vec![None; n];
     for (i, (f, g)) in faces.iter().zip(&model.faces).enumerate() {
-        let perms = [[0, 1, 2], [1, 2, 0], [2, 0, 1], [0, 2, 1], [2, 1, 0], [1, 0, 2]];
+        let perms = [
+            [0, 1, 2],
+            [1, 2, 0],
+            [2, 0, 1],
+            [0, 2, 1],
+            [2, 1, 0],
+            [1, 0, 2],
+        ];
         let fits = |p: &[usize; 3]| {
             (0..3).all(|k| {
                 let (obj_v, model_v) = (f[k] as usize, g[p[k]]);
-                match (to_model.get(obj_v).copied().flatten(), from_model[model_v as usize]) {
+                match (
+                    to_model.get(obj_v).copied().flatten(),
+                    from_model[model_v as usize],
+                ) {
                     (Some(m), _) => m == model_v,
                     (None, Some(_)) => false,
-                    (None, None) => obj_v < to_model.len() && f.iter().filter(|&&w| w == f[k]).count() == 1,
+                    (None, None) => {
+                        obj_v < to_model.len() && f.iter().filter(|&&w| w == f[k]).count() == 1
+                    }
                 }
             })
         };
@@ -134,7 +150,13 @@ pub fn import_neutral_obj(model: &CandideModel, path: &Path) -> Result<CandideMo
             .filter(|p| fits(p))
             .min_by(|a, b| distance(a).total_cmp(&distance(b)));
         let Some(p) = best else {
-            let known = f.map(|v| to_model.get(v as usize).copied().flatten().map_or(0, |m| m + 1));
+            let known = f.map(|v| {
+                to_model
+                    .get(v as usize)
+                    .copied()
+                    .flatten()
+                    .map_or(0, |m| m + 1)
+            });
             return Err(mismatch(format!(
                 "triangle {} joins vertices {:?}, the model's joins {:?}",
                 i + 1,
@@ -149,7 +171,9 @@ pub fn import_neutral_obj(model: &CandideModel, path: &Path) -> Result<CandideMo
     }
     let mut out = model.clone();
     for (m, obj) in from_model.iter().enumerate() {
-        let Some(obj) = obj.map(|o| o as usize) else { continue };
+        let Some(obj) = obj.map(|o| o as usize) else {
+            continue;
+        };
         let p = &mesh.positions[3 * obj..3 * obj + 3];
         let v = glam::Vec3::new(p[0], p[1], p[2]);
         if !v.is_finite() {
@@ -159,7 +183,9 @@ pub fn import_neutral_obj(model: &CandideModel, path: &Path) -> Result<CandideMo
     }
     if !mesh.texcoords.is_empty() && mesh.texcoord_indices.len() == mesh.indices.len() {
         for (corner, &obj) in mesh.indices.iter().enumerate() {
-            let Some(m) = to_model.get(obj as usize).copied().flatten() else { continue };
+            let Some(m) = to_model.get(obj as usize).copied().flatten() else {
+                continue;
+            };
             let t = mesh.texcoord_indices[corner] as usize;
             if let Some(uv) = mesh.texcoords.get(2 * t..2 * t + 2) {
                 out.uvs[m as usize] = glam::Vec2::new(uv[0], 1.0 - uv[1]);
