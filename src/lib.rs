@@ -4,5 +4,7 @@ pub mod bench;
 pub mod candide;
 pub mod cli;
 pub mod data;
+pub mod detect;
+pub mod imageio;
 pub mod render;
 pub mod scene;
