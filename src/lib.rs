@@ -5,6 +5,7 @@ pub mod candide;
 pub mod cli;
 pub mod data;
 pub mod detect;
+pub mod detect_cmd;
 pub mod imageio;
 pub mod render;
 pub mod scene;

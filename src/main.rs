@@ -29,6 +29,8 @@ enum Command {
     Render(RenderArgs),
     /// Write the deformed head as an OBJ with texture coordinates, normals and a .mtl.
     ExportObj(ExportArgs),
+    /// Detect faces with an OpenCV cascade; one JSON object per image.
+    Detect(facemirror::detect_cmd::DetectArgs),
     /// Time one head frame (with and without MSAA) against an empty frame.
     Bench(facemirror::bench::BenchArgs),
 }
@@ -114,6 +116,7 @@ fn run(cli: Cli) -> Result<()> {
             );
         }
         Command::Bench(args) => facemirror::bench::run(&data, &args)?,
+        Command::Detect(args) => facemirror::detect_cmd::run(&args)?,
     }
     Ok(())
 }

@@ -14,52 +14,74 @@ use super::integral::IntegralImage;
 use super::resize::resize_linear;
 use super::Rect;
 
-/// Offsets of a rectangle's four corners in a table with row length `stride`.
-fn corner_offsets(r: &WinRect, stride: i32) -> [i32; 4] {
+/// Offsets of a rectangle's four corners from the window origin in a table with row
+/// length `stride`. The loader checked that every rectangle lies in the window, so no
+/// offset is negative.
+fn corner_offsets(r: &WinRect, stride: i32) -> [u32; 4] {
     [
         r.x + stride * r.y,
         r.x + r.w + stride * r.y,
         r.x + stride * (r.y + r.h),
         r.x + r.w + stride * (r.y + r.h),
     ]
+    .map(|o| o.max(0) as u32)
 }
 
 /// The same for a rectangle rotated by 45° in the tilted table.
-fn tilted_offsets(r: &WinRect, stride: i32) -> [i32; 4] {
+fn tilted_offsets(r: &WinRect, stride: i32) -> [u32; 4] {
     [
         r.x + stride * r.y,
         r.x - r.h + stride * (r.y + r.h),
         r.x + r.w + stride * (r.y + r.w),
         r.x + r.w - r.h + stride * (r.y + r.w + r.h),
     ]
+    .map(|o| o.max(0) as u32)
 }
 
+/// `p₀ − p₁ − p₂ + p₃` over a window's slice of a table.
 #[inline(always)]
-fn sum4(t: &[i32], base: usize, o: &[i32; 4]) -> i32 {
-    // Offsets are validated against the window, and windows lie inside the table.
-    let at = |k: usize| t[(base as i64 + o[k] as i64) as usize];
+fn sum4(win: &[i32], o: &[u32; 4]) -> i32 {
+    let at = |k: usize| at(win, o[k]);
     at(0)
         .wrapping_sub(at(1))
         .wrapping_sub(at(2))
         .wrapping_add(at(3))
 }
 
+/// One table entry at a corner offset, without a bounds check in release builds.
+#[inline(always)]
+fn at(win: &[i32], o: u32) -> i32 {
+    debug_assert!((o as usize) < win.len());
+    // SAFETY: `Cascade::validate` keeps every rectangle (upright or tilted) inside the
+    // training window, so a corner offset is at most `w + stride·h` from the window
+    // origin, and `scan_level` only visits origins whose window ends inside the
+    // (W+1)×(H+1) table: origin + offset ≤ H·stride + W < table length = win.len() + origin.
+    unsafe { *win.get_unchecked(o as usize) }
+}
+
+/// A window's slices of the upright and tilted sum tables.
+struct Window<'a> {
+    sum: &'a [i32],
+    tilted: &'a [i32],
+}
+
 /// A Haar feature compiled for one table stride.
 #[derive(Clone, Copy)]
 struct HaarOpt {
-    ofs: [[i32; 4]; 3],
+    ofs: [[u32; 4]; 3],
     weight: [f32; 3],
     tilted: bool,
 }
 
 impl HaarOpt {
+    /// `Σ wᵢ·Sᵢ` in single precision, in OpenCV's order of operations.
     #[inline(always)]
-    fn value(&self, ii: &IntegralImage, base: usize) -> f32 {
-        let t = if self.tilted { &ii.tilted } else { &ii.sum };
-        let mut v = self.weight[0] * sum4(t, base, &self.ofs[0]) as f32
-            + self.weight[1] * sum4(t, base, &self.ofs[1]) as f32;
+    fn value(&self, w: &Window) -> f32 {
+        let t = if self.tilted { w.tilted } else { w.sum };
+        let mut v = self.weight[0] * sum4(t, &self.ofs[0]) as f32
+            + self.weight[1] * sum4(t, &self.ofs[1]) as f32;
         if self.weight[2] != 0.0 {
-            v += self.weight[2] * sum4(t, base, &self.ofs[2]) as f32;
+            v += self.weight[2] * sum4(t, &self.ofs[2]) as f32;
         }
         v
     }
@@ -74,19 +96,35 @@ struct HaarStump {
     right: f32,
 }
 
+/// A split of a weak tree with its feature inlined.
+#[derive(Clone, Copy)]
+struct HaarTreeNode {
+    f: HaarOpt,
+    threshold: f32,
+    left: i32,
+    right: i32,
+}
+
 #[derive(Clone, Copy)]
 struct LbpStump {
-    ofs: [i32; 16],
+    ofs: [u32; 16],
     subset: [i32; 8],
     left: f32,
     right: f32,
 }
 
 impl LbpStump {
+    /// The 8-bit local binary pattern of the 3×3 block grid: each outer block's sum
+    /// compared with the centre block's, clockwise from the top left.
     #[inline(always)]
-    fn code(&self, t: &[i32], base: usize) -> usize {
-        let o = &self.ofs;
-        let s = |a: usize, b: usize, c: usize, d: usize| sum4(t, base, &[o[a], o[b], o[c], o[d]]);
+    fn code(&self, win: &[i32]) -> usize {
+        // The grid's 4×4 corner values, read once.
+        let v: [i32; 16] = std::array::from_fn(|k| at(win, self.ofs[k]));
+        let s = |a: usize, b: usize, c: usize, d: usize| {
+            v[a].wrapping_sub(v[b])
+                .wrapping_sub(v[c])
+                .wrapping_add(v[d])
+        };
         let c = s(5, 6, 9, 10);
         ((s(0, 1, 4, 5) >= c) as usize) << 7
             | ((s(1, 2, 5, 6) >= c) as usize) << 6
@@ -99,9 +137,40 @@ impl LbpStump {
     }
 }
 
+/// A two-split tree (as in `alt2`): the root and one child, leaves inlined.
+#[derive(Clone, Copy)]
+struct HaarTree2 {
+    root: HaarOpt,
+    root_threshold: f32,
+    child: HaarOpt,
+    child_threshold: f32,
+    /// Which way from the root leads to the child.
+    child_on_left: bool,
+    root_leaf: f32,
+    child_left: f32,
+    child_right: f32,
+}
+
+impl HaarTree2 {
+    #[inline(always)]
+    fn leaf(&self, w: &Window, inv: f32) -> f32 {
+        let left = self.root.value(w) * inv < self.root_threshold;
+        if left != self.child_on_left {
+            return self.root_leaf;
+        }
+        if self.child.value(w) * inv < self.child_threshold {
+            self.child_left
+        } else {
+            self.child_right
+        }
+    }
+}
+
 enum Compiled {
     HaarStumps(Vec<HaarStump>),
-    HaarTrees(Vec<HaarOpt>),
+    HaarTrees2(Vec<HaarTree2>),
+    /// Nodes in cascade order (each tree's nodes contiguous) with features inlined.
+    HaarTrees(Vec<HaarTreeNode>),
     LbpStumps(Vec<LbpStump>),
 }
 
@@ -109,7 +178,7 @@ enum Compiled {
 struct Bound<'c> {
     cascade: &'c Cascade,
     compiled: Compiled,
-    norm: [i32; 4],
+    norm: [u32; 4],
     norm_area: f64,
 }
 
@@ -140,6 +209,14 @@ impl<'c> Bound<'c> {
             }
         };
         let stumps = cascade.max_tree_nodes() == 1;
+        if let Some(trees) = two_split_trees(cascade, &haar) {
+            return Bound {
+                cascade,
+                compiled: Compiled::HaarTrees2(trees),
+                norm: corner_offsets(&norm_rect, stride),
+                norm_area: (norm_rect.w * norm_rect.h) as f64,
+            };
+        }
         let compiled = match (cascade.feature_type, stumps) {
             (FeatureType::Haar, true) => Compiled::HaarStumps(
                 cascade
@@ -156,9 +233,18 @@ impl<'c> Bound<'c> {
                     })
                     .collect(),
             ),
-            (FeatureType::Haar, false) => {
-                Compiled::HaarTrees((0..cascade.haar_features.len() as u32).map(haar).collect())
-            }
+            (FeatureType::Haar, false) => Compiled::HaarTrees(
+                cascade
+                    .nodes
+                    .iter()
+                    .map(|n| HaarTreeNode {
+                        f: haar(n.feature),
+                        threshold: n.threshold,
+                        left: n.left,
+                        right: n.right,
+                    })
+                    .collect(),
+            ),
             (FeatureType::Lbp, _) => Compiled::LbpStumps(
                 cascade
                     .trees
@@ -167,7 +253,7 @@ impl<'c> Bound<'c> {
                         let ni = t.first_node as usize;
                         let n = cascade.nodes[ni];
                         let r = cascade.lbp_features[n.feature as usize];
-                        let mut ofs = [0i32; 16];
+                        let mut ofs = [0u32; 16];
                         let mut place = |r: WinRect, k: [usize; 4]| {
                             let c = corner_offsets(&r, stride);
                             for (i, &kk) in k.iter().enumerate() {
@@ -222,16 +308,48 @@ impl<'c> Bound<'c> {
     #[inline]
     fn run_at(&self, ii: &IntegralImage, base: usize) -> i32 {
         let c = self.cascade;
+        let win = Window {
+            sum: &ii.sum[base..],
+            tilted: ii.tilted.get(base..).unwrap_or(&[]),
+        };
+        if let Compiled::LbpStumps(stumps) = &self.compiled {
+            let mut first = 0usize;
+            for (si, st) in c.stages.iter().enumerate() {
+                let n = st.tree_count as usize;
+                let mut sum = 0f64;
+                for s in &stumps[first..first + n] {
+                    let code = s.code(win.sum);
+                    let bit = s.subset[(code >> 5) & 7] & (1 << (code & 31));
+                    sum += if bit != 0 { s.left } else { s.right } as f64;
+                }
+                if sum < st.threshold as f64 {
+                    return -(si as i32);
+                }
+                first += n;
+            }
+            return 1;
+        }
+        // Variance normalisation over the window less its border.
+        let valsum = sum4(win.sum, &self.norm);
+        let valsq = sum4(&ii.sq_sum[base..], &self.norm) as u32;
+        let nf = self.norm_area * valsq as f64 - valsum as f64 * valsum as f64;
+        if nf <= 0.0 {
+            return -1;
+        }
+        let inv = (1.0 / nf.sqrt()) as f32;
+        if self.norm_area * inv as f64 >= 0.1 {
+            return -1;
+        }
         match &self.compiled {
-            Compiled::LbpStumps(stumps) => {
+            Compiled::HaarStumps(stumps) => {
                 let mut first = 0usize;
                 for (si, st) in c.stages.iter().enumerate() {
                     let n = st.tree_count as usize;
+                    // OpenCV sums the leaves in double precision.
                     let mut sum = 0f64;
                     for s in &stumps[first..first + n] {
-                        let code = s.code(&ii.sum, base);
-                        let bit = s.subset[code >> 5] & (1 << (code & 31));
-                        sum += if bit != 0 { s.left } else { s.right } as f64;
+                        let v = s.f.value(&win) * inv;
+                        sum += if v < s.threshold { s.left } else { s.right } as f64;
                     }
                     if sum < st.threshold as f64 {
                         return -(si as i32);
@@ -240,62 +358,86 @@ impl<'c> Bound<'c> {
                 }
                 1
             }
-            haar => {
-                let valsum = sum4(&ii.sum, base, &self.norm);
-                let valsq = sum4(&ii.sq_sum, base, &self.norm) as u32;
-                let nf = self.norm_area * valsq as f64 - valsum as f64 * valsum as f64;
-                if nf <= 0.0 {
-                    return -1;
-                }
-                let inv = (1.0 / nf.sqrt()) as f32;
-                if self.norm_area * inv as f64 >= 0.1 {
-                    return -1;
-                }
-                match haar {
-                    Compiled::HaarStumps(stumps) => {
-                        let mut first = 0usize;
-                        for (si, st) in c.stages.iter().enumerate() {
-                            let n = st.tree_count as usize;
-                            let mut sum = 0f64;
-                            for s in &stumps[first..first + n] {
-                                let v = s.f.value(ii, base) * inv;
-                                sum += if v < s.threshold { s.left } else { s.right } as f64;
-                            }
-                            if sum < st.threshold as f64 {
-                                return -(si as i32);
-                            }
-                            first += n;
-                        }
-                        1
+            Compiled::HaarTrees2(trees) => {
+                let mut first = 0usize;
+                for (si, st) in c.stages.iter().enumerate() {
+                    let n = st.tree_count as usize;
+                    let mut sum = 0f64;
+                    for t in &trees[first..first + n] {
+                        sum += t.leaf(&win, inv) as f64;
                     }
-                    Compiled::HaarTrees(features) => {
-                        for (si, st) in c.stages.iter().enumerate() {
-                            let mut sum = 0f64;
-                            for t in &c.trees
-                                [st.first_tree as usize..(st.first_tree + st.tree_count) as usize]
-                            {
-                                let mut idx = 0i32;
-                                loop {
-                                    let n = &c.nodes[(t.first_node as i32 + idx) as usize];
-                                    let v = features[n.feature as usize].value(ii, base) * inv;
-                                    idx = if v < n.threshold { n.left } else { n.right };
-                                    if idx <= 0 {
-                                        break;
-                                    }
-                                }
-                                sum += c.leaves[(t.first_leaf as i32 - idx) as usize] as f64;
-                            }
-                            if sum < st.threshold as f64 {
-                                return -(si as i32);
-                            }
-                        }
-                        1
+                    if sum < st.threshold as f64 {
+                        return -(si as i32);
                     }
-                    Compiled::LbpStumps(_) => unreachable!("handled above"),
+                    first += n;
                 }
+                1
             }
+            Compiled::HaarTrees(nodes) => {
+                for (si, st) in c.stages.iter().enumerate() {
+                    let mut sum = 0f64;
+                    for t in
+                        &c.trees[st.first_tree as usize..(st.first_tree + st.tree_count) as usize]
+                    {
+                        let tree =
+                            &nodes[t.first_node as usize..(t.first_node + t.node_count) as usize];
+                        let mut idx = 0i32;
+                        loop {
+                            let n = &tree[idx as usize];
+                            let v = n.f.value(&win) * inv;
+                            idx = if v < n.threshold { n.left } else { n.right };
+                            if idx <= 0 {
+                                break;
+                            }
+                        }
+                        sum += c.leaves[(t.first_leaf as i32 - idx) as usize] as f64;
+                    }
+                    if sum < st.threshold as f64 {
+                        return -(si as i32);
+                    }
+                }
+                1
+            }
+            Compiled::LbpStumps(_) => unreachable!("handled above"),
         }
     }
+}
+
+/// The cascade's trees as [`HaarTree2`] when every tree is a root with one child split.
+fn two_split_trees(cascade: &Cascade, haar: &dyn Fn(u32) -> HaarOpt) -> Option<Vec<HaarTree2>> {
+    if cascade.feature_type != FeatureType::Haar {
+        return None;
+    }
+    cascade
+        .trees
+        .iter()
+        .map(|t| {
+            if t.node_count != 2 {
+                return None;
+            }
+            let root = cascade.nodes[t.first_node as usize];
+            let child = cascade.nodes[t.first_node as usize + 1];
+            let leaf = |i: i32| cascade.leaves[(t.first_leaf as i32 - i) as usize];
+            let (child_on_left, root_leaf) = match (root.left, root.right) {
+                (1, r) if r <= 0 => (true, leaf(r)),
+                (l, 1) if l <= 0 => (false, leaf(l)),
+                _ => return None,
+            };
+            if child.left > 0 || child.right > 0 {
+                return None;
+            }
+            Some(HaarTree2 {
+                root: haar(root.feature),
+                root_threshold: root.threshold,
+                child: haar(child.feature),
+                child_threshold: child.threshold,
+                child_on_left,
+                root_leaf,
+                child_left: leaf(child.left),
+                child_right: leaf(child.right),
+            })
+        })
+        .collect()
 }
 
 /// One pyramid level of the scan.

@@ -1,0 +1,181 @@
+//! `facemirror detect`: face boxes for images and folders, one JSON object per image.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use serde_json::json;
+
+use crate::detect::{detect, prepare, Cascade, CascadeError, DetectParams, Rect};
+use crate::imageio::{is_image_path, load_rgb};
+
+#[derive(Debug, Clone, clap::Args)]
+pub struct DetectArgs {
+    /// Images, or folders of images (JPEG, PNG).
+    #[arg(required = true, value_name = "IMAGES")]
+    pub inputs: Vec<PathBuf>,
+    /// Cascade: alt, alt2, alt_tree, default, lbp, or a path to an OpenCV cascade XML.
+    #[arg(long, default_value = "alt")]
+    pub cascade: String,
+    /// Ratio between pyramid levels.
+    #[arg(long, default_value_t = 1.1, value_parser = parse_scale)]
+    pub scale: f64,
+    /// A face needs more than this many raw windows.
+    #[arg(long, default_value_t = 3)]
+    pub neighbors: u32,
+    /// Smallest face, pixels.
+    #[arg(long, default_value_t = 30)]
+    pub min_size: u32,
+    /// Largest face, pixels.
+    #[arg(long)]
+    pub max_size: Option<u32>,
+    /// Worker threads over pyramid levels (1: single-threaded).
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=256))]
+    pub threads: u32,
+    /// Accepted for compatibility: the output is always JSON lines.
+    #[arg(long)]
+    pub json: bool,
+    /// Also write each image with its boxes drawn into this folder.
+    #[arg(long, value_name = "DIR")]
+    pub draw: Option<PathBuf>,
+}
+
+fn parse_scale(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 1.0 && v <= 4.0 => Ok(v),
+        _ => Err(format!(
+            "`{s}`: the scale factor must be a number above 1 (and at most 4)"
+        )),
+    }
+}
+
+/// Why `detect` could not run at all (per-image failures are reported and skipped).
+#[derive(Debug, thiserror::Error)]
+pub enum DetectCmdError {
+    #[error(transparent)]
+    Cascade(#[from] CascadeError),
+    #[error("{path}: {message}")]
+    Input { path: PathBuf, message: String },
+    #[error("{failed} of {total} images could not be processed")]
+    SomeFailed { failed: usize, total: usize },
+    #[error("cannot start {0} threads: {1}")]
+    Threads(u32, String),
+}
+
+/// Expands folders into their image files, sorted; files are kept as given.
+pub fn expand_inputs(inputs: &[PathBuf]) -> Result<Vec<PathBuf>, DetectCmdError> {
+    let mut out = Vec::new();
+    for p in inputs {
+        if p.is_dir() {
+            let entries = std::fs::read_dir(p).map_err(|e| DetectCmdError::Input {
+                path: p.clone(),
+                message: e.to_string(),
+            })?;
+            let mut files: Vec<PathBuf> = entries
+                .filter_map(|e| e.ok())
+                .map(|e| e.path())
+                .filter(|f| is_image_path(f))
+                .collect();
+            files.sort();
+            if files.is_empty() {
+                return Err(DetectCmdError::Input {
+                    path: p.clone(),
+                    message: "the folder holds no JPEG or PNG images".into(),
+                });
+            }
+            out.extend(files);
+        } else {
+            out.push(p.clone());
+        }
+    }
+    Ok(out)
+}
+
+pub fn run(args: &DetectArgs) -> Result<(), DetectCmdError> {
+    let cascade = Cascade::load(&args.cascade)?;
+    let files = expand_inputs(&args.inputs)?;
+    let params = DetectParams {
+        scale_factor: args.scale,
+        min_neighbors: args.neighbors,
+        min_size: args.min_size,
+        max_size: args.max_size,
+        parallel: args.threads > 1,
+    };
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(args.threads as usize)
+        .build()
+        .map_err(|e| DetectCmdError::Threads(args.threads, e.to_string()))?;
+    if let Some(d) = &args.draw {
+        std::fs::create_dir_all(d).map_err(|e| DetectCmdError::Input {
+            path: d.clone(),
+            message: e.to_string(),
+        })?;
+    }
+    let mut failed = 0;
+    let stdout = std::io::stdout();
+    let mut out = stdout.lock();
+    for f in &files {
+        let rgb = match load_rgb(f) {
+            Ok(i) => i,
+            Err(e) => {
+                eprintln!("facemirror: {e}");
+                failed += 1;
+                continue;
+            }
+        };
+        let gray = prepare(&rgb);
+        let t = Instant::now();
+        let faces = pool.install(|| detect(&cascade, &gray, &params));
+        let ms = t.elapsed().as_secs_f64() * 1e3;
+        let boxes: Vec<[i32; 4]> = faces.iter().map(Rect::to_array).collect();
+        let line = json!({"image": f.display().to_string(), "width": rgb.width(), "height": rgb.height(), "faces": boxes, "ms": (ms * 1000.0).round() / 1000.0});
+        if writeln!(out, "{line}").is_err() {
+            // The reader went away (a closed pipe): nothing more to say.
+            return Ok(());
+        }
+        if let Some(d) = &args.draw {
+            if let Err(e) = draw_boxes(&rgb, &faces, &d.join(drawn_name(f))) {
+                eprintln!("facemirror: {e}");
+                failed += 1;
+            }
+        }
+    }
+    if failed > 0 {
+        return Err(DetectCmdError::SomeFailed {
+            failed,
+            total: files.len(),
+        });
+    }
+    Ok(())
+}
+
+fn drawn_name(f: &Path) -> String {
+    let stem = f
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "image".into());
+    format!("{stem}.png")
+}
+
+/// Writes `rgb` with each box outlined (3 px, green).
+pub fn draw_boxes(rgb: &image::RgbImage, faces: &[Rect], out: &Path) -> Result<(), DetectCmdError> {
+    let mut img = rgb.clone();
+    let (w, h) = (img.width() as i32, img.height() as i32);
+    let t = (w.max(h) / 250).max(2);
+    for r in faces {
+        for y in r.y - t..r.y + r.h + t {
+            for x in r.x - t..r.x + r.w + t {
+                let inside = x >= r.x + t && x < r.x + r.w - t && y >= r.y + t && y < r.y + r.h - t;
+                let outside =
+                    x < r.x - t || x >= r.x + r.w + t || y < r.y - t || y >= r.y + r.h + t;
+                if !inside && !outside && x >= 0 && y >= 0 && x < w && y < h {
+                    img.put_pixel(x as u32, y as u32, image::Rgb([40, 230, 60]));
+                }
+            }
+        }
+    }
+    img.save(out).map_err(|e| DetectCmdError::Input {
+        path: out.to_path_buf(),
+        message: format!("cannot write the drawing: {e}"),
+    })
+}
