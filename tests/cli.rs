@@ -208,3 +208,65 @@ fn without_a_display_the_default_command_renders_headless_and_says_why() {
     let img = image::open(dir.join("facemirror-head.png")).unwrap();
     assert_eq!(img.width(), 800);
 }
+
+#[test]
+fn detect_prints_one_object_per_image_and_reports_bad_ones() {
+    let dir = common::output_dir().join("detect-in");
+    std::fs::create_dir_all(&dir).unwrap();
+    let photo = common::data()
+        .find("photos/codait_luciano.jpg", "")
+        .unwrap();
+    std::fs::copy(&photo, dir.join("a.jpg")).unwrap();
+    std::fs::write(dir.join("b.jpg"), b"\xff\xd8\xff not really a jpeg").unwrap();
+    let out = facemirror(&["detect", dir.to_str().unwrap(), "--cascade", "alt"]);
+    assert!(
+        !out.status.success(),
+        "a bad image must make the exit status fail"
+    );
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let lines: Vec<serde_json::Value> = stdout
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(
+        lines.len(),
+        1,
+        "the good image is still processed: {stdout}"
+    );
+    assert_eq!(lines[0]["width"], 400);
+    assert_eq!(lines[0]["faces"].as_array().unwrap().len(), 1);
+    assert!(lines[0]["ms"].as_f64().unwrap() > 0.0);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("b.jpg: cannot read the image"), "{stderr}");
+    assert!(
+        stderr.contains("1 of 2 images could not be processed"),
+        "{stderr}"
+    );
+}
+
+#[test]
+fn detect_refuses_bad_cascades_and_arguments() {
+    let photo = common::data()
+        .find("photos/codait_luciano.jpg", "")
+        .unwrap();
+    let photo = photo.to_str().unwrap();
+    assert_fails_with(
+        &["detect", photo, "--cascade", "/nonexistent.xml"],
+        "/nonexistent.xml: cannot read the cascade",
+    );
+    let bad = tmp("bad-cascade.xml");
+    std::fs::write(
+        &bad,
+        "<opencv_storage><cascade><stageType>BOOST</stageType>",
+    )
+    .unwrap();
+    assert_fails_with(&["detect", photo, "--cascade", &bad], "not well-formed XML");
+    let out = facemirror(&["detect", photo, "--scale", "1.0"]);
+    assert_eq!(out.status.code(), Some(2));
+    let empty = common::output_dir().join("empty-dir");
+    std::fs::create_dir_all(&empty).unwrap();
+    assert_fails_with(
+        &["detect", empty.to_str().unwrap()],
+        "holds no JPEG or PNG images",
+    );
+}
