@@ -223,7 +223,7 @@ fn integral_sums_match_direct_sums() {
             let mut t = 0;
             for y in 0..yy {
                 for x in 0..w as i64 {
-                    if (x - xx + 1).abs() <= yy - y - 1 {
+                    if (x - xx + 1).abs() < yy - y {
                         t += px(x, y);
                     }
                 }
