@@ -1,5 +1,6 @@
 //! facemirror: mirror a face onto a textured 3-D CANDIDE-3 head.
 pub mod app;
+pub mod asm;
 pub mod bench;
 pub mod candide;
 pub mod cli;

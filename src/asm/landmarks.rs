@@ -1,0 +1,92 @@
+//! The iBUG 68-point layout: which points form contours (for normals) and which point
+//! mirrors which (for training on flipped images).
+
+/// Contours as (first, last, closed): jaw, brows, nose bridge, lower nose, eyes, lips.
+pub const CONTOURS: [(usize, usize, bool); 9] = [
+    (0, 16, false),
+    (17, 21, false),
+    (22, 26, false),
+    (27, 30, false),
+    (31, 35, false),
+    (36, 41, true),
+    (42, 47, true),
+    (48, 59, true),
+    (60, 67, true),
+];
+
+/// `MIRROR[i]` is the point that `i` becomes when the image is flipped left-right.
+pub const MIRROR: [usize; 68] = [
+    16, 15, 14, 13, 12, 11, 10, 9, 8, 7, 6, 5, 4, 3, 2, 1, 0, // jaw
+    26, 25, 24, 23, 22, 21, 20, 19, 18, 17, // brows
+    27, 28, 29, 30, // nose bridge
+    35, 34, 33, 32, 31, // lower nose
+    45, 44, 43, 42, 47, 46, 39, 38, 37, 36, 41, 40, // eyes
+    54, 53, 52, 51, 50, 49, 48, 59, 58, 57, 56, 55, // outer lip
+    64, 63, 62, 61, 60, 67, 66, 65, // inner lip
+];
+
+/// Indices of the outer eye corners (iBUG points 37 and 46), the normaliser of the
+/// landmark error.
+pub const OUTER_EYE_CORNERS: (usize, usize) = (36, 45);
+
+/// Unit normals of a 68-point shape, perpendicular to each point's contour tangent.
+pub fn normals(shape: &[[f64; 2]]) -> Vec<[f64; 2]> {
+    let mut out = vec![[1.0, 0.0]; shape.len()];
+    for &(a, b, closed) in &CONTOURS {
+        if b >= shape.len() {
+            continue;
+        }
+        let n = b - a + 1;
+        for k in 0..n {
+            let i = a + k;
+            let prev = if k > 0 {
+                i - 1
+            } else if closed {
+                b
+            } else {
+                i
+            };
+            let next = if k + 1 < n {
+                i + 1
+            } else if closed {
+                a
+            } else {
+                i
+            };
+            let t = [
+                shape[next][0] - shape[prev][0],
+                shape[next][1] - shape[prev][1],
+            ];
+            let len = t[0].hypot(t[1]);
+            if len > 1e-9 {
+                out[i] = [-t[1] / len, t[0] / len];
+            }
+        }
+    }
+    out
+}
+
+/// Mirrors a shape for an image of width `width` flipped left-right, re-indexing points.
+pub fn mirror_shape(shape: &[[f64; 2]], width: f64) -> Vec<[f64; 2]> {
+    (0..shape.len())
+        .map(|i| {
+            let p = shape[MIRROR[i]];
+            [width - 1.0 - p[0], p[1]]
+        })
+        .collect()
+}
+
+/// Normalised mean error: mean point distance over the outer-eye-corner distance.
+pub fn nme(found: &[[f64; 2]], truth: &[[f64; 2]]) -> f64 {
+    let (l, r) = OUTER_EYE_CORNERS;
+    let iod = (truth[l][0] - truth[r][0])
+        .hypot(truth[l][1] - truth[r][1])
+        .max(1e-9);
+    let mean = found
+        .iter()
+        .zip(truth)
+        .map(|(p, q)| (p[0] - q[0]).hypot(p[1] - q[1]))
+        .sum::<f64>()
+        / truth.len().max(1) as f64;
+    mean / iod
+}
