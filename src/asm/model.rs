@@ -8,15 +8,17 @@ use nalgebra::DVector;
 
 use super::landmarks::{mirror_shape, normals};
 use super::pca::{to_points, to_vector, ShapeModel};
-use super::procrustes::{align, generalised_procrustes, Similarity};
-use super::profile::{profile, FloatImage, ProfileModel};
+use super::procrustes::{align, align_weighted, generalised_procrustes, Similarity};
+use super::profile::{profile, profile_len, FloatImage, ProfileModel};
 
 /// Training settings, stored in the model file.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct AsmSettings {
     pub levels: usize,
-    /// Profiles have `2k + 1` samples.
+    /// Profiles have `2k + 1` samples along the normal…
     pub profile_half: usize,
+    /// …on `2j + 1` lines along the tangent (0: 1-D profiles).
+    pub profile_half_width: usize,
     /// Candidate offsets `−m … m` along the normal, per level.
     pub search_half: usize,
     /// Face width (mean-shape width) of the normalised frame, pixels.
@@ -31,6 +33,8 @@ pub struct AsmSettings {
     pub mirror: bool,
     /// Gaussian σ (pixels) applied to every pyramid level before sampling.
     pub smoothing: f64,
+    /// Weight of the pull of shape parameters toward the mean (in units of `1/λᵢ`).
+    pub shape_prior: f64,
 }
 
 impl Default for AsmSettings {
@@ -38,7 +42,8 @@ impl Default for AsmSettings {
         AsmSettings {
             levels: 4,
             profile_half: 4,
-            search_half: 3,
+            profile_half_width: 0,
+            search_half: 2,
             face_width: 160.0,
             variance_share: 0.98,
             max_modes: 40,
@@ -46,6 +51,7 @@ impl Default for AsmSettings {
             ridge: 0.05,
             mirror: true,
             smoothing: 1.0,
+            shape_prior: 1e-4,
         }
     }
 }
@@ -147,7 +153,7 @@ impl AsmModel {
         let shape = ShapeModel::fit(&aligned, settings.variance_share, settings.max_modes);
         let mean = to_points(&shape.mean);
         let mean_width = width_of(&mean);
-        let k = 2 * settings.profile_half + 1;
+        let k = profile_len(settings.profile_half, settings.profile_half_width);
         let mut collected: Vec<Vec<Vec<Vec<f32>>>> =
             vec![vec![Vec::new(); mean.len()]; settings.levels];
         let mut maps = Vec::new();
@@ -173,7 +179,14 @@ impl AsmModel {
                     let n = normals(&p);
                     for i in 0..p.len() {
                         let mut prof = vec![0f32; k];
-                        profile(level, p[i], n[i], settings.profile_half, &mut prof);
+                        profile(
+                            level,
+                            p[i],
+                            n[i],
+                            settings.profile_half,
+                            settings.profile_half_width,
+                            &mut prof,
+                        );
                         collected[l][i].push(prof);
                     }
                 }
@@ -246,16 +259,43 @@ impl AsmModel {
     /// Fits pose and shape parameters to target points (Cootes' iterative scheme), the
     /// parameters limited to ±`shape_limit` standard deviations.
     pub fn fit_shape(&self, target: &[[f64; 2]], b: &mut DVector<f64>) -> Similarity {
+        self.fit_shape_weighted(target, &vec![1.0; target.len()], b)
+    }
+
+    /// [`Self::fit_shape`] with a weight per point: pose by weighted Procrustes, shape
+    /// parameters by weighted least squares `b = (Pᵀ W P + λΛ⁻¹)⁻¹ Pᵀ W (y − x̄)` with a
+    /// small prior toward the mean shape, then limited.
+    pub fn fit_shape_weighted(
+        &self,
+        target: &[[f64; 2]],
+        w: &[f64],
+        b: &mut DVector<f64>,
+    ) -> Similarity {
         let mut t = Similarity::IDENTITY;
+        let p = &self.shape.modes;
+        let n = p.nrows();
+        let wv = DVector::from_iterator(n, w.iter().flat_map(|&x| [x, x]));
+        let mean_w = w.iter().sum::<f64>() / w.len().max(1) as f64;
+        let mut ptw = p.transpose();
+        for (mut col, &wi) in ptw.column_iter_mut().zip(wv.iter()) {
+            col *= wi;
+        }
+        let mut normal = &ptw * p;
+        for (i, v) in self.shape.variances.iter().enumerate() {
+            normal[(i, i)] += self.settings.shape_prior * mean_w / v.max(1e-12);
+        }
+        let solver = normal.cholesky();
         for _ in 0..6 {
             let model = to_points(&self.shape.reconstruct(b));
-            t = align(&model, target);
+            t = align_weighted(&model, target, w);
             let y = t.inverse().apply_all(target);
-            // Project into the tangent space of the mean.
             let yv = to_vector(&y);
             let dot = yv.dot(&self.shape.mean).max(1e-9);
-            let y_tangent = yv / dot;
-            *b = self.shape.project(&y_tangent);
+            let d = yv / dot - &self.shape.mean;
+            *b = match &solver {
+                Some(c) => c.solve(&(&ptw * d)),
+                None => self.shape.modes.transpose() * d,
+            };
             self.shape.clamp(b, self.settings.shape_limit);
         }
         t
@@ -286,7 +326,7 @@ impl AsmModel {
             b: init.b * r,
             t: [init.t[0] * r, init.t[1] * r],
         };
-        let k = 2 * st.profile_half + 1;
+        let k = profile_len(st.profile_half, st.profile_half_width);
         let m = st.search_half as isize;
         let mut prof = vec![0f32; k];
         let mut iterations = 0;
@@ -307,7 +347,14 @@ impl AsmModel {
                             pts[i][0] + off as f64 * n[i][0],
                             pts[i][1] + off as f64 * n[i][1],
                         ];
-                        profile(img, p, n[i], st.profile_half, &mut prof);
+                        profile(
+                            img,
+                            p,
+                            n[i],
+                            st.profile_half,
+                            st.profile_half_width,
+                            &mut prof,
+                        );
                         let d = self.profiles[l][i].distance(&prof);
                         if d < best.0 {
                             best = (d, off);
@@ -323,7 +370,15 @@ impl AsmModel {
                     ];
                     target.push([p[0] / f, p[1] / f]);
                 }
-                t = self.fit_shape(&target, &mut b);
+                // Points whose best match is poor count less in the fit.
+                let mut sorted = best_d.clone();
+                sorted.sort_by(f32::total_cmp);
+                let med = sorted[sorted.len() / 2].max(1e-6) as f64;
+                let w: Vec<f64> = best_d
+                    .iter()
+                    .map(|&d| 1.0 / (1.0 + (d as f64 / med).powi(2)))
+                    .collect();
+                t = self.fit_shape_weighted(&target, &w, &mut b);
                 if close as f64 >= 0.9 * pts.len() as f64 {
                     break;
                 }

@@ -79,6 +79,38 @@ pub fn align(from: &[[f64; 2]], to: &[[f64; 2]]) -> Similarity {
     Similarity { a, b, t }
 }
 
+/// Weighted [`align`]: minimises `Σ wᵢ |T(xᵢ) − yᵢ|²`.
+pub fn align_weighted(from: &[[f64; 2]], to: &[[f64; 2]], w: &[f64]) -> Similarity {
+    let sw: f64 = w.iter().sum::<f64>().max(1e-12);
+    let wc = |s: &[[f64; 2]]| {
+        let c = s.iter().zip(w).fold([0.0, 0.0], |c, (p, &wi)| {
+            [c[0] + wi * p[0], c[1] + wi * p[1]]
+        });
+        [c[0] / sw, c[1] / sw]
+    };
+    let (cf, ct) = (wc(from), wc(to));
+    let (mut xx, mut xy, mut cross) = (0.0, 0.0, 0.0);
+    for ((p, q), &wi) in from.iter().zip(to).zip(w) {
+        let (x, y) = ([p[0] - cf[0], p[1] - cf[1]], [q[0] - ct[0], q[1] - ct[1]]);
+        xx += wi * (x[0] * x[0] + x[1] * x[1]);
+        xy += wi * (x[0] * y[0] + x[1] * y[1]);
+        cross += wi * (x[0] * y[1] - x[1] * y[0]);
+    }
+    if xx <= f64::EPSILON {
+        return Similarity {
+            a: 1.0,
+            b: 0.0,
+            t: [ct[0] - cf[0], ct[1] - cf[1]],
+        };
+    }
+    let (a, b) = (xy / xx, cross / xx);
+    let t = [
+        ct[0] - (a * cf[0] - b * cf[1]),
+        ct[1] - (b * cf[0] + a * cf[1]),
+    ];
+    Similarity { a, b, t }
+}
+
 /// Centres a shape on the origin and scales it to unit norm `Σ|pᵢ|² = 1`.
 pub fn normalise(shape: &[[f64; 2]]) -> Vec<[f64; 2]> {
     let c = centroid(shape);

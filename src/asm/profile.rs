@@ -40,15 +40,28 @@ impl FloatImage {
     }
 }
 
-/// The normalised derivative profile of `2k + 1` values centred at `p`.
-pub fn profile(img: &FloatImage, p: [f64; 2], n: [f64; 2], k: usize, out: &mut [f32]) {
-    let k = k as isize;
-    let g = |t: isize| img.sample(p[0] + t as f64 * n[0], p[1] + t as f64 * n[1]);
+/// Number of values of a profile with half-length `k` and half-width `j`.
+pub fn profile_len(k: usize, j: usize) -> usize {
+    (2 * k + 1) * (2 * j + 1)
+}
+
+/// The normalised derivative profile centred at `p`: `2k + 1` samples along the normal
+/// `n`, on `2j + 1` parallel lines one pixel apart along the tangent (`j = 0`: the
+/// classic 1-D profile; `j > 0`: a 2-D profile).
+pub fn profile(img: &FloatImage, p: [f64; 2], n: [f64; 2], k: usize, j: usize, out: &mut [f32]) {
+    let (k, j) = (k as isize, j as isize);
+    let tangent = [-n[1], n[0]];
     let mut total = 0.0f32;
-    for (i, t) in (-k..=k).enumerate() {
-        let d = g(t + 1) - g(t - 1);
-        out[i] = d;
-        total += d.abs();
+    let mut i = 0;
+    for s in -j..=j {
+        let base = [p[0] + s as f64 * tangent[0], p[1] + s as f64 * tangent[1]];
+        let g = |t: isize| img.sample(base[0] + t as f64 * n[0], base[1] + t as f64 * n[1]);
+        for t in -k..=k {
+            let d = g(t + 1) - g(t - 1);
+            out[i] = d;
+            total += d.abs();
+            i += 1;
+        }
     }
     let inv = 1.0 / (total + 1e-3);
     for v in out.iter_mut() {
@@ -98,8 +111,8 @@ impl ProfileModel {
     #[inline]
     pub fn distance(&self, p: &[f32]) -> f32 {
         let n = self.mean.len();
-        let mut d = [0f32; 32];
-        for i in 0..n {
+        let mut d = [0f32; 256];
+        for i in 0..n.min(256) {
             d[i] = p[i] - self.mean[i];
         }
         let mut s = 0.0;
