@@ -56,27 +56,7 @@ pub fn centroid(shape: &[[f64; 2]]) -> [f64; 2] {
 
 /// The similarity that best maps `from` onto `to` (least squares, same point count).
 pub fn align(from: &[[f64; 2]], to: &[[f64; 2]]) -> Similarity {
-    let (cf, ct) = (centroid(from), centroid(to));
-    let (mut xx, mut xy, mut cross) = (0.0, 0.0, 0.0);
-    for (p, q) in from.iter().zip(to) {
-        let (x, y) = ([p[0] - cf[0], p[1] - cf[1]], [q[0] - ct[0], q[1] - ct[1]]);
-        xx += x[0] * x[0] + x[1] * x[1];
-        xy += x[0] * y[0] + x[1] * y[1];
-        cross += x[0] * y[1] - x[1] * y[0];
-    }
-    if xx <= f64::EPSILON {
-        return Similarity {
-            a: 1.0,
-            b: 0.0,
-            t: [ct[0] - cf[0], ct[1] - cf[1]],
-        };
-    }
-    let (a, b) = (xy / xx, cross / xx);
-    let t = [
-        ct[0] - (a * cf[0] - b * cf[1]),
-        ct[1] - (b * cf[0] + a * cf[1]),
-    ];
-    Similarity { a, b, t }
+    align_weighted(from, to, &vec![1.0; from.len()])
 }
 
 /// Weighted [`align`]: minimises `Σ wᵢ |T(xᵢ) − yᵢ|²`.

@@ -283,6 +283,20 @@ impl Cascade {
         Ok(())
     }
 
+    fn empty(feature_type: FeatureType, window: (u32, u32)) -> Cascade {
+        Cascade {
+            feature_type,
+            window,
+            stages: Vec::new(),
+            trees: Vec::new(),
+            nodes: Vec::new(),
+            leaves: Vec::new(),
+            subsets: Vec::new(),
+            haar_features: Vec::new(),
+            lbp_features: Vec::new(),
+        }
+    }
+
     /// The largest number of nodes in one tree (1: every weak classifier is a stump).
     pub fn max_tree_nodes(&self) -> u32 {
         self.trees.iter().map(|t| t.node_count).max().unwrap_or(0)
@@ -397,6 +411,36 @@ impl<'a, 'input> Parser<'a, 'input> {
         Ok((r, if with_weight { v[4] as f32 } else { 0.0 }))
     }
 
+    /// A Haar feature: `<rects>` of one to three `x y w h weight`, optional `<tilted>`.
+    /// `drop_negligible` mimics OpenCV's 1.x converter, which drops a third rectangle of
+    /// negligible weight.
+    fn haar_feature(
+        &self,
+        f: XNode<'a, 'input>,
+        drop_negligible: bool,
+    ) -> Result<HaarFeature, CascadeError> {
+        let rects = self.items(self.need(f, "rects")?);
+        if rects.is_empty() || rects.len() > 3 {
+            return Err(self.err(f, "a Haar feature needs one to three rectangles"));
+        }
+        let mut hf = HaarFeature::default();
+        for (k, r) in rects.into_iter().enumerate() {
+            hf.rects[k] = self.rect(r, true)?;
+            if drop_negligible && k >= 2 && hf.rects[k].1.abs() < f32::EPSILON {
+                hf.rects[k].1 = 0.0;
+            }
+        }
+        if let Some(t) = self.child(f, "tilted") {
+            hf.tilted = self
+                .numbers::<i32>(t, "<tilted>")?
+                .first()
+                .copied()
+                .unwrap_or(0)
+                != 0;
+        }
+        Ok(hf)
+    }
+
     fn new_format(&self, top: XNode<'a, 'input>) -> Result<Cascade, CascadeError> {
         let stage_type = self.text(top, "stageType")?;
         if stage_type != "BOOST" {
@@ -424,17 +468,7 @@ impl<'a, 'input> Parser<'a, 'input> {
             return Err(self.err(params, "LBP cascades must have 256 categories"));
         }
         let node_step = if lbp { 3 + 8 } else { 4 };
-        let mut c = Cascade {
-            feature_type,
-            window: (width, height),
-            stages: Vec::new(),
-            trees: Vec::new(),
-            nodes: Vec::new(),
-            leaves: Vec::new(),
-            subsets: Vec::new(),
-            haar_features: Vec::new(),
-            lbp_features: Vec::new(),
-        };
+        let mut c = Cascade::empty(feature_type, (width, height));
         for stage in self.items(self.need(top, "stages")?) {
             // OpenCV reads numbers as doubles and narrows them to float.
             let threshold = self.number::<f64>(stage, "stageThreshold")? as f32;
@@ -518,23 +552,7 @@ impl<'a, 'input> Parser<'a, 'input> {
                 c.lbp_features
                     .push(self.rect(self.need(f, "rect")?, false)?.0);
             } else {
-                let rects = self.items(self.need(f, "rects")?);
-                if rects.is_empty() || rects.len() > 3 {
-                    return Err(self.err(f, "a Haar feature needs one to three rectangles"));
-                }
-                let mut hf = HaarFeature::default();
-                for (k, r) in rects.into_iter().enumerate() {
-                    hf.rects[k] = self.rect(r, true)?;
-                }
-                if let Some(t) = self.child(f, "tilted") {
-                    hf.tilted = self
-                        .numbers::<i32>(t, "<tilted>")?
-                        .first()
-                        .copied()
-                        .unwrap_or(0)
-                        != 0;
-                }
-                c.haar_features.push(hf);
+                c.haar_features.push(self.haar_feature(f, false)?);
             }
         }
         Ok(c)
@@ -547,17 +565,7 @@ impl<'a, 'input> Parser<'a, 'input> {
         if size.len() != 2 {
             return Err(self.err(size_el, "<size> must hold width and height"));
         }
-        let mut c = Cascade {
-            feature_type: FeatureType::Haar,
-            window: (size[0], size[1]),
-            stages: Vec::new(),
-            trees: Vec::new(),
-            nodes: Vec::new(),
-            leaves: Vec::new(),
-            subsets: Vec::new(),
-            haar_features: Vec::new(),
-            lbp_features: Vec::new(),
-        };
+        let mut c = Cascade::empty(FeatureType::Haar, (size[0], size[1]));
         for stage in self.items(self.need(top, "stages")?) {
             // OpenCV reads the stage threshold as a double, stores it as a float.
             let threshold: f64 = self.number(stage, "stage_threshold")?;
@@ -580,28 +588,7 @@ impl<'a, 'input> Parser<'a, 'input> {
                 let mut n_leaves = 0i32;
                 for node in &nodes {
                     let feature_el = self.need(*node, "feature")?;
-                    let mut hf = HaarFeature::default();
-                    let rects = self.items(self.need(feature_el, "rects")?);
-                    if rects.is_empty() || rects.len() > 3 {
-                        return Err(
-                            self.err(feature_el, "a Haar feature needs one to three rectangles")
-                        );
-                    }
-                    for (k, r) in rects.into_iter().enumerate() {
-                        hf.rects[k] = self.rect(r, true)?;
-                        // OpenCV's converter drops a third rectangle of negligible weight.
-                        if k >= 2 && hf.rects[k].1.abs() < f32::EPSILON {
-                            hf.rects[k].1 = 0.0;
-                        }
-                    }
-                    if let Some(t) = self.child(feature_el, "tilted") {
-                        hf.tilted = self
-                            .numbers::<i32>(t, "<tilted>")?
-                            .first()
-                            .copied()
-                            .unwrap_or(0)
-                            != 0;
-                    }
+                    let hf = self.haar_feature(feature_el, true)?;
                     let threshold = self.number::<f64>(*node, "threshold")? as f32;
                     let mut branch = |val: &str, next: &str| -> Result<i32, CascadeError> {
                         if self.child(*node, val).is_some() {
