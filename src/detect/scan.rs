@@ -114,6 +114,16 @@ struct LbpStump {
 }
 
 impl LbpStump {
+    /// The leaf for pattern `code`: left when the code is in the split's category set.
+    #[inline(always)]
+    fn leaf(&self, code: usize) -> f32 {
+        if self.subset[(code >> 5) & 7] & (1 << (code & 31)) != 0 {
+            self.left
+        } else {
+            self.right
+        }
+    }
+
     /// The 8-bit local binary pattern of the 3×3 block grid: each outer block's sum
     /// compared with the centre block's, clockwise from the top left.
     #[inline(always)]
@@ -209,15 +219,10 @@ impl<'c> Bound<'c> {
             }
         };
         let stumps = cascade.max_tree_nodes() == 1;
-        if let Some(trees) = two_split_trees(cascade, &haar) {
-            return Bound {
-                cascade,
-                compiled: Compiled::HaarTrees2(trees),
-                norm: corner_offsets(&norm_rect, stride),
-                norm_area: (norm_rect.w * norm_rect.h) as f64,
-            };
-        }
         let compiled = match (cascade.feature_type, stumps) {
+            (FeatureType::Haar, false) if let Some(trees) = two_split_trees(cascade, &haar) => {
+                Compiled::HaarTrees2(trees)
+            }
             (FeatureType::Haar, true) => Compiled::HaarStumps(
                 cascade
                     .trees
@@ -313,21 +318,7 @@ impl<'c> Bound<'c> {
             tilted: ii.tilted.get(base..).unwrap_or(&[]),
         };
         if let Compiled::LbpStumps(stumps) = &self.compiled {
-            let mut first = 0usize;
-            for (si, st) in c.stages.iter().enumerate() {
-                let n = st.tree_count as usize;
-                let mut sum = 0f64;
-                for s in &stumps[first..first + n] {
-                    let code = s.code(win.sum);
-                    let bit = s.subset[(code >> 5) & 7] & (1 << (code & 31));
-                    sum += if bit != 0 { s.left } else { s.right } as f64;
-                }
-                if sum < st.threshold as f64 {
-                    return -(si as i32);
-                }
-                first += n;
-            }
-            return 1;
+            return run_stages(c, stumps, |s| s.leaf(s.code(win.sum)));
         }
         // Variance normalisation over the window less its border.
         let valsum = sum4(win.sum, &self.norm);
@@ -341,66 +332,50 @@ impl<'c> Bound<'c> {
             return -1;
         }
         match &self.compiled {
-            Compiled::HaarStumps(stumps) => {
-                let mut first = 0usize;
-                for (si, st) in c.stages.iter().enumerate() {
-                    let n = st.tree_count as usize;
-                    // OpenCV sums the leaves in double precision.
-                    let mut sum = 0f64;
-                    for s in &stumps[first..first + n] {
-                        let v = s.f.value(&win) * inv;
-                        sum += if v < s.threshold { s.left } else { s.right } as f64;
-                    }
-                    if sum < st.threshold as f64 {
-                        return -(si as i32);
-                    }
-                    first += n;
+            Compiled::HaarStumps(stumps) => run_stages(c, stumps, |s| {
+                if s.f.value(&win) * inv < s.threshold {
+                    s.left
+                } else {
+                    s.right
                 }
-                1
-            }
-            Compiled::HaarTrees2(trees) => {
-                let mut first = 0usize;
-                for (si, st) in c.stages.iter().enumerate() {
-                    let n = st.tree_count as usize;
-                    let mut sum = 0f64;
-                    for t in &trees[first..first + n] {
-                        sum += t.leaf(&win, inv) as f64;
-                    }
-                    if sum < st.threshold as f64 {
-                        return -(si as i32);
-                    }
-                    first += n;
-                }
-                1
-            }
-            Compiled::HaarTrees(nodes) => {
-                for (si, st) in c.stages.iter().enumerate() {
-                    let mut sum = 0f64;
-                    for t in
-                        &c.trees[st.first_tree as usize..(st.first_tree + st.tree_count) as usize]
-                    {
-                        let tree =
-                            &nodes[t.first_node as usize..(t.first_node + t.node_count) as usize];
-                        let mut idx = 0i32;
-                        loop {
-                            let n = &tree[idx as usize];
-                            let v = n.f.value(&win) * inv;
-                            idx = if v < n.threshold { n.left } else { n.right };
-                            if idx <= 0 {
-                                break;
-                            }
-                        }
-                        sum += c.leaves[(t.first_leaf as i32 - idx) as usize] as f64;
-                    }
-                    if sum < st.threshold as f64 {
-                        return -(si as i32);
+            }),
+            Compiled::HaarTrees2(trees) => run_stages(c, trees, |t| t.leaf(&win, inv)),
+            Compiled::HaarTrees(nodes) => run_stages(c, &c.trees, |t| {
+                let tree = &nodes[t.first_node as usize..(t.first_node + t.node_count) as usize];
+                let mut idx = 0i32;
+                loop {
+                    let n = &tree[idx as usize];
+                    idx = if n.f.value(&win) * inv < n.threshold {
+                        n.left
+                    } else {
+                        n.right
+                    };
+                    if idx <= 0 {
+                        break;
                     }
                 }
-                1
-            }
+                c.leaves[(t.first_leaf as i32 - idx) as usize]
+            }),
             Compiled::LbpStumps(_) => unreachable!("handled above"),
         }
     }
+}
+
+/// Runs the boosted stages over `trees` (one entry per weak classifier, in cascade
+/// order), `leaf` giving each one's leaf value for the window: 1 accepted, `-k` rejected
+/// at stage `k`. OpenCV sums the leaves in double precision.
+#[inline(always)]
+fn run_stages<T>(c: &Cascade, trees: &[T], leaf: impl Fn(&T) -> f32) -> i32 {
+    let mut first = 0usize;
+    for (si, st) in c.stages.iter().enumerate() {
+        let n = st.tree_count as usize;
+        let sum: f64 = trees[first..first + n].iter().map(|t| leaf(t) as f64).sum();
+        if sum < st.threshold as f64 {
+            return -(si as i32);
+        }
+        first += n;
+    }
+    1
 }
 
 /// The cascade's trees as [`HaarTree2`] when every tree is a root with one child split.
