@@ -8,5 +8,7 @@ pub mod data;
 pub mod detect;
 pub mod detect_cmd;
 pub mod imageio;
+pub mod landmarks_cmd;
 pub mod render;
 pub mod scene;
+pub mod track;

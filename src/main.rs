@@ -31,6 +31,12 @@ enum Command {
     ExportObj(ExportArgs),
     /// Detect faces with an OpenCV cascade; one JSON object per image.
     Detect(facemirror::detect_cmd::DetectArgs),
+    /// Find faces and place 68 landmarks on each; one JSON object per image.
+    Landmarks(facemirror::landmarks_cmd::LandmarksArgs),
+    /// Landmark accuracy on annotated images (default: faces68/val).
+    Eval(facemirror::landmarks_cmd::EvalArgs),
+    /// Train the landmark model (default: on faces68/train, into assets/asm68.bin).
+    TrainAsm(facemirror::landmarks_cmd::TrainArgs),
     /// Time one head frame (with and without MSAA) against an empty frame.
     Bench(facemirror::bench::BenchArgs),
 }
@@ -117,6 +123,9 @@ fn run(cli: Cli) -> Result<()> {
         }
         Command::Bench(args) => facemirror::bench::run(&data, &args)?,
         Command::Detect(args) => facemirror::detect_cmd::run(&args)?,
+        Command::Landmarks(args) => facemirror::landmarks_cmd::run_landmarks(&args)?,
+        Command::Eval(args) => facemirror::landmarks_cmd::run_eval(&args, &data)?,
+        Command::TrainAsm(args) => facemirror::landmarks_cmd::run_train(&args, &data)?,
     }
     Ok(())
 }

@@ -1,18 +1,22 @@
 //! Active Shape Model: iBUG `.pts` files, Procrustes alignment, the PCA shape model,
-//! gray-level profile models, training, multi-resolution search and the model file.
+//! landmark descriptors, the trained cascade of shape-constrained updates, and its file.
 
+mod descriptor;
+mod file;
 mod landmarks;
 mod model;
 mod pca;
 mod procrustes;
-mod profile;
 mod pts;
+mod ridge;
 
+pub use descriptor::{describe, FloatImage, ImagePyramid, DESCRIPTOR_LEN};
+pub use file::{default_model_paths, ModelFileError, MODEL_VERSION};
 pub use landmarks::{mirror_shape, nme, normals, CONTOURS, MIRROR, OUTER_EYE_CORNERS};
-pub use model::{AsmFit, AsmModel, AsmSettings, BoxMap, TrainSample};
+pub use model::{AsmFit, AsmModel, AsmSettings, BoxMap, CascadeMap, FaceBox, Stage, TrainSample};
 pub use pca::{to_points, to_vector, ShapeModel};
 pub use procrustes::{
     align, align_weighted, centroid, generalised_procrustes, normalise, Similarity,
 };
-pub use profile::{profile, profile_len, FloatImage, ProfileModel};
 pub use pts::{format_pts, parse_pts, read_pts, write_pts, PtsError};
+pub use ridge::Ridge;

@@ -1,57 +1,63 @@
-//! The trained Active Shape Model: shape model, multi-resolution profile models and the
-//! mapping from a detector box to the initial shape; training, search and its file.
+//! The trained Active Shape Model: the PCA shape model, a cascade of learned descriptor
+//! updates, the map from a detector box to the first shape; training and search.
 //!
-//! All profile work happens in a normalised frame: the image is resized so that the face
-//! is [`AsmSettings::face_width`] pixels wide, then halved for each coarser level.
+//! Search works in the face's reference frame: the mean shape scaled to
+//! [`AsmSettings::face_width`] pixels. At each stage, coarse to fine, every landmark's
+//! gradient-histogram descriptor is sampled around its current position (the grid turned
+//! and scaled with the face, its spacing the stage's step), a ridge regressor learned on
+//! the training faces maps all of them to the move of every point toward its true
+//! position, restricted to the span of the shape model and the similarity moves; then the
+//! shape model is fitted to the moved points with its parameters limited to
+//! ±[`AsmSettings::shape_limit`] σ. Coarse steps see much of the face and catch a rough
+//! start; fine steps place the points on their edges.
 
-use nalgebra::DVector;
+use nalgebra::{DMatrix, DVector};
+use rayon::prelude::*;
 
-use super::landmarks::{mirror_shape, normals};
+use super::descriptor::{describe, ImagePyramid, DESCRIPTOR_LEN};
+use super::landmarks::mirror_shape;
 use super::pca::{to_points, to_vector, ShapeModel};
 use super::procrustes::{align, align_weighted, generalised_procrustes, Similarity};
-use super::profile::{profile, profile_len, FloatImage, ProfileModel};
+use super::ridge::Ridge;
 
 /// Training settings, stored in the model file.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct AsmSettings {
-    pub levels: usize,
-    /// Profiles have `2k + 1` samples along the normal…
-    pub profile_half: usize,
-    /// …on `2j + 1` lines along the tangent (0: 1-D profiles).
-    pub profile_half_width: usize,
-    /// Candidate offsets `−m … m` along the normal, per level.
-    pub search_half: usize,
-    /// Face width (mean-shape width) of the normalised frame, pixels.
+    /// Descriptor grid spacing per stage, reference-frame pixels, coarse to fine.
+    pub steps: Vec<f64>,
+    /// Width of the mean shape in the reference frame, pixels.
     pub face_width: f64,
-    /// Share of shape variance the PCA keeps.
+    /// Share of shape variance the PCA keeps, and at most this many modes.
     pub variance_share: f64,
     pub max_modes: usize,
     /// Shape parameters are limited to ±this many standard deviations.
     pub shape_limit: f64,
+    /// Ridge strength relative to the features' mean energy.
     pub ridge: f64,
-    /// Train on mirrored copies too.
+    /// Train on mirrored copies too (points re-indexed).
     pub mirror: bool,
-    /// Gaussian σ (pixels) applied to every pyramid level before sampling.
-    pub smoothing: f64,
-    /// Weight of the pull of shape parameters toward the mean (in units of `1/λᵢ`).
-    pub shape_prior: f64,
+    /// Starting shapes per training face: the detector's, the rest drawn from the spread
+    /// of the detector's starts over the whole training set.
+    pub starts_per_face: usize,
+    /// How many of the last stages run when search starts from a previous shape.
+    pub track_stages: usize,
+    /// Seed of the training draws.
+    pub seed: u64,
 }
 
 impl Default for AsmSettings {
     fn default() -> Self {
         AsmSettings {
-            levels: 4,
-            profile_half: 4,
-            profile_half_width: 0,
-            search_half: 2,
-            face_width: 160.0,
+            steps: vec![2.5, 2.0, 1.5, 1.2, 1.0],
+            face_width: 100.0,
             variance_share: 0.98,
             max_modes: 40,
             shape_limit: 3.0,
-            ridge: 0.05,
+            ridge: 0.3,
             mirror: true,
-            smoothing: 1.0,
-            shape_prior: 1e-4,
+            starts_per_face: 4,
+            track_stages: 3,
+            seed: 1,
         }
     }
 }
@@ -65,11 +71,37 @@ pub struct BoxMap {
     pub scale: f64,
 }
 
+/// A detector's box `[x, y, w, h]` and which cascade of the chain found it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FaceBox {
+    pub rect: [f64; 4],
+    pub cascade: usize,
+}
+
+/// A cascade of the detector chain the model was trained with, and where the mean shape
+/// sits in its boxes.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CascadeMap {
+    pub name: String,
+    pub map: BoxMap,
+    /// Training faces whose box came from this cascade.
+    pub faces: u32,
+}
+
 /// One training face: its image, its 68 points, and the detector's box if one was found.
 pub struct TrainSample {
     pub gray: image::GrayImage,
     pub points: Vec<[f64; 2]>,
-    pub face_box: Option<[f64; 4]>,
+    pub face_box: Option<FaceBox>,
+}
+
+/// One stage of the cascade.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Stage {
+    /// Descriptor grid spacing, reference-frame pixels.
+    pub step: f64,
+    /// Descriptors of all points → coordinates of the move in [`AsmModel::basis`].
+    pub update: Ridge,
 }
 
 /// The model.
@@ -77,11 +109,20 @@ pub struct TrainSample {
 pub struct AsmModel {
     pub settings: AsmSettings,
     pub shape: ShapeModel,
-    /// `profiles[level][point]`.
-    pub profiles: Vec<Vec<ProfileModel>>,
-    pub box_map: BoxMap,
-    /// Width of the mean shape in model units.
-    pub mean_width: f64,
+    /// The mean shape in the reference frame (`face_width` wide, centred).
+    pub reference: Vec<[f64; 2]>,
+    /// Orthonormal columns (`2n × k`): the similarity moves of the reference shape, then
+    /// the shape modes; updates live in their span.
+    pub basis: DMatrix<f64>,
+    pub stages: Vec<Stage>,
+    /// One per cascade of the chain, in chain order.
+    pub cascades: Vec<CascadeMap>,
+    /// Mean descriptor of each point at its true position, at the last stage's step.
+    pub point_means: Vec<Vec<f32>>,
+    /// Mean descriptor agreement of training faces at the end of search (good) and with
+    /// the shape moved half a face away (bad); confidence maps this range onto 0…1.
+    pub agreement_good: f64,
+    pub agreement_bad: f64,
     /// Training faces used, and how many had a detector box.
     pub trained_faces: u32,
     pub trained_boxes: u32,
@@ -92,11 +133,20 @@ pub struct AsmModel {
 pub struct AsmFit {
     /// Points in image pixels (0-based).
     pub points: Vec<[f64; 2]>,
-    /// Per point, in [0, 1]: how well the final profile matched.
+    /// Per point, in [0, 1]: how much its final descriptor looks like its training mean.
     pub quality: Vec<f64>,
     /// Overall confidence in [0, 1]; low when the search went wrong.
     pub confidence: f64,
-    pub iterations: usize,
+    pub stages: usize,
+}
+
+/// `a ∘ b`: first `b`, then `a`.
+fn compose(a: &Similarity, b: &Similarity) -> Similarity {
+    Similarity {
+        a: a.a * b.a - a.b * b.b,
+        b: a.a * b.b + a.b * b.a,
+        t: a.apply(b.t),
+    }
 }
 
 fn width_of(shape: &[[f64; 2]]) -> f64 {
@@ -106,42 +156,75 @@ fn width_of(shape: &[[f64; 2]]) -> f64 {
     (hi - lo).max(1e-9)
 }
 
-fn scale_points(shape: &[[f64; 2]], s: f64) -> Vec<[f64; 2]> {
-    shape.iter().map(|p| [p[0] * s, p[1] * s]).collect()
+/// Orthonormal basis of the similarity moves of `reference` followed by `modes`
+/// (Gram–Schmidt; directions already spanned are dropped).
+fn update_basis(reference: &[[f64; 2]], modes: &DMatrix<f64>) -> DMatrix<f64> {
+    let n = reference.len() * 2;
+    let mut cols: Vec<DVector<f64>> = vec![
+        to_vector(reference),
+        DVector::from_iterator(n, reference.iter().flat_map(|p| [-p[1], p[0]])),
+        DVector::from_iterator(n, (0..n).map(|i| ((i % 2) == 0) as u8 as f64)),
+        DVector::from_iterator(n, (0..n).map(|i| ((i % 2) == 1) as u8 as f64)),
+    ];
+    cols.extend(modes.column_iter().map(|c| c.into_owned()));
+    let mut out: Vec<DVector<f64>> = Vec::new();
+    for mut v in cols {
+        for u in &out {
+            let d = u.dot(&v);
+            v -= u * d;
+        }
+        let len = v.norm();
+        if len > 1e-6 {
+            out.push(v / len);
+        }
+    }
+    DMatrix::from_columns(&out)
 }
 
-/// The normalised image pyramid for a face whose model-to-image scale is `scale`.
-fn pyramid(
-    gray: &image::GrayImage,
-    scale: f64,
-    settings: &AsmSettings,
-    mean_width: f64,
-) -> (f64, Vec<FloatImage>) {
-    let r = settings.face_width / (scale * mean_width);
-    let w = ((gray.width() as f64 * r).round() as u32).clamp(8, 4096);
-    let h = ((gray.height() as f64 * r).round() as u32).clamp(8, 4096);
-    let r = w as f64 / gray.width() as f64;
-    let mut level = image::imageops::resize(gray, w, h, image::imageops::FilterType::Triangle);
-    let smooth = |img: &image::GrayImage| {
-        FloatImage::from_gray(&image::imageops::blur(img, settings.smoothing as f32))
-    };
-    let mut out = vec![smooth(&level)];
-    for _ in 1..settings.levels {
-        let (w, h) = ((level.width() / 2).max(4), (level.height() / 2).max(4));
-        level = image::imageops::resize(&level, w, h, image::imageops::FilterType::Triangle);
-        out.push(smooth(&level));
+/// Deterministic draws for training (SplitMix64).
+struct Draws(u64);
+
+impl Draws {
+    fn next(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
     }
-    (r, out)
+    fn below(&mut self, n: usize) -> usize {
+        (self.next() % n.max(1) as u64) as usize
+    }
+}
+
+/// A training face as searched: image (possibly mirrored), truth, starting shapes.
+struct Variant<'a> {
+    sample: &'a TrainSample,
+    mirrored: bool,
+    truth: Vec<[f64; 2]>,
+    shapes: Vec<Vec<[f64; 2]>>,
+}
+
+impl Variant<'_> {
+    fn gray(&self) -> image::GrayImage {
+        if self.mirrored {
+            image::imageops::flip_horizontal(&self.sample.gray)
+        } else {
+            self.sample.gray.clone()
+        }
+    }
 }
 
 impl AsmModel {
-    /// Trains on `samples` (deterministic for a given input order).
+    /// Trains on `samples`, whose boxes come from the detector chain `cascades` (names);
+    /// deterministic for a given input order and settings. `progress(done, total)` is
+    /// called as the work advances.
     pub fn train(
         samples: &[TrainSample],
+        cascades: &[&str],
         settings: AsmSettings,
-        mut progress: impl FnMut(usize, usize),
+        progress: impl Fn(usize, usize) + Sync,
     ) -> AsmModel {
-        // Shapes, with mirrored copies.
         let mut shapes: Vec<Vec<[f64; 2]>> = Vec::new();
         for s in samples {
             shapes.push(s.points.clone());
@@ -151,107 +234,259 @@ impl AsmModel {
         }
         let (_, aligned) = generalised_procrustes(&shapes, 1e-9, 50);
         let shape = ShapeModel::fit(&aligned, settings.variance_share, settings.max_modes);
-        let mean = to_points(&shape.mean);
-        let mean_width = width_of(&mean);
-        let k = profile_len(settings.profile_half, settings.profile_half_width);
-        let mut collected: Vec<Vec<Vec<Vec<f32>>>> =
-            vec![vec![Vec::new(); mean.len()]; settings.levels];
-        let mut maps = Vec::new();
-        let total = samples.len();
-        for (si, s) in samples.iter().enumerate() {
-            let variants: Vec<(image::GrayImage, Vec<[f64; 2]>)> = if settings.mirror {
-                vec![
-                    (s.gray.clone(), s.points.clone()),
-                    (
-                        image::imageops::flip_horizontal(&s.gray),
-                        mirror_shape(&s.points, s.gray.width() as f64),
-                    ),
-                ]
-            } else {
-                vec![(s.gray.clone(), s.points.clone())]
-            };
-            for (img, pts) in &variants {
-                let t = align(&mean, pts);
-                let (r, levels) = pyramid(img, t.scale(), &settings, mean_width);
-                for (l, level) in levels.iter().enumerate() {
-                    let f = r / (1u64 << l) as f64;
-                    let p = scale_points(pts, f);
-                    let n = normals(&p);
-                    for i in 0..p.len() {
-                        let mut prof = vec![0f32; k];
-                        profile(
-                            level,
-                            p[i],
-                            n[i],
-                            settings.profile_half,
-                            settings.profile_half_width,
-                            &mut prof,
-                        );
-                        collected[l][i].push(prof);
-                    }
-                }
-            }
-            if let Some(b) = s.face_box {
-                let t = align(&mean, &s.points);
-                maps.push((
-                    (t.t[0] - b[0]) / b[2],
-                    (t.t[1] - b[1]) / b[3],
-                    t.scale() / b[2],
-                ));
-            }
-            progress(si + 1, total);
-        }
-        let profiles = collected
-            .iter()
-            .map(|lv| {
-                lv.iter()
-                    .map(|samples| ProfileModel::fit(samples, settings.ridge))
-                    .collect()
-            })
-            .collect();
-        let median = |mut v: Vec<f64>| -> f64 {
+        let mean_shape = to_points(&shape.mean);
+        let r = settings.face_width / width_of(&mean_shape);
+        let reference: Vec<[f64; 2]> = mean_shape.iter().map(|p| [p[0] * r, p[1] * r]).collect();
+        let basis = update_basis(&reference, &shape.modes);
+
+        // Box maps per cascade, and the spread of box starts around the truth (as
+        // reference-frame moves).
+        let median = |mut v: Vec<f64>, fallback: f64| -> f64 {
             v.sort_by(f64::total_cmp);
-            if v.is_empty() {
-                f64::NAN
-            } else {
-                v[v.len() / 2]
-            }
+            v.get(v.len() / 2).copied().unwrap_or(fallback)
         };
-        let box_map = if maps.is_empty() {
-            BoxMap {
+        let mut maps: Vec<CascadeMap> = Vec::new();
+        for (ci, name) in cascades.iter().enumerate() {
+            let fits: Vec<(f64, f64, f64)> = samples
+                .iter()
+                .filter_map(|s| s.face_box.filter(|b| b.cascade == ci).map(|b| (s, b.rect)))
+                .map(|(s, b)| {
+                    let t = align(&reference, &s.points);
+                    (
+                        (t.t[0] - b[0]) / b[2],
+                        (t.t[1] - b[1]) / b[3],
+                        t.scale() / b[2],
+                    )
+                })
+                .collect();
+            // A cascade that found no training face borrows the first one's map.
+            let fallback = maps.first().map(|m| m.map).unwrap_or(BoxMap {
                 cx: 0.5,
                 cy: 0.55,
-                scale: 0.9 / mean_width,
+                scale: 0.9 / settings.face_width,
+            });
+            maps.push(CascadeMap {
+                name: name.to_string(),
+                map: BoxMap {
+                    cx: median(fits.iter().map(|m| m.0).collect(), fallback.cx),
+                    cy: median(fits.iter().map(|m| m.1).collect(), fallback.cy),
+                    scale: median(fits.iter().map(|m| m.2).collect(), fallback.scale),
+                },
+                faces: fits.len() as u32,
+            });
+        }
+        let start_of = |b: &FaceBox| start_in(&maps, b);
+        let mut residuals = Vec::new();
+        for s in samples {
+            if let Some(b) = &s.face_box {
+                let truth = align(&reference, &s.points);
+                residuals.push(compose(&truth.inverse(), &start_of(b)));
             }
-        } else {
-            BoxMap {
-                cx: median(maps.iter().map(|m| m.0).collect()),
-                cy: median(maps.iter().map(|m| m.1).collect()),
-                scale: median(maps.iter().map(|m| m.2).collect()),
+        }
+        if residuals.is_empty() {
+            residuals.push(Similarity {
+                a: 1.05,
+                b: 0.03,
+                t: [3.0, 4.0],
+            });
+        }
+
+        let mut draws = Draws(settings.seed);
+        let mut variants = Vec::new();
+        for s in samples {
+            let w = s.gray.width() as f64;
+            for mirrored in [false, true] {
+                if mirrored && !settings.mirror {
+                    continue;
+                }
+                let truth = if mirrored {
+                    mirror_shape(&s.points, w)
+                } else {
+                    s.points.clone()
+                };
+                let at_truth = align(&reference, &truth);
+                let mut starts = Vec::new();
+                if let Some(mut b) = s.face_box {
+                    if mirrored {
+                        b.rect[0] = w - b.rect[0] - b.rect[2];
+                    }
+                    starts.push(start_of(&b).apply_all(&reference));
+                }
+                while starts.len() < settings.starts_per_face.max(1) {
+                    let mut res = residuals[draws.below(residuals.len())];
+                    if mirrored {
+                        // A mirrored face's start error is the mirror of a real one's.
+                        res.b = -res.b;
+                        res.t[0] = -res.t[0];
+                    }
+                    starts.push(compose(&at_truth, &res).apply_all(&reference));
+                }
+                variants.push(Variant {
+                    sample: s,
+                    mirrored,
+                    truth,
+                    shapes: starts,
+                });
             }
+        }
+
+        let n_points = reference.len();
+        let features = n_points * DESCRIPTOR_LEN;
+        let rows: usize = variants.iter().map(|v| v.shapes.len()).sum();
+        let total = variants.len() * (settings.steps.len() + 1);
+        let done = std::sync::atomic::AtomicUsize::new(0);
+        let tick = || {
+            let d = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+            progress(d, total);
         };
-        AsmModel {
-            settings,
+        let mut model = AsmModel {
+            settings: settings.clone(),
             shape,
-            profiles,
-            box_map,
-            mean_width,
+            reference,
+            basis,
+            stages: Vec::new(),
+            cascades: maps.clone(),
+            point_means: vec![vec![0.0; DESCRIPTOR_LEN]; n_points],
+            agreement_good: 1.0,
+            agreement_bad: 0.0,
             trained_faces: samples.len() as u32,
-            trained_boxes: maps.len() as u32,
+            trained_boxes: maps.iter().map(|m| m.faces).sum(),
+        };
+        for &step in &settings.steps {
+            // Features and targets of every start, in a fixed order.
+            let per_variant: Vec<(Vec<f32>, Vec<f32>)> = variants
+                .par_iter()
+                .map(|v| {
+                    let pyr = ImagePyramid::new(&v.gray());
+                    let mut x = Vec::with_capacity(v.shapes.len() * features);
+                    let mut y = Vec::with_capacity(v.shapes.len() * model.basis.ncols());
+                    for s in &v.shapes {
+                        let (t, feats) = model.features(&pyr, s, step);
+                        x.extend_from_slice(&feats);
+                        let inv = t.inverse();
+                        let d = DVector::from_iterator(
+                            2 * n_points,
+                            s.iter().zip(&v.truth).flat_map(|(p, q)| {
+                                let (p, q) = (inv.apply(*p), inv.apply(*q));
+                                [q[0] - p[0], q[1] - p[1]]
+                            }),
+                        );
+                        y.extend((model.basis.transpose() * d).iter().map(|&v| v as f32));
+                    }
+                    tick();
+                    (x, y)
+                })
+                .collect();
+            let mut x = Vec::with_capacity(rows * features);
+            let mut y = Vec::new();
+            for (xv, yv) in per_variant {
+                x.extend_from_slice(&xv);
+                y.extend_from_slice(&yv);
+            }
+            let update = Ridge::fit(&x, &y, features, model.basis.ncols(), settings.ridge);
+            drop(x);
+            let stage = Stage { step, update };
+            variants.par_iter_mut().for_each(|v| {
+                let pyr = ImagePyramid::new(&v.gray());
+                for s in v.shapes.iter_mut() {
+                    *s = model.apply_stage(&pyr, &stage, s);
+                }
+            });
+            model.stages.push(stage);
         }
+
+        // Point means at the truth, and the agreement of good and bad shapes.
+        let last = *settings.steps.last().unwrap_or(&1.0);
+        let at_truth: Vec<Vec<f32>> = variants
+            .par_iter()
+            .map(|v| {
+                let pyr = ImagePyramid::new(&v.gray());
+                tick();
+                model.features(&pyr, &v.truth, last).1
+            })
+            .collect();
+        let mut sums = vec![0f64; features];
+        for f in &at_truth {
+            for (s, &v) in sums.iter_mut().zip(f) {
+                *s += v as f64;
+            }
+        }
+        for (i, pm) in model.point_means.iter_mut().enumerate() {
+            let sl = &sums[i * DESCRIPTOR_LEN..(i + 1) * DESCRIPTOR_LEN];
+            let norm = sl.iter().map(|v| v * v).sum::<f64>().sqrt().max(1e-12);
+            *pm = sl.iter().map(|&v| (v / norm) as f32).collect();
+        }
+        let ag: Vec<(f64, f64)> = variants
+            .par_iter()
+            .map(|v| {
+                let pyr = ImagePyramid::new(&v.gray());
+                let t = align(&model.reference, &v.truth);
+                let off = t.scale() * model.settings.face_width * 0.5;
+                let moved: Vec<[f64; 2]> = v.truth.iter().map(|p| [p[0] + off, p[1]]).collect();
+                (
+                    mean(&model.point_agreement(&pyr, &v.shapes[0])),
+                    mean(&model.point_agreement(&pyr, &moved)),
+                )
+            })
+            .collect();
+        model.agreement_good = median(ag.iter().map(|a| a.0).collect(), 1.0);
+        model.agreement_bad = median(ag.iter().map(|a| a.1).collect(), 0.0);
+        model
     }
 
-    /// The model-to-image similarity that puts the mean shape into a detector box.
-    pub fn init_from_box(&self, b: [f64; 4]) -> Similarity {
-        let s = self.box_map.scale * b[2];
-        Similarity {
-            a: s,
-            b: 0.0,
-            t: [b[0] + b[2] * self.box_map.cx, b[1] + b[3] * self.box_map.cy],
+    /// Similarity from the reference frame to the image for `shape`, and the descriptors
+    /// of all its points at grid spacing `step`.
+    fn features(
+        &self,
+        pyr: &ImagePyramid,
+        shape: &[[f64; 2]],
+        step: f64,
+    ) -> (Similarity, Vec<f32>) {
+        let t = align(&self.reference, shape);
+        let axis = [t.a * step, t.b * step];
+        let mut out = vec![0f32; shape.len() * DESCRIPTOR_LEN];
+        for (p, d) in shape.iter().zip(out.chunks_exact_mut(DESCRIPTOR_LEN)) {
+            describe(pyr, *p, axis, d);
         }
+        (t, out)
     }
 
-    /// The model shape `x̄ + P·b` moved by `t`.
+    fn apply_stage(&self, pyr: &ImagePyramid, stage: &Stage, shape: &[[f64; 2]]) -> Vec<[f64; 2]> {
+        let (t, feats) = self.features(pyr, shape, stage.step);
+        let mut y = vec![0f32; self.basis.ncols()];
+        stage.update.predict(&feats, &mut y);
+        let d = &self.basis * DVector::from_iterator(y.len(), y.iter().map(|&v| v as f64));
+        let inv = t.inverse();
+        let moved: Vec<[f64; 2]> = shape
+            .iter()
+            .enumerate()
+            .map(|(i, p)| {
+                let q = inv.apply(*p);
+                t.apply([q[0] + d[2 * i], q[1] + d[2 * i + 1]])
+            })
+            .collect();
+        let mut b = DVector::zeros(self.shape.n_modes());
+        let fit = self.fit_shape(&moved, &mut b);
+        self.shape_points(&fit, &b)
+    }
+
+    /// Cosine similarity of each point's descriptor with its training mean.
+    fn point_agreement(&self, pyr: &ImagePyramid, shape: &[[f64; 2]]) -> Vec<f64> {
+        let last = *self.settings.steps.last().unwrap_or(&1.0);
+        let (_, feats) = self.features(pyr, shape, last);
+        feats
+            .chunks_exact(DESCRIPTOR_LEN)
+            .zip(&self.point_means)
+            .map(|(d, m)| d.iter().zip(m).map(|(a, b)| (a * b) as f64).sum())
+            .collect()
+    }
+
+    /// The first shape for a box `[x, y, w, h]` found by cascade `cascade` of the chain.
+    pub fn start_from_box(&self, rect: [f64; 4], cascade: usize) -> Vec<[f64; 2]> {
+        start_in(&self.cascades, &FaceBox { rect, cascade }).apply_all(&self.reference)
+    }
+
+    /// The model shape `x̄ + P·b` moved by `t` (`t` maps Procrustes units to pixels).
     pub fn shape_points(&self, t: &Similarity, b: &DVector<f64>) -> Vec<[f64; 2]> {
         t.apply_all(&to_points(&self.shape.reconstruct(b)))
     }
@@ -259,144 +494,74 @@ impl AsmModel {
     /// Fits pose and shape parameters to target points (Cootes' iterative scheme), the
     /// parameters limited to ±`shape_limit` standard deviations.
     pub fn fit_shape(&self, target: &[[f64; 2]], b: &mut DVector<f64>) -> Similarity {
-        self.fit_shape_weighted(target, &vec![1.0; target.len()], b)
-    }
-
-    /// [`Self::fit_shape`] with a weight per point: pose by weighted Procrustes, shape
-    /// parameters by weighted least squares `b = (Pᵀ W P + λΛ⁻¹)⁻¹ Pᵀ W (y − x̄)` with a
-    /// small prior toward the mean shape, then limited.
-    pub fn fit_shape_weighted(
-        &self,
-        target: &[[f64; 2]],
-        w: &[f64],
-        b: &mut DVector<f64>,
-    ) -> Similarity {
+        let w = vec![1.0; target.len()];
         let mut t = Similarity::IDENTITY;
-        let p = &self.shape.modes;
-        let n = p.nrows();
-        let wv = DVector::from_iterator(n, w.iter().flat_map(|&x| [x, x]));
-        let mean_w = w.iter().sum::<f64>() / w.len().max(1) as f64;
-        let mut ptw = p.transpose();
-        for (mut col, &wi) in ptw.column_iter_mut().zip(wv.iter()) {
-            col *= wi;
-        }
-        let mut normal = &ptw * p;
-        for (i, v) in self.shape.variances.iter().enumerate() {
-            normal[(i, i)] += self.settings.shape_prior * mean_w / v.max(1e-12);
-        }
-        let solver = normal.cholesky();
-        for _ in 0..6 {
+        for _ in 0..4 {
             let model = to_points(&self.shape.reconstruct(b));
-            t = align_weighted(&model, target, w);
-            let y = t.inverse().apply_all(target);
-            let yv = to_vector(&y);
+            t = align_weighted(&model, target, &w);
+            let yv = to_vector(&t.inverse().apply_all(target));
             let dot = yv.dot(&self.shape.mean).max(1e-9);
-            let d = yv / dot - &self.shape.mean;
-            *b = match &solver {
-                Some(c) => c.solve(&(&ptw * d)),
-                None => self.shape.modes.transpose() * d,
-            };
+            *b = self.shape.project(&(yv / dot));
             self.shape.clamp(b, self.settings.shape_limit);
         }
         t
     }
 
-    /// Searches from a face box.
-    pub fn search_box(&self, gray: &image::GrayImage, b: [f64; 4]) -> AsmFit {
-        let init = self.init_from_box(b);
-        self.search(gray, init, DVector::zeros(self.shape.n_modes()))
+    /// Searches from a box found by cascade `cascade` of the chain.
+    pub fn search_box(&self, gray: &image::GrayImage, rect: [f64; 4], cascade: usize) -> AsmFit {
+        let pyr = ImagePyramid::new(gray);
+        self.search(&pyr, &self.start_from_box(rect, cascade), 0)
     }
 
-    /// Searches from a previous shape (as the tracker does every frame).
+    /// Searches from a previous shape (as the tracker does every frame): only the last
+    /// [`AsmSettings::track_stages`] stages run.
     pub fn search_from_shape(&self, gray: &image::GrayImage, shape: &[[f64; 2]]) -> AsmFit {
-        let mut b = DVector::zeros(self.shape.n_modes());
-        let t = self.fit_shape(shape, &mut b);
-        self.search(gray, t, b)
+        let pyr = ImagePyramid::new(gray);
+        let first = self.stages.len().saturating_sub(self.settings.track_stages);
+        self.search(&pyr, shape, first)
     }
 
-    /// Multi-resolution search: at each level, coarse to fine, every point moves along
-    /// its normal to the best profile match, then the shape model is fitted to the moved
-    /// points, until few points move; then the next level.
-    pub fn search(&self, gray: &image::GrayImage, init: Similarity, mut b: DVector<f64>) -> AsmFit {
-        let st = &self.settings;
-        let (r, levels) = pyramid(gray, init.scale(), st, self.mean_width);
-        // Work in level-0 normalised pixels.
-        let mut t = Similarity {
-            a: init.a * r,
-            b: init.b * r,
-            t: [init.t[0] * r, init.t[1] * r],
-        };
-        let k = profile_len(st.profile_half, st.profile_half_width);
-        let m = st.search_half as isize;
-        let mut prof = vec![0f32; k];
-        let mut iterations = 0;
-        let mut best_d = vec![0f32; self.shape.mean.len() / 2];
-        for l in (0..levels.len()).rev() {
-            let f = 1.0 / (1u64 << l) as f64;
-            let img = &levels[l];
-            for _ in 0..8 {
-                iterations += 1;
-                let pts = scale_points(&self.shape_points(&t, &b), f);
-                let n = normals(&pts);
-                let mut target = Vec::with_capacity(pts.len());
-                let mut close = 0;
-                for i in 0..pts.len() {
-                    let mut best = (f32::INFINITY, 0isize);
-                    for off in -m..=m {
-                        let p = [
-                            pts[i][0] + off as f64 * n[i][0],
-                            pts[i][1] + off as f64 * n[i][1],
-                        ];
-                        profile(
-                            img,
-                            p,
-                            n[i],
-                            st.profile_half,
-                            st.profile_half_width,
-                            &mut prof,
-                        );
-                        let d = self.profiles[l][i].distance(&prof);
-                        if d < best.0 {
-                            best = (d, off);
-                        }
-                    }
-                    best_d[i] = best.0;
-                    if best.1.abs() <= 1 {
-                        close += 1;
-                    }
-                    let p = [
-                        pts[i][0] + best.1 as f64 * n[i][0],
-                        pts[i][1] + best.1 as f64 * n[i][1],
-                    ];
-                    target.push([p[0] / f, p[1] / f]);
-                }
-                // Points whose best match is poor count less in the fit.
-                let mut sorted = best_d.clone();
-                sorted.sort_by(f32::total_cmp);
-                let med = sorted[sorted.len() / 2].max(1e-6) as f64;
-                let w: Vec<f64> = best_d
-                    .iter()
-                    .map(|&d| 1.0 / (1.0 + (d as f64 / med).powi(2)))
-                    .collect();
-                t = self.fit_shape_weighted(&target, &w, &mut b);
-                if close as f64 >= 0.9 * pts.len() as f64 {
-                    break;
-                }
-            }
+    /// Runs the stages from `first` on, starting at `start`.
+    pub fn search(&self, pyr: &ImagePyramid, start: &[[f64; 2]], first: usize) -> AsmFit {
+        let mut shape = start.to_vec();
+        for stage in &self.stages[first.min(self.stages.len())..] {
+            shape = self.apply_stage(pyr, stage, &shape);
         }
-        let pts = self.shape_points(&t, &b);
-        let points = pts.iter().map(|p| [p[0] / r, p[1] / r]).collect();
-        // A profile's Mahalanobis distance is about its length when it fits.
-        let quality: Vec<f64> = best_d
+        let agreement = self.point_agreement(pyr, &shape);
+        let span = (self.agreement_good - self.agreement_bad).max(1e-6);
+        let quality: Vec<f64> = agreement
             .iter()
-            .map(|&d| (-(d as f64) / (2.0 * k as f64)).exp())
+            .map(|&a| ((a - self.agreement_bad) / span).clamp(0.0, 1.0))
             .collect();
-        let confidence = quality.iter().sum::<f64>() / quality.len().max(1) as f64;
+        let confidence = ((mean(&agreement) - self.agreement_bad) / span).clamp(0.0, 1.0);
         AsmFit {
-            points,
+            points: shape,
             quality,
             confidence,
-            iterations,
+            stages: self.stages.len() - first.min(self.stages.len()),
         }
     }
+}
+
+/// The similarity placing the reference shape in a box, by its cascade's map (the first
+/// map when the cascade is unknown).
+fn start_in(maps: &[CascadeMap], b: &FaceBox) -> Similarity {
+    let m = maps
+        .get(b.cascade)
+        .or(maps.first())
+        .map(|m| m.map)
+        .unwrap_or(BoxMap {
+            cx: 0.5,
+            cy: 0.55,
+            scale: 1.0,
+        });
+    Similarity {
+        a: m.scale * b.rect[2],
+        b: 0.0,
+        t: [b.rect[0] + b.rect[2] * m.cx, b.rect[1] + b.rect[3] * m.cy],
+    }
+}
+
+fn mean(v: &[f64]) -> f64 {
+    v.iter().sum::<f64>() / v.len().max(1) as f64
 }

@@ -5,6 +5,7 @@
 //! cascade → grouping of the raw windows → clipping to the image.
 
 mod cascade;
+mod chain;
 mod group;
 mod integral;
 mod preprocess;
@@ -14,6 +15,7 @@ mod scan;
 pub use cascade::{
     Cascade, CascadeError, FeatureType, HaarFeature, Node, Stage, WeakTree, WinRect, NAMED_CASCADES,
 };
+pub use chain::{ChainDetection, DetectorChain, DEFAULT_CHAIN};
 pub use group::group_rectangles;
 pub use integral::IntegralImage;
 pub use preprocess::{equalize_hist, to_gray};

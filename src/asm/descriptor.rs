@@ -1,0 +1,243 @@
+//! Gradient-orientation histograms around landmarks, sampled in the face's own frame.
+//!
+//! A landmark's descriptor is SIFT-like: a `G × G` grid of samples, spaced `step` image
+//! pixels along the face's own axes (so it turns and scales with the face), gives central
+//! differences `(gx, gy)`; each sample votes its magnitude `√(gx² + gy²)`, weighted by a
+//! Gaussian of its distance from the landmark, into one of `C × C` spatial cells and,
+//! linearly split, into two of `B` signed orientation bins. The `C·C·B` values are
+//! normalised to unit length, clipped at 0.2 and normalised again, which makes them
+//! insensitive to contrast and to a few strong edges.
+//!
+//! Samples come from an image pyramid (2×2 box halvings) at the level where one sample
+//! step is one to two level pixels, so that coarse descriptors are not aliased.
+
+/// Samples per side of the descriptor grid.
+pub const GRID: usize = 16;
+/// Cells per side.
+pub const CELLS: usize = 4;
+/// Orientation bins over 360°.
+pub const BINS: usize = 8;
+/// Values per landmark.
+pub const DESCRIPTOR_LEN: usize = CELLS * CELLS * BINS;
+
+/// A grayscale image as `f32`, for sub-pixel sampling.
+#[derive(Debug, Clone)]
+pub struct FloatImage {
+    pub width: usize,
+    pub height: usize,
+    pub data: Vec<f32>,
+}
+
+impl FloatImage {
+    pub fn from_gray(img: &image::GrayImage) -> Self {
+        FloatImage {
+            width: img.width() as usize,
+            height: img.height() as usize,
+            data: img.as_raw().iter().map(|&v| v as f32).collect(),
+        }
+    }
+
+    /// Bilinear sample at `(x, y)` (pixel centres at integers), clamped to the border.
+    #[inline]
+    pub fn sample(&self, x: f64, y: f64) -> f32 {
+        let xf = x.clamp(0.0, (self.width - 1) as f64);
+        let yf = y.clamp(0.0, (self.height - 1) as f64);
+        let (x0, y0) = (xf.floor() as usize, yf.floor() as usize);
+        let (x1, y1) = ((x0 + 1).min(self.width - 1), (y0 + 1).min(self.height - 1));
+        let (fx, fy) = ((xf - x0 as f64) as f32, (yf - y0 as f64) as f32);
+        let at = |x: usize, y: usize| self.data[y * self.width + x];
+        let top = at(x0, y0) + (at(x1, y0) - at(x0, y0)) * fx;
+        let bottom = at(x0, y1) + (at(x1, y1) - at(x0, y1)) * fx;
+        top + (bottom - top) * fy
+    }
+}
+
+/// Halvings of a grayscale image, level 0 the image itself.
+#[derive(Debug, Clone)]
+pub struct ImagePyramid {
+    pub levels: Vec<FloatImage>,
+}
+
+impl ImagePyramid {
+    /// Builds levels until the smaller side would drop below 16 pixels.
+    pub fn new(gray: &image::GrayImage) -> ImagePyramid {
+        let mut levels = vec![FloatImage::from_gray(gray)];
+        loop {
+            let last = levels.last().expect("level 0 exists");
+            let (w, h) = (last.width / 2, last.height / 2);
+            if w.min(h) < 16 || levels.len() >= 8 {
+                break;
+            }
+            let mut data = Vec::with_capacity(w * h);
+            for y in 0..h {
+                let r0 = &last.data[2 * y * last.width..];
+                let r1 = &last.data[(2 * y + 1) * last.width..];
+                for x in 0..w {
+                    data.push(0.25 * (r0[2 * x] + r0[2 * x + 1] + r1[2 * x] + r1[2 * x + 1]));
+                }
+            }
+            levels.push(FloatImage {
+                width: w,
+                height: h,
+                data,
+            });
+        }
+        ImagePyramid { levels }
+    }
+}
+
+/// Writes the descriptor of the landmark at image point `p` into `out`
+/// (`DESCRIPTOR_LEN` values). `axis` is the face's x axis in image pixels per sample
+/// step (its y axis is `axis` turned by +90°).
+pub fn describe(pyr: &ImagePyramid, p: [f64; 2], axis: [f64; 2], out: &mut [f32]) {
+    debug_assert_eq!(out.len(), DESCRIPTOR_LEN);
+    let step = axis[0].hypot(axis[1]).max(1e-9);
+    let level = (step.log2().floor().max(0.0) as usize).min(pyr.levels.len() - 1);
+    let img = &pyr.levels[level];
+    let f = 1.0 / (1u64 << level) as f64;
+    // Level coordinates of a level-0 point: (x + ½)/2ᴸ − ½.
+    let (px, py) = ((p[0] + 0.5) * f - 0.5, (p[1] + 0.5) * f - 0.5);
+    let (ax, ay) = (axis[0] * f, axis[1] * f);
+    const N: usize = GRID + 2;
+    let mut g = [0f32; N * N];
+    let half = (N as f64 - 1.0) / 2.0;
+    for v in 0..N {
+        let dv = v as f64 - half;
+        for u in 0..N {
+            let du = u as f64 - half;
+            // x axis (ax, ay), y axis (−ay, ax).
+            g[v * N + u] = img.sample(px + du * ax - dv * ay, py + du * ay + dv * ax);
+        }
+    }
+    out.fill(0.0);
+    // The Gaussian weight is separable: w(u, v) = g(u)·g(v), σ = half the grid.
+    let c = GRID as f32 / 2.0 - 0.5;
+    let sigma2 = 2.0 * (GRID as f32 / 2.0).powi(2);
+    let mut gauss = [0f32; GRID];
+    for (u, g) in gauss.iter_mut().enumerate() {
+        let d = u as f32 - c;
+        *g = (-(d * d) / sigma2).exp();
+    }
+    let bin_scale = BINS as f32 / std::f32::consts::TAU;
+    for v in 0..GRID {
+        let row_cell = (v * CELLS / GRID) * CELLS;
+        for u in 0..GRID {
+            let i = (v + 1) * N + u + 1;
+            let gx = g[i + 1] - g[i - 1];
+            let gy = g[i + N] - g[i - N];
+            let m = (gx * gx + gy * gy).sqrt() * gauss[u] * gauss[v];
+            if m == 0.0 {
+                continue;
+            }
+            let mut a = fast_atan2(gy, gx) * bin_scale;
+            if a < 0.0 {
+                a += BINS as f32;
+            }
+            let b0 = (a as usize).min(BINS - 1);
+            let w1 = a - b0 as f32;
+            let b1 = (b0 + 1) % BINS;
+            let cell = row_cell + u * CELLS / GRID;
+            out[cell * BINS + b0] += m * (1.0 - w1);
+            out[cell * BINS + b1] += m * w1;
+        }
+    }
+    normalise_clipped(out);
+}
+
+/// `atan2(y, x)` within 0.0015 rad (a bin is 0.785 rad wide), by a cubic on the octant.
+#[inline]
+fn fast_atan2(y: f32, x: f32) -> f32 {
+    use std::f32::consts::{FRAC_PI_2, PI};
+    let (ax, ay) = (x.abs(), y.abs());
+    let (num, den) = if ax >= ay { (ay, ax) } else { (ax, ay) };
+    if den == 0.0 {
+        return 0.0;
+    }
+    let t = num / den;
+    // atan(t) on [0, 1].
+    let mut r = t * (0.995_354 + t * t * (-0.288_679 + t * t * 0.079_331));
+    if ay > ax {
+        r = FRAC_PI_2 - r;
+    }
+    if x < 0.0 {
+        r = PI - r;
+    }
+    if y < 0.0 {
+        -r
+    } else {
+        r
+    }
+}
+
+fn normalise_clipped(v: &mut [f32]) {
+    for pass in 0..2 {
+        let n = v.iter().map(|x| x * x).sum::<f32>().sqrt();
+        if n < 1e-6 {
+            v.fill(0.0);
+            return;
+        }
+        for x in v.iter_mut() {
+            *x /= n;
+            if pass == 0 {
+                *x = x.min(0.2);
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn ramp(w: u32, h: u32, f: impl Fn(u32, u32) -> u8) -> image::GrayImage {
+        image::GrayImage::from_fn(w, h, |x, y| image::Luma([f(x, y)]))
+    }
+
+    #[test]
+    fn a_horizontal_ramp_votes_in_the_zero_degree_bin() {
+        let img = ramp(64, 64, |x, _| (x * 3) as u8);
+        let pyr = ImagePyramid::new(&img);
+        let mut d = vec![0f32; DESCRIPTOR_LEN];
+        describe(&pyr, [32.0, 32.0], [1.0, 0.0], &mut d);
+        for cell in 0..CELLS * CELLS {
+            let hist = &d[cell * BINS..(cell + 1) * BINS];
+            assert!(hist[0] > 0.1, "cell {cell}: {hist:?}");
+            assert!(hist[1..].iter().all(|&x| x < 1e-4), "cell {cell}: {hist:?}");
+        }
+        let n: f32 = d.iter().map(|x| x * x).sum();
+        assert!((n - 1.0).abs() < 1e-4);
+    }
+
+    #[test]
+    fn the_descriptor_turns_with_the_face_axis() {
+        // A vertical ramp seen along an axis turned by 90° looks like a horizontal one.
+        let img = ramp(64, 64, |_, y| (y * 3) as u8);
+        let pyr = ImagePyramid::new(&img);
+        let (mut a, mut b) = (vec![0f32; DESCRIPTOR_LEN], vec![0f32; DESCRIPTOR_LEN]);
+        describe(&pyr, [32.0, 32.0], [0.0, 1.0], &mut a);
+        let img2 = ramp(64, 64, |x, _| (x * 3) as u8);
+        describe(&ImagePyramid::new(&img2), [32.0, 32.0], [1.0, 0.0], &mut b);
+        for (x, y) in a.iter().zip(&b) {
+            assert!((x - y).abs() < 1e-4);
+        }
+    }
+
+    #[test]
+    fn fast_atan2_is_close_everywhere() {
+        for i in 0..3600 {
+            let a = (i as f32 / 10.0 - 180.0).to_radians();
+            let (y, x) = (a.sin() * 3.0, a.cos() * 3.0);
+            let d = (fast_atan2(y, x) - y.atan2(x)).abs();
+            let d = d.min((d - std::f32::consts::TAU).abs());
+            assert!(d < 0.0015, "{a}: {d}");
+        }
+    }
+
+    #[test]
+    fn a_flat_image_gives_a_zero_descriptor() {
+        let pyr = ImagePyramid::new(&ramp(40, 40, |_, _| 90));
+        let mut d = vec![1f32; DESCRIPTOR_LEN];
+        describe(&pyr, [20.0, 20.0], [2.5, 0.0], &mut d);
+        assert!(d.iter().all(|&x| x == 0.0));
+    }
+}

@@ -1,0 +1,226 @@
+//! The trained landmark model: training converges, the file round-trips and refuses
+//! damage, and the committed model keeps its accuracy on faces68/val.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+use facemirror::asm::{nme, AsmModel, AsmSettings, ModelFileError, Similarity};
+use facemirror::detect::{DetectorChain, DEFAULT_CHAIN};
+use facemirror::landmarks_cmd::{evaluate, load_training_faces};
+use facemirror::track::FaceLandmarker;
+use proptest::prelude::*;
+
+fn faces(which: &str) -> Vec<PathBuf> {
+    let dir = common::data()
+        .find(&format!("faces68/{which}.manifest.txt"), "")
+        .unwrap()
+        .with_file_name(which);
+    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "jpg"))
+        .collect();
+    files.sort();
+    files
+}
+
+/// A small model on the first 300 training faces, three stages; trained once per run.
+fn small_model() -> &'static AsmModel {
+    static MODEL: OnceLock<AsmModel> = OnceLock::new();
+    MODEL.get_or_init(|| {
+        let chain = DetectorChain::standard().unwrap();
+        let files = &faces("train")[..300];
+        let samples = load_training_faces(files, &chain, || {}).unwrap();
+        let settings = AsmSettings {
+            steps: vec![2.5, 1.5, 1.0],
+            starts_per_face: 3,
+            ..AsmSettings::default()
+        };
+        AsmModel::train(&samples, &DEFAULT_CHAIN, settings, |_, _| {})
+    })
+}
+
+#[test]
+fn training_is_deterministic() {
+    let chain = DetectorChain::standard().unwrap();
+    let files = &faces("train")[200..230];
+    let samples = load_training_faces(files, &chain, || {}).unwrap();
+    let settings = AsmSettings {
+        steps: vec![2.0],
+        ..AsmSettings::default()
+    };
+    let a = AsmModel::train(&samples, &DEFAULT_CHAIN, settings.clone(), |_, _| {});
+    let b = AsmModel::train(&samples, &DEFAULT_CHAIN, settings, |_, _| {});
+    assert_eq!(a.to_bytes(), b.to_bytes());
+}
+
+#[test]
+fn search_converges_on_held_aside_faces_from_a_perturbed_start() {
+    let model = small_model();
+    assert_eq!(model.stages.len(), 3);
+    assert!(
+        model.shape.n_modes() >= 5,
+        "{} modes",
+        model.shape.n_modes()
+    );
+    // Held-aside faces (the validation set), each started from its true shape moved by a
+    // similarity: 4 % of the face width sideways and down, 6 % larger, turned 4°.
+    let mut start_err = 0.0;
+    let mut end_err = 0.0;
+    let mut improved = 0;
+    let val = &faces("val")[..40];
+    for f in val {
+        let truth = facemirror::asm::read_pts(&f.with_extension("pts")).unwrap();
+        let gray = facemirror::detect::to_gray(&facemirror::imageio::load_rgb(f).unwrap());
+        let c = facemirror::asm::centroid(&truth);
+        let width = truth[16][0] - truth[0][0];
+        let (s, a) = (1.06, 4f64.to_radians());
+        let t = Similarity {
+            a: s * a.cos(),
+            b: s * a.sin(),
+            t: [0.0, 0.0],
+        };
+        let start: Vec<[f64; 2]> = truth
+            .iter()
+            .map(|p| {
+                let q = t.apply([p[0] - c[0], p[1] - c[1]]);
+                [q[0] + c[0] + 0.04 * width, q[1] + c[1] + 0.04 * width]
+            })
+            .collect();
+        let pyr = facemirror::asm::ImagePyramid::new(&gray);
+        let fit = model.search(&pyr, &start, 0);
+        let (e0, e1) = (nme(&start, &truth), nme(&fit.points, &truth));
+        start_err += e0;
+        end_err += e1;
+        improved += (e1 < e0) as usize;
+    }
+    let n = val.len() as f64;
+    let (start_err, end_err) = (start_err / n, end_err / n);
+    assert!(
+        start_err > 0.08,
+        "the start is a real perturbation: {start_err:.3}"
+    );
+    assert!(
+        // Measured 0.068 from 0.107 with this small model.
+        end_err < 0.075,
+        "search from {start_err:.4} ended at {end_err:.4}"
+    );
+    assert!(improved as f64 >= 0.9 * n, "{improved} of {n} improved");
+}
+
+#[test]
+fn confidence_is_low_for_a_shape_off_the_face() {
+    let model = small_model();
+    let f = &faces("val")[3];
+    let truth = facemirror::asm::read_pts(&f.with_extension("pts")).unwrap();
+    let gray = facemirror::detect::to_gray(&facemirror::imageio::load_rgb(f).unwrap());
+    let pyr = facemirror::asm::ImagePyramid::new(&gray);
+    let on = model.search(&pyr, &truth, 1);
+    let width = truth[16][0] - truth[0][0];
+    let off: Vec<[f64; 2]> = truth
+        .iter()
+        .map(|p| [p[0] + width, p[1] + 0.3 * width])
+        .collect();
+    let away = model.search(&pyr, &off, 1);
+    assert!(on.confidence > 0.6, "on the face: {}", on.confidence);
+    assert!(away.confidence < 0.4, "off the face: {}", away.confidence);
+    assert!(on.quality.iter().all(|q| (0.0..=1.0).contains(q)));
+}
+
+#[test]
+fn the_model_file_round_trips() {
+    let model = small_model();
+    let dir = common::output_dir();
+    let path = dir.join("small_asm.bin");
+    model.save(&path).unwrap();
+    let back = AsmModel::load(&path).unwrap();
+    assert_eq!(&back, model);
+}
+
+fn refuse(bytes: &[u8]) -> ModelFileError {
+    AsmModel::from_bytes(bytes, Path::new("test.bin")).expect_err("damaged file accepted")
+}
+
+#[test]
+fn damaged_or_foreign_files_are_refused_with_a_reason() {
+    let bytes = small_model().to_bytes();
+    let mut flipped = bytes.clone();
+    flipped[bytes.len() / 2] ^= 0x10;
+    assert!(matches!(refuse(&flipped), ModelFileError::Checksum { .. }));
+    assert!(matches!(
+        refuse(&bytes[..bytes.len() - 100]),
+        ModelFileError::Checksum { .. }
+    ));
+    assert!(matches!(
+        refuse(b"P6\n640 480\n255\n"),
+        ModelFileError::Foreign { .. }
+    ));
+    assert!(matches!(refuse(&[]), ModelFileError::Foreign { .. }));
+    let mut newer = bytes.clone();
+    newer[8] = 99;
+    let e = refuse(&newer);
+    assert!(
+        matches!(e, ModelFileError::Version { found: 99, .. }),
+        "{e}"
+    );
+    assert!(e.to_string().contains("test.bin"), "{e}");
+    let missing = AsmModel::load(Path::new("/nonexistent/asm.bin")).unwrap_err();
+    assert!(
+        missing.to_string().contains("/nonexistent/asm.bin"),
+        "{missing}"
+    );
+}
+
+/// Re-seals bytes with a valid checksum, so that the parser itself is exercised.
+fn reseal(mut body: Vec<u8>) -> Vec<u8> {
+    let sum = body.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, &b| {
+        (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3)
+    });
+    body.extend_from_slice(&sum.to_le_bytes());
+    body
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(48))]
+    #[test]
+    fn mangled_headers_with_valid_checksums_never_panic(
+        at in 12usize..400,
+        value in any::<u8>(),
+        cut in 0usize..2_000_000,
+    ) {
+        let bytes = small_model().to_bytes();
+        let mut body = bytes[..bytes.len() - 8].to_vec();
+        body[at] = value;
+        let changed = AsmModel::from_bytes(&reseal(body.clone()), Path::new("m.bin"));
+        if let Ok(m) = changed {
+            // A change the format cannot see (a byte of a number) still gives a model.
+            prop_assert_eq!(m.reference.len(), 68);
+        }
+        body.truncate(cut.min(body.len()));
+        let r = AsmModel::from_bytes(&reseal(body), Path::new("m.bin"));
+        if cut < bytes.len() - 8 {
+            prop_assert!(r.is_err());
+        }
+    }
+}
+
+#[test]
+fn the_committed_model_keeps_its_accuracy_on_val() {
+    let lm = FaceLandmarker::new(None).expect("assets/asm68.bin is committed");
+    let dir = faces("val")[0].parent().unwrap().to_path_buf();
+    let s = evaluate(&lm, &dir, None).unwrap();
+    assert_eq!(s.faces, 200);
+    // Measured: see the README's landmark table; these bounds sit just above it.
+    assert!(s.mean <= MEAN_BOUND, "mean NME {:.4}", s.mean);
+    assert!(s.fail_008 <= FAIL_BOUND, "failure rate {:.3}", s.fail_008);
+    assert!(
+        s.detection_failures <= 12,
+        "{} faces not found",
+        s.detection_failures
+    );
+}
+
+const MEAN_BOUND: f64 = 0.05;
+const FAIL_BOUND: f64 = 0.10;
