@@ -393,7 +393,7 @@ pub fn load_training_faces(
         .map(|f| {
             let points = read_pts(&f.with_extension("pts"))?;
             let gray = to_gray(&load_rgb(f)?);
-            let found = chain.detect(&equalize_hist(&gray));
+            let found = chain.detect_first(&equalize_hist(&gray));
             let face_box = found.and_then(|d| {
                 matching_face(&d.faces, &points).map(|i| FaceBox {
                     rect: rect_f64(d.faces[i]),

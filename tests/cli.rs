@@ -270,3 +270,91 @@ fn detect_refuses_bad_cascades_and_arguments() {
         "holds no JPEG or PNG images",
     );
 }
+
+#[test]
+fn landmarks_prints_68_points_per_face_and_draws_them() {
+    let photo = common::data()
+        .find("photos/codait_luciano.jpg", "")
+        .unwrap();
+    let draw = common::output_dir().join("landmarks-drawn");
+    let out = facemirror(&[
+        "landmarks",
+        photo.to_str().unwrap(),
+        "--json",
+        "--draw",
+        draw.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value =
+        serde_json::from_str(String::from_utf8_lossy(&out.stdout).trim()).unwrap();
+    let faces = v["faces"].as_array().unwrap();
+    assert_eq!(faces.len(), 1, "{v}");
+    let pts = faces[0]["points"].as_array().unwrap();
+    assert_eq!(pts.len(), 68);
+    // The points lie inside the face box, give or take the jaw and brows.
+    let b: Vec<f64> = faces[0]["box"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect();
+    for p in pts {
+        let (x, y) = (p[0].as_f64().unwrap(), p[1].as_f64().unwrap());
+        assert!(
+            x > b[0] - 0.3 * b[2] && x < b[0] + 1.3 * b[2],
+            "{x} outside {b:?}"
+        );
+        assert!(
+            y > b[1] - 0.3 * b[3] && y < b[1] + 1.4 * b[3],
+            "{y} outside {b:?}"
+        );
+    }
+    let c = faces[0]["confidence"].as_f64().unwrap();
+    assert!(c > 0.5 && c <= 1.0, "confidence {c}");
+    assert!(v["ms"].as_f64().unwrap() > 0.0);
+    let drawn = image::open(draw.join("codait_luciano.png")).unwrap();
+    assert_eq!(drawn.width(), 400);
+}
+
+#[test]
+fn landmark_commands_refuse_bad_models_and_inputs() {
+    let photo = common::data()
+        .find("photos/codait_luciano.jpg", "")
+        .unwrap();
+    let photo = photo.to_str().unwrap();
+    assert_fails_with(
+        &["landmarks", photo, "--model", "/nonexistent/asm.bin"],
+        "/nonexistent/asm.bin: cannot read the landmark model",
+    );
+    let foreign = tmp("foreign-model.bin");
+    std::fs::write(&foreign, b"GIF89a not a model").unwrap();
+    assert_fails_with(
+        &["landmarks", photo, "--model", &foreign],
+        "not a facemirror landmark model",
+    );
+    let mut bytes =
+        std::fs::read(Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/asm68.bin")).unwrap();
+    let mid = bytes.len() / 2;
+    bytes[mid] ^= 1;
+    let corrupt = tmp("corrupt-model.bin");
+    std::fs::write(&corrupt, &bytes).unwrap();
+    assert_fails_with(&["eval", "--model", &corrupt], "checksum mismatch");
+    let empty = common::output_dir().join("empty-annotated");
+    std::fs::create_dir_all(&empty).unwrap();
+    assert_fails_with(
+        &["eval", "--data", empty.to_str().unwrap()],
+        "holds no JPEG or PNG images",
+    );
+    let out = facemirror(&["landmarks", "/nonexistent/face.jpg"]);
+    assert!(!out.status.success());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("/nonexistent/face.jpg: cannot read the image"),
+        "{stderr}"
+    );
+    assert!(!stderr.contains("panicked"), "{stderr}");
+}

@@ -40,8 +40,9 @@ impl DetectorChain {
         DetectorChain::load(&DEFAULT_CHAIN, DetectParams::default())
     }
 
-    /// Detects in a prepared (gray, equalised) image; `None` when no cascade finds a face.
-    pub fn detect(&self, gray: &GrayImage) -> Option<ChainDetection> {
+    /// Detects in a prepared (gray, equalised) image with the first cascade that finds
+    /// anything; `None` when none does. Cheap, for frames where a face is expected.
+    pub fn detect_first(&self, gray: &GrayImage) -> Option<ChainDetection> {
         self.cascades.iter().enumerate().find_map(|(i, (_, c))| {
             let faces = detect(c, gray, &self.params);
             (!faces.is_empty()).then_some(ChainDetection { cascade: i, faces })

@@ -79,7 +79,7 @@ impl FaceLandmarker {
     /// [`Self::run_rgb`] for a grayscale image.
     pub fn run_gray(&self, gray: &GrayImage) -> ImageLandmarks {
         let t = Instant::now();
-        let found = self.chain.detect(&equalize_hist(gray));
+        let found = self.chain.detect_first(&equalize_hist(gray));
         let detect_ms = t.elapsed().as_secs_f64() * 1e3;
         let t = Instant::now();
         let mut faces = Vec::new();

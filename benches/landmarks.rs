@@ -1,0 +1,58 @@
+//! Criterion benchmarks of the landmark search with the committed model, on one core: from
+//! a detector box (all stages), from the previous frame's shape (the tracker's call), and
+//! the image pyramid both need.
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use facemirror::asm::{read_pts, ImagePyramid};
+use facemirror::data::DataDirs;
+use facemirror::detect::to_gray;
+use facemirror::track::{rect_f64, FaceLandmarker};
+
+fn benches(c: &mut Criterion) {
+    let lm = FaceLandmarker::new(None).expect("assets/asm68.bin");
+    let path = DataDirs::new(None)
+        .find("faces68/val.manifest.txt", "")
+        .expect("faces68")
+        .with_file_name("val");
+    let mut files: Vec<_> = std::fs::read_dir(&path)
+        .expect("val folder")
+        .map(|e| e.expect("entry").path())
+        .filter(|p| p.extension().is_some_and(|e| e == "jpg"))
+        .collect();
+    files.sort();
+    let rgb = facemirror::imageio::load_rgb(&files[0]).expect("decodes");
+    let gray = to_gray(&rgb);
+    let truth = read_pts(&files[0].with_extension("pts")).expect("pts");
+    let found = lm.run_gray(&gray);
+    let face = found.faces.first().expect("a face in the first val image");
+    let start = lm
+        .model
+        .start_from_box(rect_f64(face.face_box), face.cascade);
+    let pyr = ImagePyramid::new(&gray);
+    let first_tracked = lm
+        .model
+        .stages
+        .len()
+        .saturating_sub(lm.model.settings.track_stages);
+    let mut group = c.benchmark_group(format!(
+        "landmarks {}x{} face {}px",
+        gray.width(),
+        gray.height(),
+        face.face_box.w
+    ));
+    group.bench_function("pyramid", |b| b.iter(|| ImagePyramid::new(&gray)));
+    group.bench_function("search from box", |b| {
+        b.iter(|| lm.model.search(&pyr, &start, 0))
+    });
+    group.bench_function("search from previous shape", |b| {
+        b.iter(|| lm.model.search(&pyr, &truth, first_tracked))
+    });
+    group.finish();
+}
+
+criterion_group! {
+    name = landmark_benches;
+    config = Criterion::default().sample_size(30);
+    targets = benches
+}
+criterion_main!(landmark_benches);
