@@ -7,6 +7,7 @@ pub mod cli;
 pub mod data;
 pub mod detect;
 pub mod detect_cmd;
+pub mod fit;
 pub mod imageio;
 pub mod landmarks_cmd;
 pub mod render;
