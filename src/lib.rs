@@ -8,6 +8,7 @@ pub mod data;
 pub mod detect;
 pub mod detect_cmd;
 pub mod fit;
+pub mod fit_cmd;
 pub mod imageio;
 pub mod landmarks_cmd;
 pub mod render;

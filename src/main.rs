@@ -35,6 +35,8 @@ enum Command {
     Landmarks(facemirror::landmarks_cmd::LandmarksArgs),
     /// Landmark accuracy on annotated images (default: faces68/val).
     Eval(facemirror::landmarks_cmd::EvalArgs),
+    /// Fit CANDIDE-3 (pose, AUs, SUs) to the faces of a `landmarks` JSON-lines file.
+    Fit(facemirror::fit_cmd::FitArgs),
     /// Train the landmark model (default: on faces68/train, into assets/asm68.bin).
     TrainAsm(facemirror::landmarks_cmd::TrainArgs),
     /// Time one head frame (with and without MSAA) against an empty frame.
@@ -125,6 +127,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Detect(args) => facemirror::detect_cmd::run(&args)?,
         Command::Landmarks(args) => facemirror::landmarks_cmd::run_landmarks(&args)?,
         Command::Eval(args) => facemirror::landmarks_cmd::run_eval(&args, &data)?,
+        Command::Fit(args) => facemirror::fit_cmd::run(&args, &data)?,
         Command::TrainAsm(args) => facemirror::landmarks_cmd::run_train(&args, &data)?,
     }
     Ok(())

@@ -133,3 +133,174 @@ fn debug_per_au_errors() {
     }
     println!("iterations {}", its as f64 / 100.0);
 }
+
+fn val_faces() -> Vec<(std::path::PathBuf, Vec<[f64; 2]>)> {
+    let dir = common::data()
+        .find("faces68/val.manifest.txt", "")
+        .unwrap()
+        .with_file_name("val");
+    let mut files: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "pts"))
+        .collect();
+    files.sort();
+    files
+        .into_iter()
+        .map(|p| {
+            let pts = facemirror::asm::read_pts(&p).unwrap();
+            (p, pts)
+        })
+        .collect()
+}
+
+#[test]
+fn the_neutral_model_fits_the_mean_face_everywhere() {
+    // The Procrustes mean of the val shapes, 200 px between the outer eye corners.
+    let shapes: Vec<Vec<[f64; 2]>> = val_faces().into_iter().map(|f| f.1).collect();
+    let (mean, _) = facemirror::asm::generalised_procrustes(&shapes, 1e-9, 50);
+    let iod = (mean[36][0] - mean[45][0]).hypot(mean[36][1] - mean[45][1]);
+    let mean: Vec<[f64; 2]> = mean
+        .iter()
+        .map(|p| [320.0 + p[0] * 200.0 / iod, 240.0 + p[1] * 200.0 / iod])
+        .collect();
+    let model = common::model();
+    let mut settings = FitSettings::new(&model);
+    settings.driven_aus.clear();
+    let f = CandideFitter::new(&model, settings);
+    // Neutral: no AUs; the SUs adapt the model to the mean person.
+    let sus: Vec<usize> = (0..model.sus.len()).collect();
+    let fit = f.fit_units(&mean, &[], &sus, None, None).unwrap();
+    let worst = fit
+        .model_points
+        .iter()
+        .zip(&mean)
+        .map(|(m, p)| (m[0] - p[0]).hypot(m[1] - p[1]) / 200.0)
+        .enumerate()
+        .max_by(|a, b| a.1.total_cmp(&b.1))
+        .unwrap();
+    // Measured: mean 0.015, worst point (63, inner upper lip) 0.039 of the eye-corner
+    // distance.
+    assert!(fit.residual < 0.02, "mean residual {:.4}", fit.residual);
+    assert!(
+        worst.1 < 0.05,
+        "landmark {} is off by {:.3}",
+        worst.0,
+        worst.1
+    );
+    assert!(
+        fit.params.pose.rotation.abs().max_element() < 0.1,
+        "{:?}",
+        fit.params.pose
+    );
+}
+
+#[test]
+fn real_val_faces_fit_with_a_small_reprojection_error() {
+    let model = common::model();
+    let f = fitter(&model);
+    let all_sus: Vec<usize> = (0..model.sus.len()).collect();
+    let faces = val_faces();
+    let mut total = 0.0;
+    for (_, pts) in &faces {
+        let fit = f.fit_units(pts, &[], &all_sus, None, None).unwrap();
+        assert!(fit
+            .params
+            .au
+            .iter()
+            .chain(&fit.params.su)
+            .all(|v| v.is_finite()));
+        total += fit.residual;
+    }
+    let mean = total / faces.len() as f64;
+    // Measured 0.0216 on the 200 val faces' true points.
+    assert!(mean < 0.025, "mean reprojection error {mean:.4}");
+}
+
+#[test]
+fn calibration_recovers_the_shape_units_of_one_person() {
+    let model = common::model();
+    let f = fitter(&model);
+    let mut rng = common::Rng::new(11);
+    let mut person = model.neutral_params();
+    for name in [
+        "Head height",
+        "Eyes width",
+        "Mouth width",
+        "Eyes vertical position",
+    ] {
+        let i = model.su_index(name).unwrap();
+        person.su[i] = rng.range(-0.3, 0.3);
+    }
+    let frames: Vec<Vec<[f64; 2]>> = (0..8)
+        .map(|_| {
+            let mut p = random_params(&model, &f, &mut rng);
+            p.au.iter_mut().for_each(|a| *a = 0.0);
+            p.su = person.su.clone();
+            let mut pts = f.synthetic_points(&p);
+            for q in pts.iter_mut() {
+                q[0] += rng.range(-1.0, 1.0) as f64;
+                q[1] += rng.range(-1.0, 1.0) as f64;
+            }
+            pts
+        })
+        .collect();
+    let sus: Vec<usize> = (0..model.sus.len()).collect();
+    let su = f.calibrate(&frames, &sus).unwrap();
+    for name in [
+        "Head height",
+        "Eyes width",
+        "Mouth width",
+        "Eyes vertical position",
+    ] {
+        let i = model.su_index(name).unwrap();
+        assert!(
+            (su[i] - person.su[i]).abs() < 0.05,
+            "{name}: {} vs {}",
+            su[i],
+            person.su[i]
+        );
+    }
+}
+
+#[test]
+fn the_temporal_prior_steadies_a_still_face() {
+    let model = common::model();
+    let mut settings = FitSettings::new(&model);
+    let free = CandideFitter::new(&model, settings.clone());
+    settings.temporal = 1.0;
+    let steady = CandideFitter::new(&model, settings);
+    let mut rng = common::Rng::new(5);
+    let truth = random_params(&model, &free, &mut rng);
+    let clean = free.synthetic_points(&truth);
+    let su = truth.su.clone();
+    let (mut prev_a, mut prev_b) = (None, None);
+    let (mut jitter_a, mut jitter_b) = (0.0, 0.0);
+    let (mut last_a, mut last_b): (Option<f32>, Option<f32>) = (None, None);
+    let jaw = model.au_index("Jaw drop").unwrap();
+    for _ in 0..60 {
+        let pts: Vec<[f64; 2]> = clean
+            .iter()
+            .map(|p| {
+                [
+                    p[0] + rng.range(-1.5, 1.5) as f64,
+                    p[1] + rng.range(-1.5, 1.5) as f64,
+                ]
+            })
+            .collect();
+        let a = free.fit(&pts, &su, prev_a.as_ref(), None).unwrap().params;
+        let b = steady.fit(&pts, &su, prev_b.as_ref(), None).unwrap().params;
+        if let (Some(la), Some(lb)) = (last_a, last_b) {
+            jitter_a += (a.au[jaw] - la).abs();
+            jitter_b += (b.au[jaw] - lb).abs();
+        }
+        last_a = Some(a.au[jaw]);
+        last_b = Some(b.au[jaw]);
+        prev_a = Some(a);
+        prev_b = Some(b);
+    }
+    assert!(
+        jitter_b < 0.6 * jitter_a,
+        "jitter {jitter_b:.3} with the prior vs {jitter_a:.3}"
+    );
+}

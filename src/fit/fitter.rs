@@ -354,6 +354,80 @@ impl Residuals for Problem<'_> {
     }
 }
 
+/// The SUs alone, over several frames whose pose and AUs are held.
+struct JointSuProblem<'a> {
+    fitter: &'a CandideFitter,
+    frames: &'a [Vec<[f64; 2]>],
+    params: &'a [Params],
+    aus: &'a [usize],
+    sus: &'a [usize],
+}
+
+impl JointSuProblem<'_> {
+    fn frame_problem<'b>(
+        &'b self,
+        k: usize,
+        zero_au: &'b [f64],
+        zero_su: &'b [f64],
+    ) -> Problem<'b> {
+        Problem {
+            f: self.fitter,
+            obs: &self.frames[k],
+            aus: self.aus,
+            sus: self.sus,
+            fixed_au: zero_au,
+            fixed_su: zero_su,
+            inv_scale: 1.0 / (self.params[k].pose.scale as f64).max(1e-3),
+            temporal: None,
+            au_prior: self.fitter.settings.au_prior,
+            // Each frame carries its share of the SU prior.
+            su_prior: self.fitter.settings.su_prior / self.frames.len() as f64,
+        }
+    }
+}
+
+impl Residuals for JointSuProblem<'_> {
+    fn residual_count(&self) -> usize {
+        let zero_au = vec![0.0; self.fitter.n_au];
+        let zero_su = vec![0.0; self.fitter.n_su];
+        self.frame_problem(0, &zero_au, &zero_su).residual_count() * self.frames.len()
+    }
+
+    fn evaluate(&self, theta: &DVector<f64>, r: &mut DVector<f64>, jac: Option<&mut DMatrix<f64>>) {
+        let zero_au = vec![0.0; self.fitter.n_au];
+        let zero_su = vec![0.0; self.fitter.n_su];
+        let mut jac = jac;
+        let mut row = 0;
+        let first_su = POSE_LEN + self.aus.len();
+        for k in 0..self.frames.len() {
+            let prob = self.frame_problem(k, &zero_au, &zero_su);
+            let mut full = self.fitter.pack(&self.params[k], self.aus, self.sus);
+            for (i, v) in theta.iter().enumerate() {
+                full[first_su + i] = *v;
+            }
+            let m = prob.residual_count();
+            let mut rk = DVector::zeros(m);
+            match jac.as_deref_mut() {
+                Some(j) => {
+                    let mut jk = DMatrix::zeros(m, full.len());
+                    prob.evaluate(&full, &mut rk, Some(&mut jk));
+                    j.view_mut((row, 0), (m, theta.len()))
+                        .copy_from(&jk.view((0, first_su), (m, theta.len())));
+                }
+                None => prob.evaluate(&full, &mut rk, None),
+            }
+            r.rows_mut(row, m).copy_from(&rk);
+            row += m;
+        }
+    }
+
+    fn clamp(&self, theta: &mut DVector<f64>) {
+        for v in theta.iter_mut() {
+            *v = v.clamp(-1.0, 1.0);
+        }
+    }
+}
+
 /// The outline segment nearest to `o`: its index, the position `t ∈ [0, 1]` along it and
 /// its unit normal.
 fn nearest_segment(q: &[[f64; 2]], o: [f64; 2]) -> (usize, f64, [f64; 2]) {
@@ -598,6 +672,50 @@ impl CandideFitter {
             *o = [a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])];
         }
         out
+    }
+
+    /// Estimates the SUs `sus` jointly over several frames of one person's neutral face:
+    /// alternately fits every frame's pose with the SUs held, then the SUs with every
+    /// frame's pose held (one least-squares problem over all frames), four rounds. The
+    /// AUs stay at 0 (the face is neutral; a free "Lip stretcher" would take the place of
+    /// "Mouth width"). Returns the full SU vector.
+    pub fn calibrate(&self, frames: &[Vec<[f64; 2]>], sus: &[usize]) -> Result<Vec<f32>, FitError> {
+        for f in frames {
+            check(f)?;
+        }
+        if !self.settings.driven_aus.is_empty() {
+            let mut pose_only = self.clone();
+            pose_only.settings.driven_aus.clear();
+            return pose_only.calibrate(frames, sus);
+        }
+        let mut su = vec![0f32; self.n_su];
+        if frames.is_empty() {
+            return Ok(su);
+        }
+        let aus = &self.settings.driven_aus;
+        let mut per_frame: Vec<Params> = Vec::with_capacity(frames.len());
+        for f in frames {
+            per_frame.push(self.fit(f, &su, None, None)?.params);
+        }
+        for _ in 0..4 {
+            let joint = JointSuProblem {
+                fitter: self,
+                frames,
+                params: &per_frame,
+                aus,
+                sus,
+            };
+            let mut theta = DVector::from_iterator(sus.len(), sus.iter().map(|&i| su[i] as f64));
+            solve(&joint, &mut theta, &self.settings.lm);
+            for (k, &i) in sus.iter().enumerate() {
+                su[i] = theta[k] as f32;
+            }
+            for (p, f) in per_frame.iter_mut().zip(frames) {
+                let warm = p.clone();
+                *p = self.fit(f, &su, Some(&warm), None)?.params;
+            }
+        }
+        Ok(su)
     }
 
     /// Projects the deformed model's vertices with the fitted pose (for drawing).

@@ -1,0 +1,289 @@
+//! `facemirror fit`: CANDIDE-3 parameters for the faces of a `landmarks` JSON-lines file.
+
+use std::io::{BufRead, Write};
+use std::path::{Path, PathBuf};
+
+use serde_json::{json, Value};
+
+use crate::candide::{CandideModel, DeformBasis, WfmError};
+use crate::data::{DataDirs, DataNotFound};
+use crate::fit::{CandideFitter, FitResult, FitSettings};
+use crate::imageio::load_rgb;
+
+#[derive(Debug, Clone, clap::Args)]
+pub struct FitArgs {
+    /// JSON lines as `facemirror landmarks` writes them.
+    #[arg(long, value_name = "FILE.jsonl")]
+    pub landmarks: PathBuf,
+    /// Image size, for inputs that do not say it (recorded in the output).
+    #[arg(long, value_name = "WxH", value_parser = crate::cli::parse_size)]
+    pub image_size: Option<(u32, u32)>,
+    /// Output JSON lines: one params object per face.
+    #[arg(long, value_name = "FILE.jsonl")]
+    pub out: PathBuf,
+    /// Estimate the SUs once from the first N faces (one person, neutral), then hold
+    /// them; 0 fits the SUs of every face on its own.
+    #[arg(long, value_name = "N", default_value_t = 0)]
+    pub calibrate: usize,
+    /// Draw the projected mesh over each image into this folder.
+    #[arg(long, value_name = "DIR")]
+    pub draw: Option<PathBuf>,
+}
+
+/// Why `fit` failed.
+#[derive(Debug, thiserror::Error)]
+pub enum FitCmdError {
+    #[error(transparent)]
+    Data(#[from] DataNotFound),
+    #[error(transparent)]
+    Wfm(#[from] WfmError),
+    #[error("{path}: {message}")]
+    File { path: PathBuf, message: String },
+    #[error("{path}:{line}: {message}")]
+    Line {
+        path: PathBuf,
+        line: usize,
+        message: String,
+    },
+    #[error("{failed} of {total} faces could not be fitted")]
+    SomeFailed { failed: usize, total: usize },
+}
+
+/// One face read from a landmarks file.
+#[derive(Debug, Clone)]
+pub struct InputFace {
+    pub image: String,
+    pub size: Option<(u32, u32)>,
+    pub face_box: Value,
+    pub points: Vec<[f64; 2]>,
+    pub line: usize,
+}
+
+/// Reads every face of a landmarks JSON-lines file.
+pub fn read_landmarks(path: &Path) -> Result<Vec<InputFace>, FitCmdError> {
+    let file = std::fs::File::open(path).map_err(|e| FitCmdError::File {
+        path: path.to_path_buf(),
+        message: format!("cannot read: {e}"),
+    })?;
+    let mut out = Vec::new();
+    for (i, line) in std::io::BufReader::new(file).lines().enumerate() {
+        let bad = |message: String| FitCmdError::Line {
+            path: path.to_path_buf(),
+            line: i + 1,
+            message,
+        };
+        let line = line.map_err(|e| bad(e.to_string()))?;
+        if line.trim().is_empty() {
+            continue;
+        }
+        let v: Value = serde_json::from_str(&line).map_err(|e| bad(format!("not JSON: {e}")))?;
+        let image = v["image"].as_str().unwrap_or("").to_string();
+        let size = match (v["width"].as_u64(), v["height"].as_u64()) {
+            (Some(w), Some(h)) => Some((w as u32, h as u32)),
+            _ => None,
+        };
+        let faces = v["faces"]
+            .as_array()
+            .ok_or_else(|| bad("no `faces` array".into()))?;
+        for f in faces {
+            let pts = f["points"]
+                .as_array()
+                .ok_or_else(|| bad("a face without `points`".into()))?;
+            let points = pts
+                .iter()
+                .map(|p| match (p[0].as_f64(), p[1].as_f64()) {
+                    (Some(x), Some(y)) => Ok([x, y]),
+                    _ => Err(bad(format!("a point is not [x, y]: {p}"))),
+                })
+                .collect::<Result<Vec<_>, _>>()?;
+            out.push(InputFace {
+                image: image.clone(),
+                size,
+                face_box: f["box"].clone(),
+                points,
+                line: i + 1,
+            });
+        }
+    }
+    Ok(out)
+}
+
+fn round(v: f64) -> f64 {
+    (v * 1000.0).round() / 1000.0
+}
+
+/// The output object of one face.
+pub fn result_json(
+    model: &CandideModel,
+    face: &InputFace,
+    fit: &FitResult,
+    size: Option<(u32, u32)>,
+) -> Value {
+    let mut v = fit.params.to_json(model);
+    let o = v.as_object_mut().expect("params JSON is an object");
+    o.insert("image".into(), json!(face.image));
+    if let Some((w, h)) = size {
+        o.insert("width".into(), json!(w));
+        o.insert("height".into(), json!(h));
+    }
+    o.insert("box".into(), face.face_box.clone());
+    o.insert(
+        "model_points".into(),
+        json!(fit
+            .model_points
+            .iter()
+            .map(|p| [round(p[0]), round(p[1])])
+            .collect::<Vec<_>>()),
+    );
+    o.insert("residual".into(), json!(fit.residual));
+    o.insert("residual_px".into(), json!(fit.residual_px));
+    o.insert("iterations".into(), json!(fit.report.iterations));
+    v
+}
+
+/// `facemirror fit`.
+pub fn run(args: &FitArgs, data: &DataDirs) -> Result<(), FitCmdError> {
+    let model = CandideModel::load(&data.candide()?)?;
+    let fitter = CandideFitter::new(&model, FitSettings::new(&model));
+    let faces = read_landmarks(&args.landmarks)?;
+    let all_sus: Vec<usize> = (0..model.sus.len()).collect();
+    let out_err = |e: std::io::Error| FitCmdError::File {
+        path: args.out.clone(),
+        message: format!("cannot write: {e}"),
+    };
+    let mut out = std::io::BufWriter::new(std::fs::File::create(&args.out).map_err(out_err)?);
+    if let Some(d) = &args.draw {
+        std::fs::create_dir_all(d).map_err(|e| FitCmdError::File {
+            path: d.clone(),
+            message: e.to_string(),
+        })?;
+    }
+    let calibrated = if args.calibrate > 0 {
+        let frames: Vec<Vec<[f64; 2]>> = faces
+            .iter()
+            .take(args.calibrate)
+            .map(|f| f.points.clone())
+            .collect();
+        Some(
+            fitter
+                .calibrate(&frames, &all_sus)
+                .map_err(|e| FitCmdError::Line {
+                    path: args.landmarks.clone(),
+                    line: faces.first().map_or(1, |f| f.line),
+                    message: format!("calibration failed: {e}"),
+                })?,
+        )
+    } else {
+        None
+    };
+    let basis = DeformBasis::from_model(&model);
+    let mut failed = 0;
+    for face in &faces {
+        let result = match &calibrated {
+            Some(su) => fitter.fit(&face.points, su, None, None),
+            None => fitter.fit_units(&face.points, &[], &all_sus, None, None),
+        };
+        let fit = match result {
+            Ok(f) => f,
+            Err(e) => {
+                eprintln!(
+                    "facemirror: {}:{}: {}: {e}",
+                    args.landmarks.display(),
+                    face.line,
+                    face.image
+                );
+                failed += 1;
+                continue;
+            }
+        };
+        let size = face.size.or(args.image_size);
+        writeln!(out, "{}", result_json(&model, face, &fit, size)).map_err(out_err)?;
+        if let Some(d) = &args.draw {
+            if let Err(e) = draw_mesh(&model, &basis, &fit, face, d) {
+                eprintln!("facemirror: {e}");
+                failed += 1;
+            }
+        }
+    }
+    out.flush().map_err(out_err)?;
+    if failed > 0 {
+        return Err(FitCmdError::SomeFailed {
+            failed,
+            total: faces.len(),
+        });
+    }
+    Ok(())
+}
+
+/// Draws the projected mesh (thin green), the model points (blue) and the landmarks (red).
+fn draw_mesh(
+    model: &CandideModel,
+    basis: &DeformBasis,
+    fit: &FitResult,
+    face: &InputFace,
+    dir: &Path,
+) -> Result<(), FitCmdError> {
+    let path = PathBuf::from(&face.image);
+    let mut img = load_rgb(&path).map_err(|e| FitCmdError::File {
+        path: path.clone(),
+        message: e.to_string(),
+    })?;
+    let verts = CandideFitter::project_vertices(basis, &fit.params);
+    draw_overlay(
+        &mut img,
+        &model.faces,
+        &verts,
+        &fit.model_points,
+        &face.points,
+    );
+    let stem = path
+        .file_stem()
+        .map_or("face".into(), |s| s.to_string_lossy().into_owned());
+    let out = dir.join(format!("{stem}.png"));
+    img.save(&out).map_err(|e| FitCmdError::File {
+        path: out.clone(),
+        message: format!("cannot write the drawing: {e}"),
+    })
+}
+
+/// Mesh edges, model points and landmarks over an image.
+pub fn draw_overlay(
+    img: &mut image::RgbImage,
+    triangles: &[[u32; 3]],
+    verts: &[[f64; 2]],
+    model_points: &[[f64; 2]],
+    landmarks: &[[f64; 2]],
+) {
+    let (w, h) = (img.width() as i64, img.height() as i64);
+    let put = |img: &mut image::RgbImage, x: f64, y: f64, c: [u8; 3]| {
+        let (x, y) = (x.round() as i64, y.round() as i64);
+        if x >= 0 && y >= 0 && x < w && y < h {
+            img.put_pixel(x as u32, y as u32, image::Rgb(c));
+        }
+    };
+    for t in triangles {
+        for k in 0..3 {
+            let (a, b) = (verts[t[k] as usize], verts[t[(k + 1) % 3] as usize]);
+            let n = ((b[0] - a[0]).abs().max((b[1] - a[1]).abs()).ceil() as usize).clamp(1, 4000);
+            for i in 0..=n {
+                let s = i as f64 / n as f64;
+                put(
+                    img,
+                    a[0] + s * (b[0] - a[0]),
+                    a[1] + s * (b[1] - a[1]),
+                    [60, 220, 90],
+                );
+            }
+        }
+    }
+    let r = (w.max(h) / 300).max(1) as f64;
+    for (pts, c) in [(landmarks, [235u8, 40, 40]), (model_points, [60, 120, 255])] {
+        for p in pts {
+            for dy in -r as i64..=r as i64 {
+                for dx in -r as i64..=r as i64 {
+                    put(img, p[0] + dx as f64, p[1] + dy as f64, c);
+                }
+            }
+        }
+    }
+}
