@@ -212,7 +212,8 @@ fn the_committed_model_keeps_its_accuracy_on_val() {
     let dir = faces("val")[0].parent().unwrap().to_path_buf();
     let s = evaluate(&lm, &dir, None).unwrap();
     assert_eq!(s.faces, 200);
-    // Measured: see the README's landmark table; these bounds sit just above it.
+    // Measured: mean 0.0452, 9.0 % failures, 11 faces not found (the README's table);
+    // the bounds sit just above, the failure bound at the floor.
     assert!(s.mean <= MEAN_BOUND, "mean NME {:.4}", s.mean);
     assert!(s.fail_008 <= FAIL_BOUND, "failure rate {:.3}", s.fail_008);
     assert!(
@@ -222,5 +223,5 @@ fn the_committed_model_keeps_its_accuracy_on_val() {
     );
 }
 
-const MEAN_BOUND: f64 = 0.05;
+const MEAN_BOUND: f64 = 0.047;
 const FAIL_BOUND: f64 = 0.10;

@@ -358,3 +358,79 @@ fn landmark_commands_refuse_bad_models_and_inputs() {
     );
     assert!(!stderr.contains("panicked"), "{stderr}");
 }
+
+#[test]
+fn fit_writes_params_for_each_face_and_names_bad_lines() {
+    let photo = common::data()
+        .find("photos/codait_luciano.jpg", "")
+        .unwrap();
+    let lm = facemirror(&["landmarks", photo.to_str().unwrap()]);
+    assert!(lm.status.success());
+    let input = tmp("fit-in.jsonl");
+    std::fs::write(&input, &lm.stdout).unwrap();
+    let out = tmp("fit-out.jsonl");
+    let draw = common::output_dir().join("fit-drawn");
+    let run = facemirror(&[
+        "fit",
+        "--landmarks",
+        &input,
+        "--out",
+        &out,
+        "--draw",
+        draw.to_str().unwrap(),
+    ]);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let text = std::fs::read_to_string(&out).unwrap();
+    let v: serde_json::Value = serde_json::from_str(text.lines().next().unwrap()).unwrap();
+    assert_eq!(v["model_points"].as_array().unwrap().len(), 68);
+    assert!(v["au"]["Jaw drop"].is_number() && v["su"]["Head height"].is_number());
+    assert!(v["residual"].as_f64().unwrap() < 0.08, "{}", v["residual"]);
+    assert!(v["iterations"].as_u64().unwrap() >= 1);
+    // The output is a params file `render` reads.
+    let png = tmp("fit-render.png");
+    let r = facemirror(&["render", "--params", &out, "--out", &png, "--size", "64x64"]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    assert!(draw.join("codait_luciano.png").exists());
+
+    let bad = tmp("fit-bad.jsonl");
+    std::fs::write(
+        &bad,
+        format!(
+            "{}\n{{not json\n",
+            String::from_utf8_lossy(&lm.stdout).trim()
+        ),
+    )
+    .unwrap();
+    assert_fails_with(
+        &["fit", "--landmarks", &bad, "--out", &tmp("x.jsonl")],
+        "fit-bad.jsonl:2: not JSON",
+    );
+    let tiny = tmp("fit-tiny.jsonl");
+    let pts: Vec<[f64; 2]> = (0..68)
+        .map(|i| [10.0 + (i % 3) as f64 * 0.1, 10.0])
+        .collect();
+    std::fs::write(
+        &tiny,
+        serde_json::json!({"image": "x.jpg", "faces": [{"box": [0, 0, 1, 1], "points": pts}]})
+            .to_string(),
+    )
+    .unwrap();
+    let t = facemirror(&["fit", "--landmarks", &tiny, "--out", &tmp("y.jsonl")]);
+    assert!(!t.status.success());
+    let stderr = String::from_utf8_lossy(&t.stderr);
+    assert!(stderr.contains("too small a face"), "{stderr}");
+    assert_fails_with(
+        &[
+            "fit",
+            "--landmarks",
+            "/nonexistent.jsonl",
+            "--out",
+            &tmp("z.jsonl"),
+        ],
+        "/nonexistent.jsonl: cannot read",
+    );
+}

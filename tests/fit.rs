@@ -100,40 +100,6 @@ fn degenerate_points_are_refused() {
     ));
 }
 
-#[test]
-#[ignore]
-fn debug_per_au_errors() {
-    let model = common::model();
-    let f = fitter(&model);
-    let mut rng = common::Rng::new(7);
-    let mut err = vec![0.0f32; model.aus.len()];
-    let mut all: Vec<Vec<f32>> = vec![Vec::new(); model.aus.len()];
-    let mut its = 0;
-    for _ in 0..100 {
-        let truth = random_params(&model, &f, &mut rng);
-        let mut pts = f.synthetic_points(&truth);
-        if std::env::var("NOISE").is_ok() {
-            for p in pts.iter_mut() {
-                let (u1, u2) = (rng.range(1e-6, 1.0) as f64, rng.range(0.0, 1.0) as f64);
-                let r = (-2.0 * u1.ln()).sqrt();
-                p[0] += r * (std::f64::consts::TAU * u2).cos();
-                p[1] += r * (std::f64::consts::TAU * u2).sin();
-            }
-        }
-        let fit = f.fit(&pts, &truth.su, None, None).unwrap();
-        its += fit.report.iterations;
-        for i in 0..model.aus.len() {
-            err[i] = err[i].max((fit.params.au[i] - truth.au[i]).abs());
-            all[i].push((fit.params.au[i] - truth.au[i]).abs());
-        }
-    }
-    for (i, u) in model.aus.iter().enumerate() {
-        all[i].sort_by(f32::total_cmp);
-        println!("{:24} max {:.3} p95 {:.3}", u.name, err[i], all[i][94]);
-    }
-    println!("iterations {}", its as f64 / 100.0);
-}
-
 fn val_faces() -> Vec<(std::path::PathBuf, Vec<[f64; 2]>)> {
     let dir = common::data()
         .find("faces68/val.manifest.txt", "")

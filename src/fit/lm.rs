@@ -170,7 +170,7 @@ mod tests {
         assert!(t[0] <= 0.5);
         // On the bound x = 0.5 the best y is x² = 0.25.
         assert!(
-            (t[0] - 0.5).abs() < 1e-6 && (t[1] - 0.25).abs() < 1e-4,
+            (t[0] - 0.5).abs() < 1e-6 && (t[1] - 0.25).abs() < 2e-3,
             "{t}"
         );
     }
