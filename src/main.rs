@@ -37,6 +37,8 @@ enum Command {
     Eval(facemirror::landmarks_cmd::EvalArgs),
     /// Fit CANDIDE-3 (pose, AUs, SUs) to the faces of a `landmarks` JSON-lines file.
     Fit(facemirror::fit_cmd::FitArgs),
+    /// Track a face through a folder of frames: per-frame parameters as CSV or JSON.
+    Track(facemirror::track_cmd::TrackArgs),
     /// Train the landmark model (default: on faces68/train, into assets/asm68.bin).
     TrainAsm(facemirror::landmarks_cmd::TrainArgs),
     /// Time one head frame (with and without MSAA) against an empty frame.
@@ -128,6 +130,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Landmarks(args) => facemirror::landmarks_cmd::run_landmarks(&args)?,
         Command::Eval(args) => facemirror::landmarks_cmd::run_eval(&args, &data)?,
         Command::Fit(args) => facemirror::fit_cmd::run(&args, &data)?,
+        Command::Track(args) => facemirror::track_cmd::run(&args, &data)?,
         Command::TrainAsm(args) => facemirror::landmarks_cmd::run_train(&args, &data)?,
     }
     Ok(())

@@ -434,3 +434,76 @@ fn fit_writes_params_for_each_face_and_names_bad_lines() {
         "/nonexistent.jsonl: cannot read",
     );
 }
+
+#[test]
+fn track_writes_one_csv_row_per_frame_and_refuses_bad_sources() {
+    let dir = common::output_dir().join("track-in");
+    std::fs::create_dir_all(&dir).unwrap();
+    let photo = common::data()
+        .find("photos/codait_luciano.jpg", "")
+        .unwrap();
+    for i in 0..3 {
+        std::fs::copy(&photo, dir.join(format!("f{i}.jpg"))).unwrap();
+    }
+    let csv = tmp("track.csv");
+    let shots = common::output_dir().join("track-shots");
+    let out = facemirror(&[
+        "track",
+        "--input",
+        dir.to_str().unwrap(),
+        "--out",
+        &csv,
+        "--quiet",
+        "--screenshots",
+        shots.to_str().unwrap(),
+        "--every",
+        "2",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(lines.len(), 4, "header + 3 frames");
+    let header: Vec<&str> = lines[0].split(',').collect();
+    assert_eq!(
+        &header[..4],
+        &["frame", "timestamp", "success", "confidence"]
+    );
+    assert!(header.contains(&"au_Jaw_drop") && header.contains(&"x_67") && header.contains(&"y_0"));
+    for l in &lines[1..] {
+        let cells: Vec<&str> = l.split(',').collect();
+        assert_eq!(cells.len(), header.len());
+        assert_eq!(cells[2], "1", "the face is tracked: {l}");
+    }
+    assert!(shots.join("head_000000.png").exists() && shots.join("head_000002.png").exists());
+    let json = facemirror(&[
+        "track",
+        "--input",
+        dir.to_str().unwrap(),
+        "--json",
+        "--quiet",
+    ]);
+    let first: serde_json::Value = serde_json::from_str(
+        String::from_utf8_lossy(&json.stdout)
+            .lines()
+            .next()
+            .unwrap(),
+    )
+    .unwrap();
+    assert_eq!(first["state"], "acquire");
+    assert!(first["ms"]["total"].as_f64().unwrap() > 0.0);
+
+    assert_fails_with(
+        &["track", "--input", "/nonexistent/frames"],
+        "/nonexistent/frames: no such file or folder",
+    );
+    let empty = common::output_dir().join("track-empty");
+    std::fs::create_dir_all(&empty).unwrap();
+    assert_fails_with(
+        &["track", "--input", empty.to_str().unwrap()],
+        "holds no JPEG or PNG images",
+    );
+}

@@ -1,7 +1,11 @@
-//! The per-frame pipeline: faces, landmarks, and (later) the fit and the tracker state.
+//! The per-frame pipeline: faces, landmarks, the fit, the tracker's state and smoothing.
 
 mod landmarker;
+mod one_euro;
+mod tracker;
 
 pub use landmarker::{
     load_model, rect_f64, FaceLandmarker, FaceLandmarks, ImageLandmarks, LandmarkerError,
 };
+pub use one_euro::{OneEuroFilter, OneEuroSettings};
+pub use tracker::{bounding_box, StageTimes, TrackResult, TrackState, Tracker, TrackerSettings};

@@ -1,0 +1,253 @@
+//! `facemirror track`: the whole pipeline on a folder of frames, without a window —
+//! an OpenFace-style CSV (or JSON lines) of per-frame parameters and landmarks, and
+//! rendered head screenshots.
+
+use std::io::Write;
+use std::path::PathBuf;
+
+use serde_json::json;
+
+use crate::candide::{CandideModel, Params};
+use crate::capture::{CaptureError, FrameSource, ImageFolder};
+use crate::data::DataDirs;
+use crate::detect::to_gray;
+use crate::fit::{CandideFitter, FitSettings};
+use crate::render::{render_image, Gpu, OrbitCamera, SnapshotOptions};
+use crate::scene::HeadScene;
+use crate::track::{FaceLandmarker, TrackResult, Tracker, TrackerSettings};
+
+#[derive(Debug, Clone, clap::Args)]
+pub struct TrackArgs {
+    /// A folder of frames (JPEG/PNG, sorted by name).
+    #[arg(long, value_name = "DIR")]
+    pub input: PathBuf,
+    /// Output file (default: standard output).
+    #[arg(long, value_name = "FILE")]
+    pub out: Option<PathBuf>,
+    /// One JSON object per frame (with stage timings and the state) instead of CSV.
+    #[arg(long)]
+    pub json: bool,
+    /// Write rendered head PNGs into this folder…
+    #[arg(long, value_name = "DIR")]
+    pub screenshots: Option<PathBuf>,
+    /// …every N frames.
+    #[arg(long, default_value_t = 30, value_parser = clap::value_parser!(u64).range(1..))]
+    pub every: u64,
+    /// Estimate the SUs from the first N tracked frames (a neutral face), then hold them.
+    #[arg(long, value_name = "N", default_value_t = 0)]
+    pub calibrate: usize,
+    /// Frame rate of the folder's frames (for timestamps and smoothing).
+    #[arg(long, default_value_t = 30.0)]
+    pub fps: f64,
+    /// No One-Euro smoothing of the output parameters.
+    #[arg(long)]
+    pub no_smoothing: bool,
+    /// Landmark model (default: assets/asm68.bin).
+    #[arg(long, value_name = "FILE")]
+    pub model: Option<PathBuf>,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// Why `track` failed.
+#[derive(Debug, thiserror::Error)]
+pub enum TrackCmdError {
+    #[error(transparent)]
+    Capture(#[from] CaptureError),
+    #[error(transparent)]
+    Landmarker(#[from] crate::track::LandmarkerError),
+    #[error(transparent)]
+    Scene(#[from] crate::scene::SceneError),
+    #[error(transparent)]
+    Render(#[from] crate::render::RenderError),
+    #[error("{path}: {message}")]
+    Output { path: PathBuf, message: String },
+    #[error("{failed} of {total} frames could not be read")]
+    SomeFailed { failed: usize, total: usize },
+}
+
+fn column_name(prefix: &str, name: &str) -> String {
+    format!("{prefix}_{}", name.replace(' ', "_"))
+}
+
+/// The CSV header: frame, timestamp, success, confidence, pose, AUs, SUs, x_i, y_i.
+pub fn csv_header(model: &CandideModel) -> String {
+    let mut cols: Vec<String> = ["frame", "timestamp", "success", "confidence"]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+    for p in ["rx", "ry", "rz", "scale", "tx", "ty"] {
+        cols.push(format!("pose_{p}"));
+    }
+    cols.extend(model.aus.iter().map(|u| column_name("au", &u.name)));
+    cols.extend(model.sus.iter().map(|u| column_name("su", &u.name)));
+    cols.extend((0..68).map(|i| format!("x_{i}")));
+    cols.extend((0..68).map(|i| format!("y_{i}")));
+    cols.join(",")
+}
+
+fn pose_values(p: &Params) -> [f32; 6] {
+    [
+        p.pose.rotation.x,
+        p.pose.rotation.y,
+        p.pose.rotation.z,
+        p.pose.scale,
+        p.pose.translation.x,
+        p.pose.translation.y,
+    ]
+}
+
+/// One CSV row.
+pub fn csv_row(r: &TrackResult) -> String {
+    let mut v: Vec<String> = vec![
+        r.frame.to_string(),
+        format!("{:.4}", r.timestamp),
+        (r.success as u8).to_string(),
+        format!("{:.3}", r.confidence),
+    ];
+    v.extend(pose_values(&r.params).iter().map(|x| format!("{x:.5}")));
+    v.extend(
+        r.params
+            .au
+            .iter()
+            .chain(&r.params.su)
+            .map(|x| format!("{x:.4}")),
+    );
+    for c in 0..2 {
+        for i in 0..68 {
+            v.push(
+                r.points
+                    .get(i)
+                    .map_or(String::new(), |p| format!("{:.2}", p[c])),
+            );
+        }
+    }
+    v.join(",")
+}
+
+/// One JSON line.
+pub fn json_row(model: &CandideModel, r: &TrackResult) -> serde_json::Value {
+    let mut v = r.params.to_json(model);
+    let o = v.as_object_mut().expect("an object");
+    o.insert("frame".into(), json!(r.frame));
+    o.insert("timestamp".into(), json!(r.timestamp));
+    o.insert("success".into(), json!(r.success));
+    o.insert("confidence".into(), json!(r.confidence));
+    o.insert("state".into(), json!(r.state.name()));
+    o.insert("points".into(), json!(r.points));
+    o.insert(
+        "ms".into(),
+        json!({"detect": r.ms.detect, "landmarks": r.ms.landmarks, "fit": r.ms.fit, "total": r.ms.total}),
+    );
+    v
+}
+
+/// `facemirror track`.
+pub fn run(args: &TrackArgs, data: &DataDirs) -> Result<(), TrackCmdError> {
+    let mut source = ImageFolder::open(&args.input, args.fps)?;
+    let scene = HeadScene::load(data, None, None)?;
+    let model = &scene.model;
+    let landmarker = FaceLandmarker::new(args.model.as_deref())?;
+    let fitter = CandideFitter::new(
+        model,
+        FitSettings {
+            temporal: 0.3,
+            predict: false,
+            ..FitSettings::new(model)
+        },
+    );
+    let settings = TrackerSettings {
+        smooth: !args.no_smoothing,
+        ..TrackerSettings::default()
+    };
+    let mut tracker = Tracker::new(&landmarker, &fitter, model.neutral_params(), settings);
+    let out_path = args.out.clone().unwrap_or_else(|| PathBuf::from("-"));
+    let out_err = |e: std::io::Error| TrackCmdError::Output {
+        path: out_path.clone(),
+        message: format!("cannot write: {e}"),
+    };
+    let mut out: Box<dyn Write> = match &args.out {
+        Some(p) => Box::new(std::io::BufWriter::new(
+            std::fs::File::create(p).map_err(out_err)?,
+        )),
+        None => Box::new(std::io::BufWriter::new(std::io::stdout())),
+    };
+    let gpu = match &args.screenshots {
+        Some(d) => {
+            std::fs::create_dir_all(d).map_err(|e| TrackCmdError::Output {
+                path: d.clone(),
+                message: e.to_string(),
+            })?;
+            Some(Gpu::headless()?)
+        }
+        None => None,
+    };
+    if !args.json {
+        writeln!(out, "{}", csv_header(model)).map_err(out_err)?;
+    }
+    let bar = if args.quiet {
+        indicatif::ProgressBar::hidden()
+    } else {
+        indicatif::ProgressBar::new(source.len_hint().unwrap_or(0) as u64)
+    };
+    let mut calibration: Vec<Vec<[f64; 2]>> = Vec::new();
+    let (mut failed, mut total) = (0, 0);
+    while let Some(frame) = source.next_frame() {
+        total += 1;
+        bar.inc(1);
+        let frame = match frame {
+            Ok(f) => f,
+            Err(e) => {
+                bar.suspend(|| eprintln!("facemirror: {e}"));
+                failed += 1;
+                continue;
+            }
+        };
+        let result = tracker.process(&to_gray(&frame.image), frame.index, frame.timestamp);
+        if args.calibrate > 0 && calibration.len() < args.calibrate && result.success {
+            calibration.push(result.points.clone());
+            if calibration.len() == args.calibrate {
+                let all: Vec<usize> = (0..model.sus.len()).collect();
+                if let Ok(su) = fitter.calibrate(&calibration, &all) {
+                    tracker.su = su;
+                }
+            }
+        }
+        let line = if args.json {
+            json_row(model, &result).to_string()
+        } else {
+            csv_row(&result)
+        };
+        if writeln!(out, "{line}").is_err() && args.out.is_none() {
+            // The reader went away (a closed pipe).
+            return Ok(());
+        }
+        if let (Some(gpu), Some(dir)) = (&gpu, &args.screenshots) {
+            if frame.index.is_multiple_of(args.every) {
+                let img = render_image(
+                    gpu,
+                    &scene,
+                    &result.params,
+                    &OrbitCamera::default(),
+                    SnapshotOptions {
+                        width: 480,
+                        height: 480,
+                        ..Default::default()
+                    },
+                )?;
+                let path = dir.join(format!("head_{:06}.png", frame.index));
+                img.save(&path).map_err(|e| TrackCmdError::Output {
+                    path: path.clone(),
+                    message: e.to_string(),
+                })?;
+            }
+        }
+    }
+    bar.finish_and_clear();
+    out.flush().map_err(out_err)?;
+    if failed > 0 {
+        return Err(TrackCmdError::SomeFailed { failed, total });
+    }
+    Ok(())
+}
