@@ -7,7 +7,7 @@ use std::time::Instant;
 use serde_json::json;
 
 use crate::detect::{detect, prepare, Cascade, CascadeError, DetectParams, Rect};
-use crate::imageio::{is_image_path, load_rgb};
+use crate::imageio::{list_images, load_rgb};
 
 #[derive(Debug, Clone, clap::Args)]
 pub struct DetectArgs {
@@ -67,16 +67,10 @@ pub fn expand_inputs(inputs: &[PathBuf]) -> Result<Vec<PathBuf>, DetectCmdError>
     let mut out = Vec::new();
     for p in inputs {
         if p.is_dir() {
-            let entries = std::fs::read_dir(p).map_err(|e| DetectCmdError::Input {
+            let files = list_images(p).map_err(|e| DetectCmdError::Input {
                 path: p.clone(),
                 message: e.to_string(),
             })?;
-            let mut files: Vec<PathBuf> = entries
-                .filter_map(|e| e.ok())
-                .map(|e| e.path())
-                .filter(|f| is_image_path(f))
-                .collect();
-            files.sort();
             if files.is_empty() {
                 return Err(DetectCmdError::Input {
                     path: p.clone(),
@@ -111,10 +105,40 @@ pub fn run(args: &DetectArgs) -> Result<(), DetectCmdError> {
             message: e.to_string(),
         })?;
     }
+    let failed = for_each_image(&files, |f, rgb| {
+        let gray = prepare(rgb);
+        let t = Instant::now();
+        let faces = pool.install(|| detect(&cascade, &gray, &params));
+        let ms = t.elapsed().as_secs_f64() * 1e3;
+        let boxes: Vec<[i32; 4]> = faces.iter().map(Rect::to_array).collect();
+        let line = json!({"image": f.display().to_string(), "width": rgb.width(), "height": rgb.height(), "faces": boxes, "ms": (ms * 1000.0).round() / 1000.0});
+        let drawn = match &args.draw {
+            Some(d) => draw_boxes(rgb, &faces, &d.join(drawn_name(f))),
+            None => Ok(()),
+        };
+        (line.to_string(), drawn)
+    });
+    match failed {
+        Some(failed) if failed > 0 => Err(DetectCmdError::SomeFailed {
+            failed,
+            total: files.len(),
+        }),
+        _ => Ok(()),
+    }
+}
+
+/// Runs `per_image` on every readable image of `files` and prints the line it returns;
+/// an unreadable image, or a drawing `per_image` could not write, is reported on stderr
+/// and counted. Returns the count, or `None` when standard output closed (a closed pipe:
+/// nothing more to say).
+pub fn for_each_image<E: std::fmt::Display>(
+    files: &[PathBuf],
+    mut per_image: impl FnMut(&Path, &image::RgbImage) -> (String, Result<(), E>),
+) -> Option<usize> {
     let mut failed = 0;
     let stdout = std::io::stdout();
     let mut out = stdout.lock();
-    for f in &files {
+    for f in files {
         let rgb = match load_rgb(f) {
             Ok(i) => i,
             Err(e) => {
@@ -123,33 +147,20 @@ pub fn run(args: &DetectArgs) -> Result<(), DetectCmdError> {
                 continue;
             }
         };
-        let gray = prepare(&rgb);
-        let t = Instant::now();
-        let faces = pool.install(|| detect(&cascade, &gray, &params));
-        let ms = t.elapsed().as_secs_f64() * 1e3;
-        let boxes: Vec<[i32; 4]> = faces.iter().map(Rect::to_array).collect();
-        let line = json!({"image": f.display().to_string(), "width": rgb.width(), "height": rgb.height(), "faces": boxes, "ms": (ms * 1000.0).round() / 1000.0});
+        let (line, drawn) = per_image(f, &rgb);
         if writeln!(out, "{line}").is_err() {
-            // The reader went away (a closed pipe): nothing more to say.
-            return Ok(());
+            return None;
         }
-        if let Some(d) = &args.draw {
-            if let Err(e) = draw_boxes(&rgb, &faces, &d.join(drawn_name(f))) {
-                eprintln!("facemirror: {e}");
-                failed += 1;
-            }
+        if let Err(e) = drawn {
+            eprintln!("facemirror: {e}");
+            failed += 1;
         }
     }
-    if failed > 0 {
-        return Err(DetectCmdError::SomeFailed {
-            failed,
-            total: files.len(),
-        });
-    }
-    Ok(())
+    Some(failed)
 }
 
-fn drawn_name(f: &Path) -> String {
+/// The file name a drawing of image `f` gets: its stem as a PNG.
+pub fn drawn_name(f: &Path) -> String {
     let stem = f
         .file_stem()
         .map(|s| s.to_string_lossy().into_owned())

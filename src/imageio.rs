@@ -45,6 +45,17 @@ pub fn load_rgb(path: &Path) -> Result<RgbImage, ImageLoadError> {
     decode_rgb(&bytes).map_err(err)
 }
 
+/// The image files of a folder, sorted by name.
+pub fn list_images(dir: &Path) -> std::io::Result<Vec<PathBuf>> {
+    let mut files: Vec<PathBuf> = std::fs::read_dir(dir)?
+        .filter_map(|e| e.ok())
+        .map(|e| e.path())
+        .filter(|f| is_image_path(f))
+        .collect();
+    files.sort();
+    Ok(files)
+}
+
 /// True for file names the image readers take (by extension).
 pub fn is_image_path(path: &Path) -> bool {
     path.extension()

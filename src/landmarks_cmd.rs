@@ -1,17 +1,16 @@
 //! `facemirror landmarks`, `eval` and `train-asm`: 68 points for images, their accuracy on
 //! an annotated folder, and training the model.
 
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use rayon::prelude::*;
 use serde_json::json;
 
 use crate::asm::{
-    nme, read_pts, AsmModel, AsmSettings, FaceBox, ModelFileError, PtsError, TrainSample,
+    bounds, nme, read_pts, AsmModel, AsmSettings, FaceBox, ModelFileError, PtsError, TrainSample,
 };
 use crate::detect::{equalize_hist, to_gray, CascadeError, DetectorChain, Rect, DEFAULT_CHAIN};
-use crate::detect_cmd::{expand_inputs, DetectCmdError};
+use crate::detect_cmd::{drawn_name, expand_inputs, for_each_image, DetectCmdError};
 use crate::imageio::{load_rgb, ImageLoadError};
 use crate::track::{rect_f64, FaceLandmarker, ImageLandmarks, LandmarkerError};
 
@@ -113,19 +112,8 @@ pub fn run_landmarks(args: &LandmarksArgs) -> Result<(), LandmarksCmdError> {
     let lm = FaceLandmarker::new(args.model.as_deref())?;
     let files = expand_inputs(&args.inputs)?;
     make_dir(&args.draw)?;
-    let mut failed = 0;
-    let stdout = std::io::stdout();
-    let mut out = stdout.lock();
-    for f in &files {
-        let rgb = match load_rgb(f) {
-            Ok(i) => i,
-            Err(e) => {
-                eprintln!("facemirror: {e}");
-                failed += 1;
-                continue;
-            }
-        };
-        let res = lm.run_rgb(&rgb);
+    let failed = for_each_image(&files, |f, rgb| {
+        let res = lm.run_rgb(rgb);
         let faces: Vec<serde_json::Value> = res
             .faces
             .iter()
@@ -144,31 +132,19 @@ pub fn run_landmarks(args: &LandmarksArgs) -> Result<(), LandmarksCmdError> {
             "faces": faces,
             "ms": round3(res.detect_ms + res.landmarks_ms),
         });
-        if writeln!(out, "{line}").is_err() {
-            return Ok(());
-        }
-        if let Some(d) = &args.draw {
-            if let Err(e) = draw(&rgb, &res, None, &d.join(drawn_name(f))) {
-                eprintln!("facemirror: {e}");
-                failed += 1;
-            }
-        }
-    }
-    if failed > 0 {
-        return Err(LandmarksCmdError::SomeFailed {
+        let drawn = match &args.draw {
+            Some(d) => draw(rgb, &res, None, &d.join(drawn_name(f))),
+            None => Ok(()),
+        };
+        (line.to_string(), drawn)
+    });
+    match failed {
+        Some(failed) if failed > 0 => Err(LandmarksCmdError::SomeFailed {
             failed,
             total: files.len(),
-        });
+        }),
+        _ => Ok(()),
     }
-    Ok(())
-}
-
-fn drawn_name(f: &Path) -> String {
-    let stem = f
-        .file_stem()
-        .map(|s| s.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "image".into());
-    format!("{stem}.png")
 }
 
 /// Draws boxes (green outline), found points (green) and true points (red, if given).
@@ -221,11 +197,7 @@ fn annotated(dir: &Path) -> Result<Vec<PathBuf>, LandmarksCmdError> {
 
 /// The face box that best matches the true points' bounding box (IoU > 0.3).
 pub fn matching_face(faces: &[Rect], truth: &[[f64; 2]]) -> Option<usize> {
-    let (mut lo, mut hi) = ([f64::MAX; 2], [f64::MIN; 2]);
-    for p in truth {
-        lo = [lo[0].min(p[0]), lo[1].min(p[1])];
-        hi = [hi[0].max(p[0]), hi[1].max(p[1])];
-    }
+    let (lo, hi) = bounds(truth);
     let gt = Rect {
         x: lo[0] as i32,
         y: lo[1] as i32,

@@ -76,6 +76,18 @@ pub fn mirror_shape(shape: &[[f64; 2]], width: f64) -> Vec<[f64; 2]> {
         .collect()
 }
 
+/// The corners `(min, max)` of a shape's bounding box.
+pub fn bounds(shape: &[[f64; 2]]) -> ([f64; 2], [f64; 2]) {
+    shape
+        .iter()
+        .fold(([f64::MAX; 2], [f64::MIN; 2]), |(lo, hi), p| {
+            (
+                [lo[0].min(p[0]), lo[1].min(p[1])],
+                [hi[0].max(p[0]), hi[1].max(p[1])],
+            )
+        })
+}
+
 /// Normalised mean error: mean point distance over the outer-eye-corner distance.
 pub fn nme(found: &[[f64; 2]], truth: &[[f64; 2]]) -> f64 {
     let (l, r) = OUTER_EYE_CORNERS;

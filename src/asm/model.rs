@@ -206,11 +206,11 @@ struct Variant<'a> {
 }
 
 impl Variant<'_> {
-    fn gray(&self) -> image::GrayImage {
+    fn gray(&self) -> std::borrow::Cow<'_, image::GrayImage> {
         if self.mirrored {
-            image::imageops::flip_horizontal(&self.sample.gray)
+            std::borrow::Cow::Owned(image::imageops::flip_horizontal(&self.sample.gray))
         } else {
-            self.sample.gray.clone()
+            std::borrow::Cow::Borrowed(&self.sample.gray)
         }
     }
 }

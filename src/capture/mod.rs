@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 
 use image::RgbImage;
 
-use crate::imageio::{is_image_path, load_rgb};
+use crate::imageio::{list_images, load_rgb};
 
 /// Why frames could not be had.
 #[derive(Debug, thiserror::Error)]
@@ -57,13 +57,7 @@ impl ImageFolder {
                 "not a folder of images (video files are not supported yet)".into(),
             ));
         }
-        let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
-            .map_err(|e| err(e.to_string()))?
-            .filter_map(|e| e.ok())
-            .map(|e| e.path())
-            .filter(|p| is_image_path(p))
-            .collect();
-        files.sort();
+        let files = list_images(dir).map_err(|e| err(e.to_string()))?;
         if files.is_empty() {
             return Err(err("the folder holds no JPEG or PNG images".into()));
         }

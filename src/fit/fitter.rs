@@ -180,6 +180,30 @@ fn rot(rx: f64, ry: f64, rz: f64) -> [[f64; 9]; 4] {
     ]
 }
 
+/// `[rx, ry, rz, s, tx, ty]` of a parameter set.
+fn pose_theta(p: &Params) -> [f64; POSE_LEN] {
+    let (r, t) = (p.pose.rotation, p.pose.translation);
+    [
+        r.x as f64,
+        r.y as f64,
+        r.z as f64,
+        p.pose.scale as f64,
+        t.x as f64,
+        t.y as f64,
+    ]
+}
+
+/// Image positions of pre-pose points under the pose in `theta[..6]`.
+fn project(theta: &DVector<f64>, pts: &[[f64; 3]]) -> Vec<[f64; 2]> {
+    let [rm, ..] = rot(theta[0], theta[1], theta[2]);
+    pts.iter()
+        .map(|&p| {
+            let v = proj(&rm, p);
+            [theta[4] + theta[3] * v[0], theta[5] + theta[3] * v[1]]
+        })
+        .collect()
+}
+
 /// The first two rows of `R·p` with the image's y flip: `(Rp)ₓ, −(Rp)ᵧ`.
 #[inline]
 fn proj(r: &[f64; 9], p: [f64; 3]) -> [f64; 2] {
@@ -236,15 +260,9 @@ impl Residuals for Problem<'_> {
         let f = self.f;
         let n = self.n();
         let [rm, drx, dry, drz] = rot(theta[0], theta[1], theta[2]);
-        let (s, tx, ty) = (theta[3], theta[4], theta[5]);
+        let s = theta[3];
         let pts = self.sites(theta);
-        let q: Vec<[f64; 2]> = pts
-            .iter()
-            .map(|&p| {
-                let v = proj(&rm, p);
-                [tx + s * v[0], ty + s * v[1]]
-            })
-            .collect();
+        let q = project(theta, &pts);
         // Jacobian rows of a site's projection: 2 × n.
         let site_jac = |i: usize, out: &mut [[f64; 2]]| {
             let p = pts[i];
@@ -459,11 +477,7 @@ fn check(points: &[[f64; 2]]) -> Result<f64, FitError> {
     }
     let (l, r) = crate::asm::OUTER_EYE_CORNERS;
     let iod = (points[l][0] - points[r][0]).hypot(points[l][1] - points[r][1]);
-    let (mut lo, mut hi) = ([f64::MAX; 2], [f64::MIN; 2]);
-    for p in points {
-        lo = [lo[0].min(p[0]), lo[1].min(p[1])];
-        hi = [hi[0].max(p[0]), hi[1].max(p[1])];
-    }
+    let (lo, hi) = crate::asm::bounds(points);
     let span = (hi[0] - lo[0]).max(hi[1] - lo[1]);
     if span < 8.0 || iod < 2.0 {
         return Err(FitError::Degenerate(span));
@@ -627,14 +641,7 @@ impl CandideFitter {
     }
 
     fn pack(&self, p: &Params, aus: &[usize], sus: &[usize]) -> DVector<f64> {
-        let mut v = vec![
-            p.pose.rotation.x as f64,
-            p.pose.rotation.y as f64,
-            p.pose.rotation.z as f64,
-            p.pose.scale as f64,
-            p.pose.translation.x as f64,
-            p.pose.translation.y as f64,
-        ];
+        let mut v = pose_theta(p).to_vec();
         v.extend(
             aus.iter()
                 .map(|&i| p.au.get(i).copied().unwrap_or(0.0) as f64),
@@ -652,15 +659,7 @@ impl CandideFitter {
         theta: &DVector<f64>,
         obs: &[[f64; 2]],
     ) -> Vec<[f64; 2]> {
-        let [rm, ..] = rot(theta[0], theta[1], theta[2]);
-        let q: Vec<[f64; 2]> = problem
-            .sites(theta)
-            .iter()
-            .map(|&p| {
-                let v = proj(&rm, p);
-                [theta[4] + theta[3] * v[0], theta[5] + theta[3] * v[1]]
-            })
-            .collect();
+        let q = project(theta, &problem.sites(theta));
         let mut out = vec![[0.0; 2]; 68];
         for (k, &lm) in self.fixed_landmarks.iter().enumerate() {
             out[lm] = q[k];
@@ -720,24 +719,15 @@ impl CandideFitter {
 
     /// Projects the deformed model's vertices with the fitted pose (for drawing).
     pub fn project_vertices(basis: &DeformBasis, params: &Params) -> Vec<[f64; 2]> {
-        let r = params.pose.rotation;
-        let [rm, ..] = rot(r.x as f64, r.y as f64, r.z as f64);
-        let (s, tx, ty) = (
-            params.pose.scale as f64,
-            params.pose.translation.x as f64,
-            params.pose.translation.y as f64,
-        );
-        basis
+        let shape: Vec<[f64; 3]> = basis
             .shape(&Params {
                 pose: Pose::default(),
                 ..params.clone()
             })
             .iter()
-            .map(|p| {
-                let v = proj(&rm, [p.x as f64, p.y as f64, p.z as f64]);
-                [tx + s * v[0], ty + s * v[1]]
-            })
-            .collect()
+            .map(|p| [p.x as f64, p.y as f64, p.z as f64])
+            .collect();
+        project(&DVector::from_vec(pose_theta(params).to_vec()), &shape)
     }
 
     /// The image points of the correspondences for given parameters (fixed landmarks
@@ -761,15 +751,7 @@ impl CandideFitter {
             au_prior: 0.0,
             su_prior: 0.0,
         };
-        let [rm, ..] = rot(theta[0], theta[1], theta[2]);
-        let q: Vec<[f64; 2]> = problem
-            .sites(&theta)
-            .iter()
-            .map(|&p| {
-                let v = proj(&rm, p);
-                [theta[4] + theta[3] * v[0], theta[5] + theta[3] * v[1]]
-            })
-            .collect();
+        let q = project(&theta, &problem.sites(&theta));
         let mut out = vec![[0.0; 2]; 68];
         for (k, &lm) in self.fixed_landmarks.iter().enumerate() {
             out[lm] = q[k];

@@ -308,11 +308,7 @@ impl<'a> Tracker<'a> {
 
 /// The bounding box of a shape.
 pub fn bounding_box(points: &[[f64; 2]]) -> Rect {
-    let (mut lo, mut hi) = ([f64::MAX; 2], [f64::MIN; 2]);
-    for p in points {
-        lo = [lo[0].min(p[0]), lo[1].min(p[1])];
-        hi = [hi[0].max(p[0]), hi[1].max(p[1])];
-    }
+    let (lo, hi) = crate::asm::bounds(points);
     Rect {
         x: lo[0].round() as i32,
         y: lo[1].round() as i32,
