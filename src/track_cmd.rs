@@ -8,7 +8,7 @@ use std::path::PathBuf;
 use serde_json::json;
 
 use crate::candide::{CandideModel, Params};
-use crate::capture::{CaptureError, FrameSource, ImageFolder};
+use crate::capture::{open_input, CaptureError};
 use crate::data::DataDirs;
 use crate::detect::to_gray;
 use crate::fit::{CandideFitter, FitSettings};
@@ -18,8 +18,8 @@ use crate::track::{FaceLandmarker, TrackResult, Tracker, TrackerSettings};
 
 #[derive(Debug, Clone, clap::Args)]
 pub struct TrackArgs {
-    /// A folder of frames (JPEG/PNG, sorted by name).
-    #[arg(long, value_name = "DIR")]
+    /// A video file (decoded by ffmpeg) or a folder of frames (JPEG/PNG, sorted by name).
+    #[arg(long, value_name = "VIDEO|DIR")]
     pub input: PathBuf,
     /// Output file (default: standard output).
     #[arg(long, value_name = "FILE")]
@@ -33,10 +33,11 @@ pub struct TrackArgs {
     /// …every N frames.
     #[arg(long, default_value_t = 30, value_parser = clap::value_parser!(u64).range(1..))]
     pub every: u64,
-    /// Estimate the SUs from the first N tracked frames (a neutral face), then hold them.
+    /// Estimate the SUs from the first N tracked frames (a neutral face), then hold them
+    /// (0: every frame fits its own SUs).
     #[arg(long, value_name = "N", default_value_t = 0)]
     pub calibrate: usize,
-    /// Frame rate of the folder's frames (for timestamps and smoothing).
+    /// Frame rate of a folder's frames (for timestamps and smoothing; a video has its own).
     #[arg(long, default_value_t = 30.0)]
     pub fps: f64,
     /// No One-Euro smoothing of the output parameters.
@@ -145,7 +146,7 @@ pub fn json_row(model: &CandideModel, r: &TrackResult) -> serde_json::Value {
 
 /// `facemirror track`.
 pub fn run(args: &TrackArgs, data: &DataDirs) -> Result<(), TrackCmdError> {
-    let mut source = ImageFolder::open(&args.input, args.fps)?;
+    let mut source = open_input(&args.input, args.fps)?;
     let scene = HeadScene::load(data, None, None)?;
     let model = &scene.model;
     let landmarker = FaceLandmarker::new(args.model.as_deref())?;
@@ -159,6 +160,7 @@ pub fn run(args: &TrackArgs, data: &DataDirs) -> Result<(), TrackCmdError> {
     );
     let settings = TrackerSettings {
         smooth: !args.no_smoothing,
+        calibrate_frames: args.calibrate,
         ..TrackerSettings::default()
     };
     let mut tracker = Tracker::new(&landmarker, &fitter, model.neutral_params(), settings);
@@ -191,7 +193,6 @@ pub fn run(args: &TrackArgs, data: &DataDirs) -> Result<(), TrackCmdError> {
     } else {
         indicatif::ProgressBar::new(source.len_hint().unwrap_or(0) as u64)
     };
-    let mut calibration: Vec<Vec<[f64; 2]>> = Vec::new();
     let (mut failed, mut total) = (0, 0);
     while let Some(frame) = source.next_frame() {
         total += 1;
@@ -205,15 +206,6 @@ pub fn run(args: &TrackArgs, data: &DataDirs) -> Result<(), TrackCmdError> {
             }
         };
         let result = tracker.process(&to_gray(&frame.image), frame.index, frame.timestamp);
-        if args.calibrate > 0 && calibration.len() < args.calibrate && result.success {
-            calibration.push(result.points.clone());
-            if calibration.len() == args.calibrate {
-                let all: Vec<usize> = (0..model.sus.len()).collect();
-                if let Ok(su) = fitter.calibrate(&calibration, &all) {
-                    tracker.su = su;
-                }
-            }
-        }
         let line = if args.json {
             json_row(model, &result).to_string()
         } else {

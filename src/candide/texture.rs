@@ -194,46 +194,58 @@ impl Features {
 /// Paints the default face texture, `size`×`size` texels, in `model`'s UV layout.
 pub fn paint_default_texture(model: &CandideModel, size: u32) -> RgbaImage {
     let features = Features::new(model);
-    let skin = to_rgba(SKIN);
-    let mut img = RgbaImage::from_pixel(size, size, skin);
-    let mut painted = vec![false; (size * size) as usize];
-    let s = size as f32;
+    let mut img = RgbaImage::from_pixel(size, size, to_rgba(SKIN));
+    rasterize_mask(model, &mut img, |face, w| {
+        let p = model.faces[face].map(|i| model.vertices[i as usize]);
+        Some(to_rgba(features.colour(p[0] * w[0] + p[1] * w[1] + p[2] * w[2])))
+    });
+    img
+}
+
+/// Rasterises every textured mask triangle of `model` into `img` in texture space
+/// (texel centre `uv · size − ½`): `shade(face, [w0, w1, w2])` gets the barycentric
+/// coordinates of each texel and gives its colour, or `None` to leave it. One texel of
+/// margin is shaded outside each triangle (where no triangle covers it) so that
+/// bilinear filtering never reaches unshaded texels.
+pub fn rasterize_mask(
+    model: &CandideModel,
+    img: &mut RgbaImage,
+    mut shade: impl FnMut(usize, [f32; 3]) -> Option<Rgba<u8>>,
+) {
+    let (width, height) = img.dimensions();
+    let mut covered = vec![false; (width * height) as usize];
+    let size = Vec2::new(width as f32, height as f32);
     let textured = |i: u32| model.textured.get(i as usize).copied().unwrap_or(false);
-    for f in &model.faces {
+    for (face, f) in model.faces.iter().enumerate() {
         if !f.iter().all(|&i| textured(i)) {
             continue;
         }
-        let uv = f.map(|i| model.uvs[i as usize] * s - Vec2::splat(0.5));
-        let p = f.map(|i| model.vertices[i as usize]);
+        let uv = f.map(|i| model.uvs[i as usize] * size - Vec2::splat(0.5));
         let area = (uv[1] - uv[0]).perp_dot(uv[2] - uv[0]);
         if area.abs() < 1e-9 {
             continue;
         }
-        // One texel of margin so that bilinear filtering never reaches unpainted texels.
         let lo = uv[0].min(uv[1]).min(uv[2]).floor() - Vec2::ONE;
         let hi = uv[0].max(uv[1]).max(uv[2]).ceil() + Vec2::ONE;
         let margin = 1.5 / area.abs().sqrt();
-        for y in lo.y.max(0.0) as u32..=(hi.y.min(s - 1.0)) as u32 {
-            for x in lo.x.max(0.0) as u32..=(hi.x.min(s - 1.0)) as u32 {
+        for y in lo.y.max(0.0) as u32..=(hi.y.min(size.y - 1.0)) as u32 {
+            for x in lo.x.max(0.0) as u32..=(hi.x.min(size.x - 1.0)) as u32 {
                 let q = Vec2::new(x as f32, y as f32);
                 let w1 = (q - uv[0]).perp_dot(uv[2] - uv[0]) / area;
                 let w2 = (uv[1] - uv[0]).perp_dot(q - uv[0]) / area;
                 let w0 = 1.0 - w1 - w2;
-                if w0.min(w1).min(w2) < -margin {
-                    continue;
-                }
-                let idx = (y * size + x) as usize;
+                let idx = (y * width + x) as usize;
                 let inside = w0.min(w1).min(w2) >= 0.0;
-                if painted[idx] && !inside {
+                if w0.min(w1).min(w2) < -margin || (covered[idx] && !inside) {
                     continue;
                 }
-                let point = p[0] * w0 + p[1] * w1 + p[2] * w2;
-                img.put_pixel(x, y, to_rgba(features.colour(point)));
-                painted[idx] |= inside;
+                if let Some(c) = shade(face, [w0, w1, w2]) {
+                    img.put_pixel(x, y, c);
+                    covered[idx] |= inside;
+                }
             }
         }
     }
-    img
 }
 
 fn to_rgba(c: Vec3) -> Rgba<u8> {

@@ -1,17 +1,28 @@
-//! Frame sources behind one trait. So far: a folder of images (sorted by name), played
-//! at a fixed frame rate.
+//! Frame sources behind one trait: a webcam (nokhwa), a video file (decoded by Debian's
+//! `ffmpeg` in a subprocess) and a folder of images (sorted by name).
+//!
+//! Frames are handed on as the camera sees them, not mirrored: mirroring is for display
+//! only, so every tracker coordinate is in the input frame's own pixels.
+
+mod camera;
+mod folder;
+mod video;
 
 use std::path::{Path, PathBuf};
 
 use image::RgbImage;
 
-use crate::imageio::{list_images, load_rgb};
+pub use camera::{list_cameras, CameraInfo, CameraRequest, Webcam};
+pub use folder::ImageFolder;
+pub use video::VideoFile;
 
 /// Why frames could not be had.
 #[derive(Debug, thiserror::Error)]
 pub enum CaptureError {
     #[error("{path}: {message}")]
     Source { path: PathBuf, message: String },
+    #[error("camera {index}: {message}")]
+    Camera { index: u32, message: String },
 }
 
 /// One captured frame.
@@ -21,7 +32,7 @@ pub struct Frame {
     /// Seconds since the first frame.
     pub timestamp: f64,
     pub image: RgbImage,
-    /// Where it came from (a file name for a folder).
+    /// Where it came from (a file name for a folder, the device for a camera).
     pub name: String,
 }
 
@@ -31,70 +42,17 @@ pub trait FrameSource {
     fn next_frame(&mut self) -> Option<Result<Frame, CaptureError>>;
     /// How many frames there are, if known.
     fn len_hint(&self) -> Option<usize>;
+    /// The rate frames should be played at; `None` for a live source, which paces itself.
+    fn fps(&self) -> Option<f64>;
     /// A short description for messages.
     fn describe(&self) -> String;
 }
 
-/// A folder of JPEG/PNG images, sorted by file name.
-pub struct ImageFolder {
-    dir: PathBuf,
-    files: Vec<PathBuf>,
-    next: usize,
-    fps: f64,
-}
-
-impl ImageFolder {
-    pub fn open(dir: &Path, fps: f64) -> Result<ImageFolder, CaptureError> {
-        let err = |message: String| CaptureError::Source {
-            path: dir.to_path_buf(),
-            message,
-        };
-        if !dir.exists() {
-            return Err(err("no such file or folder".into()));
-        }
-        if !dir.is_dir() {
-            return Err(err(
-                "not a folder of images (video files are not supported yet)".into(),
-            ));
-        }
-        let files = list_images(dir).map_err(|e| err(e.to_string()))?;
-        if files.is_empty() {
-            return Err(err("the folder holds no JPEG or PNG images".into()));
-        }
-        Ok(ImageFolder {
-            dir: dir.to_path_buf(),
-            files,
-            next: 0,
-            fps: fps.max(1e-3),
-        })
-    }
-}
-
-impl FrameSource for ImageFolder {
-    fn next_frame(&mut self) -> Option<Result<Frame, CaptureError>> {
-        let path = self.files.get(self.next)?.clone();
-        let index = self.next as u64;
-        self.next += 1;
-        Some(
-            load_rgb(&path)
-                .map(|image| Frame {
-                    index,
-                    timestamp: index as f64 / self.fps,
-                    image,
-                    name: path.display().to_string(),
-                })
-                .map_err(|e| CaptureError::Source {
-                    path: path.clone(),
-                    message: e.message,
-                }),
-        )
-    }
-
-    fn len_hint(&self) -> Option<usize> {
-        Some(self.files.len())
-    }
-
-    fn describe(&self) -> String {
-        format!("{} ({} images)", self.dir.display(), self.files.len())
+/// Opens a file input: a folder of images (played at `fps`) or a video file.
+pub fn open_input(path: &Path, fps: f64) -> Result<Box<dyn FrameSource + Send>, CaptureError> {
+    if path.is_dir() {
+        Ok(Box::new(ImageFolder::open(path, fps)?))
+    } else {
+        Ok(Box::new(VideoFile::open(path)?))
     }
 }

@@ -3,9 +3,11 @@
 mod landmarker;
 mod one_euro;
 mod tracker;
+mod wear;
 
 pub use landmarker::{
     load_model, rect_f64, FaceLandmarker, FaceLandmarks, ImageLandmarks, LandmarkerError,
 };
 pub use one_euro::{OneEuroFilter, OneEuroSettings};
 pub use tracker::{bounding_box, StageTimes, TrackResult, TrackState, Tracker, TrackerSettings};
+pub use wear::{face_texture, texel_of};

@@ -45,6 +45,9 @@ pub struct TrackerSettings {
     /// Output smoothing of the parameters.
     pub smoothing: OneEuroSettings,
     pub smooth: bool,
+    /// Calibrate the SUs on this many first tracked frames (0: no automatic calibration).
+    /// Until calibrated, every frame fits its own SUs.
+    pub calibrate_frames: usize,
 }
 
 impl Default for TrackerSettings {
@@ -56,6 +59,7 @@ impl Default for TrackerSettings {
             max_backoff: 8,
             smoothing: OneEuroSettings::default(),
             smooth: true,
+            calibrate_frames: 0,
         }
     }
 }
@@ -91,8 +95,11 @@ pub struct Tracker<'a> {
     pub landmarker: &'a FaceLandmarker,
     pub fitter: &'a CandideFitter,
     pub settings: TrackerSettings,
-    /// The person's SUs (from calibration), held while tracking.
+    /// The person's SUs (from calibration), held while tracking once `calibrated`.
     pub su: Vec<f32>,
+    /// Whether `su` holds the person's shape; until then each frame fits its own SUs.
+    pub calibrated: bool,
+    calibration: Option<Calibration>,
     state: TrackState,
     shape: Option<Vec<[f64; 2]>>,
     face_box: Option<Rect>,
@@ -102,6 +109,12 @@ pub struct Tracker<'a> {
     filter: OneEuroFilter,
     lost_frames: u32,
     last_time: Option<f64>,
+}
+
+/// Frames gathered for an SU calibration.
+struct Calibration {
+    wanted: usize,
+    frames: Vec<Vec<[f64; 2]>>,
 }
 
 impl<'a> Tracker<'a> {
@@ -115,6 +128,11 @@ impl<'a> Tracker<'a> {
             landmarker,
             fitter,
             su: neutral.su.clone(),
+            calibrated: false,
+            calibration: (settings.calibrate_frames > 0).then(|| Calibration {
+                wanted: settings.calibrate_frames,
+                frames: Vec::new(),
+            }),
             filter: OneEuroFilter::new(settings.smoothing),
             settings,
             state: TrackState::Acquire,
@@ -130,6 +148,39 @@ impl<'a> Tracker<'a> {
 
     pub fn state(&self) -> TrackState {
         self.state
+    }
+
+    /// Starts an SU calibration on the next `frames` tracked frames (a neutral face
+    /// looking at the camera); the SUs then stay fixed. Replaces one under way.
+    pub fn calibrate_next(&mut self, frames: usize) {
+        self.calibration = (frames > 0).then(|| Calibration {
+            wanted: frames,
+            frames: Vec::new(),
+        });
+    }
+
+    /// `(gathered, wanted)` frames while a calibration is under way.
+    pub fn calibration_progress(&self) -> Option<(usize, usize)> {
+        self.calibration
+            .as_ref()
+            .map(|c| (c.frames.len(), c.wanted))
+    }
+
+    /// Adds a tracked frame to the calibration under way, solving it when complete.
+    fn gather_calibration(&mut self, points: &[[f64; 2]]) {
+        let Some(c) = &mut self.calibration else {
+            return;
+        };
+        c.frames.push(points.to_vec());
+        if c.frames.len() < c.wanted {
+            return;
+        }
+        let all: Vec<usize> = (0..self.su.len()).collect();
+        if let Ok(su) = self.fitter.calibrate(&c.frames, &all) {
+            self.su = su;
+            self.calibrated = true;
+        }
+        self.calibration = None;
     }
 
     /// Full-frame detection and a search from the largest face's box.
@@ -219,9 +270,18 @@ impl<'a> Tracker<'a> {
             Some((r, fit)) => {
                 let t = Instant::now();
                 let warm = self.fitted.clone();
-                let result =
-                    self.fitter
-                        .fit(&fit.points, &self.su, warm.as_ref(), self.before.as_ref());
+                let free: Vec<usize> = if self.calibrated {
+                    Vec::new()
+                } else {
+                    (0..self.su.len()).collect()
+                };
+                let result = self.fitter.fit_units(
+                    &fit.points,
+                    &self.su,
+                    &free,
+                    warm.as_ref(),
+                    self.before.as_ref(),
+                );
                 ms.fit += t.elapsed().as_secs_f64() * 1e3;
                 match result {
                     Ok(res) => {
@@ -232,6 +292,7 @@ impl<'a> Tracker<'a> {
                         self.state = TrackState::Track;
                         self.lost_frames = 0;
                         self.held = res.params.clone();
+                        self.gather_calibration(&fit.points);
                         (
                             true,
                             fit.confidence,
