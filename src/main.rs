@@ -23,7 +23,11 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Open the viewer window (the default).
+    /// The live mirror: webcam → tracker → 3-D head, in a window (the default).
+    Live(facemirror::app::LiveArgs),
+    /// List the cameras.
+    Cameras,
+    /// Open the demo viewer: the head plays each AU in turn, or shows a params file.
     View(facemirror::app::ViewArgs),
     /// Render the head to a PNG without any window or display server.
     Render(RenderArgs),
@@ -37,7 +41,7 @@ enum Command {
     Eval(facemirror::landmarks_cmd::EvalArgs),
     /// Fit CANDIDE-3 (pose, AUs, SUs) to the faces of a `landmarks` JSON-lines file.
     Fit(facemirror::fit_cmd::FitArgs),
-    /// Track a face through a folder of frames: per-frame parameters as CSV or JSON.
+    /// Track a face through a video or a folder of frames: per-frame parameters as CSV or JSON.
     Track(facemirror::track_cmd::TrackArgs),
     /// Train the landmark model (default: on faces68/train, into assets/asm68.bin).
     TrainAsm(facemirror::landmarks_cmd::TrainArgs),
@@ -105,7 +109,26 @@ fn main() -> ExitCode {
 
 fn run(cli: Cli) -> Result<()> {
     let data = DataDirs::new(cli.data.as_deref());
-    match cli.command.unwrap_or(Command::View(Default::default())) {
+    let command = match cli.command {
+        Some(c) => c,
+        None => match Cli::try_parse_from(["facemirror", "live"]) {
+            Ok(Cli {
+                command: Some(c), ..
+            }) => c,
+            _ => bail!("cannot build the default command"),
+        },
+    };
+    match command {
+        Command::Live(args) => facemirror::app::run_live(&data, &args)?,
+        Command::Cameras => {
+            let cameras = facemirror::capture::list_cameras();
+            if cameras.is_empty() {
+                bail!("no cameras found (no /dev/video* device)");
+            }
+            for c in cameras {
+                println!("{}\t{}\t{}", c.index, c.name, c.description);
+            }
+        }
         Command::View(args) => facemirror::app::run_viewer(&data, &args)?,
         Command::Render(args) => render(&data, &args)?,
         Command::ExportObj(args) => {

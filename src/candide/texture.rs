@@ -197,7 +197,9 @@ pub fn paint_default_texture(model: &CandideModel, size: u32) -> RgbaImage {
     let mut img = RgbaImage::from_pixel(size, size, to_rgba(SKIN));
     rasterize_mask(model, &mut img, |face, w| {
         let p = model.faces[face].map(|i| model.vertices[i as usize]);
-        Some(to_rgba(features.colour(p[0] * w[0] + p[1] * w[1] + p[2] * w[2])))
+        Some(to_rgba(
+            features.colour(p[0] * w[0] + p[1] * w[1] + p[2] * w[2]),
+        ))
     });
     img
 }

@@ -79,16 +79,17 @@ impl Webcam {
             request.fps.unwrap_or(30),
         );
         let format = RequestedFormat::new::<RgbFormat>(RequestedFormatType::Closest(wanted));
-        let mut camera = Camera::with_backend(CameraIndex::Index(index), format, ApiBackend::Video4Linux)
-            .or_else(|_| {
-                // A camera without MJPEG: take whatever format it has.
-                Camera::with_backend(
-                    CameraIndex::Index(index),
-                    RequestedFormat::new::<RgbFormat>(RequestedFormatType::None),
-                    ApiBackend::Video4Linux,
-                )
-            })
-            .map_err(|e| err(format!("cannot open {device}: {e}")))?;
+        let mut camera =
+            Camera::with_backend(CameraIndex::Index(index), format, ApiBackend::Video4Linux)
+                .or_else(|_| {
+                    // A camera without MJPEG: take whatever format it has.
+                    Camera::with_backend(
+                        CameraIndex::Index(index),
+                        RequestedFormat::new::<RgbFormat>(RequestedFormatType::None),
+                        ApiBackend::Video4Linux,
+                    )
+                })
+                .map_err(|e| err(format!("cannot open {device}: {e}")))?;
         camera
             .open_stream()
             .map_err(|e| err(format!("cannot start streaming from {device}: {e}")))?;

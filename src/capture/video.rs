@@ -206,7 +206,8 @@ mod tests {
         assert!((fps - 29.97).abs() < 0.01);
         assert_eq!(parse_probe("width=640\n"), None);
         assert_eq!(parse_probe("width=0\nheight=10\n"), None);
-        let (_, _, fps, n) = parse_probe("width=2\nheight=2\nr_frame_rate=0/0\nnb_frames=N/A").unwrap();
+        let (_, _, fps, n) =
+            parse_probe("width=2\nheight=2\nr_frame_rate=0/0\nnb_frames=N/A").unwrap();
         assert_eq!((fps, n), (30.0, None));
     }
 }

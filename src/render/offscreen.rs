@@ -12,10 +12,23 @@ pub struct Offscreen {
     pub view: wgpu::TextureView,
     readback: wgpu::Buffer,
     padded_row: u32,
+    format: wgpu::TextureFormat,
 }
 
 impl Offscreen {
     pub fn new(gpu: &Gpu, width: u32, height: u32, samples: u32) -> Result<Self, RenderError> {
+        Self::with_format(gpu, width, height, samples, COLOR_FORMAT)
+    }
+
+    /// An offscreen target of another 4-byte format (e.g. a window surface's BGRA, for a
+    /// screenshot of the window drawn again off screen); read back as RGBA all the same.
+    pub fn with_format(
+        gpu: &Gpu,
+        width: u32,
+        height: u32,
+        samples: u32,
+        format: wgpu::TextureFormat,
+    ) -> Result<Self, RenderError> {
         let max = gpu.device.limits().max_texture_dimension_2d;
         if width == 0 || height == 0 || width > max || height > max {
             return Err(RenderError::Size(width, height, max));
@@ -30,7 +43,7 @@ impl Offscreen {
             mip_level_count: 1,
             sample_count: 1,
             dimension: wgpu::TextureDimension::D2,
-            format: COLOR_FORMAT,
+            format,
             usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
             view_formats: &[],
         });
@@ -44,11 +57,12 @@ impl Offscreen {
             mapped_at_creation: false,
         });
         Ok(Offscreen {
-            targets: FrameTargets::new(&gpu.device, width, height, COLOR_FORMAT, samples),
+            targets: FrameTargets::new(&gpu.device, width, height, format, samples),
             texture,
             view,
             readback,
             padded_row,
+            format,
         })
     }
 
@@ -88,6 +102,14 @@ impl Offscreen {
         let mut pixels = Vec::with_capacity((4 * w * h) as usize);
         for row in bytes.chunks_exact(self.padded_row as usize) {
             pixels.extend_from_slice(&row[..(4 * w) as usize]);
+        }
+        if matches!(
+            self.format,
+            wgpu::TextureFormat::Bgra8Unorm | wgpu::TextureFormat::Bgra8UnormSrgb
+        ) {
+            for p in pixels.chunks_exact_mut(4) {
+                p.swap(0, 2);
+            }
         }
         RgbaImage::from_raw(w, h, pixels).ok_or_else(|| RenderError::Readback("short image".into()))
     }

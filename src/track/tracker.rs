@@ -150,6 +150,14 @@ impl<'a> Tracker<'a> {
         self.state
     }
 
+    /// Changes the output smoothing (restarting the filter when the settings differ).
+    pub fn set_smoothing(&mut self, settings: OneEuroSettings) {
+        if settings != self.settings.smoothing {
+            self.settings.smoothing = settings;
+            self.filter = OneEuroFilter::new(settings);
+        }
+    }
+
     /// Starts an SU calibration on the next `frames` tracked frames (a neutral face
     /// looking at the camera); the SUs then stay fixed. Replaces one under way.
     pub fn calibrate_next(&mut self, frames: usize) {

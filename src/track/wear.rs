@@ -7,7 +7,7 @@
 //! fitted parameters. Triangles turned away (or seen edge-on) keep the base texture.
 
 use glam::Vec2;
-use image::{Rgba, RgbImage, RgbaImage};
+use image::{RgbImage, Rgba, RgbaImage};
 
 use crate::candide::{rasterize_mask, CandideModel, DeformBasis, Params};
 use crate::fit::CandideFitter;
@@ -88,7 +88,9 @@ mod tests {
 
     #[test]
     fn bilinear_sampling_interpolates_and_refuses_outside() {
-        let frame = RgbImage::from_fn(2, 2, |x, y| image::Rgb([(x * 100) as u8, (y * 200) as u8, 7]));
+        let frame = RgbImage::from_fn(2, 2, |x, y| {
+            image::Rgb([(x * 100) as u8, (y * 200) as u8, 7])
+        });
         assert_eq!(sample(&frame, 0.5, 0.5), Some(Rgba([50, 100, 7, 255])));
         assert_eq!(sample(&frame, 1.0, 1.0), Some(Rgba([100, 200, 7, 255])));
         assert_eq!(sample(&frame, -0.1, 0.0), None);

@@ -1,0 +1,137 @@
+//! What `facemirror` does without a display: it says why there is no window, then shows
+//! the tracker's work on one image (a photo from the data folder, or the first frame of
+//! `--input`): the fitted mesh drawn over the image and the head rendered with the
+//! fitted expression, as two PNGs.
+
+use std::path::{Path, PathBuf};
+
+use super::live::{LiveArgs, LiveError};
+use crate::capture::{list_cameras, open_input};
+use crate::data::DataDirs;
+use crate::fit::{CandideFitter, FitSettings};
+use crate::render::{render_image, Gpu, OrbitCamera, SnapshotOptions};
+use crate::scene::HeadScene;
+use crate::track::FaceLandmarker;
+
+const PHOTO: &str = "photos/nasa_eileen_collins.jpg";
+
+pub fn fallback(
+    data: &DataDirs,
+    scene: &HeadScene,
+    landmarker: &FaceLandmarker,
+    args: &LiveArgs,
+) -> Result<(), LiveError> {
+    let cameras = list_cameras();
+    let camera_note = if cameras.is_empty() {
+        "no camera is plugged in either".to_string()
+    } else {
+        format!(
+            "{} camera(s) found, but nothing to show them on",
+            cameras.len()
+        )
+    };
+    let failed = |m: String| LiveError::Headless(m);
+    let (name, frame) = match &args.input {
+        Some(p) => {
+            let mut src = open_input(p, args.fps).map_err(|e| failed(e.to_string()))?;
+            let f = src
+                .next_frame()
+                .ok_or_else(|| failed(format!("{}: no frames", p.display())))?
+                .map_err(|e| failed(e.to_string()))?;
+            (f.name, f.image)
+        }
+        None => {
+            let p = data
+                .find(PHOTO, "pass --data DIR or --input VIDEO|DIR")
+                .map_err(|e| failed(e.to_string()))?;
+            let img = crate::imageio::load_rgb(&p).map_err(|e| failed(e.to_string()))?;
+            (p.display().to_string(), img)
+        }
+    };
+    eprintln!(
+        "facemirror: no display (neither DISPLAY nor WAYLAND_DISPLAY is set), so no live window; \
+         {camera_note}. Showing the tracker on {name} instead."
+    );
+    let found = landmarker.run_rgb(&frame);
+    let Some(face) = found.faces.first() else {
+        return Err(failed(format!("{name}: no face found")));
+    };
+    let model = &scene.model;
+    let fitter = CandideFitter::new(model, FitSettings::new(model));
+    let all: Vec<usize> = (0..model.sus.len()).collect();
+    let fit = fitter
+        .fit_units(
+            &face.fit.points,
+            &model.neutral_params().su,
+            &all,
+            None,
+            None,
+        )
+        .map_err(|e| failed(format!("{name}: {e}")))?;
+    let p = &fit.params;
+
+    let mut drawn = frame.clone();
+    let basis = crate::candide::DeformBasis::from_model(model);
+    let verts = CandideFitter::project_vertices(&basis, p);
+    crate::fit_cmd::draw_overlay(&mut drawn, &model.faces, &verts, &[], &face.fit.points);
+    let overlay = PathBuf::from("facemirror-fit.png");
+    save(&drawn, &overlay)?;
+
+    let gpu = Gpu::headless()?;
+    let camera = OrbitCamera {
+        yaw_deg: 20.0,
+        pitch_deg: 5.0,
+        ..Default::default()
+    };
+    let head = render_image(&gpu, scene, p, &camera, SnapshotOptions::default())?;
+    let head_path = PathBuf::from("facemirror-head.png");
+    save(&head, &head_path)?;
+
+    let r = p.pose.rotation;
+    let mut units: Vec<(&str, f32)> = model
+        .aus
+        .iter()
+        .zip(&p.au)
+        .map(|(u, &v)| (u.name.as_str(), v))
+        .filter(|(_, v)| v.abs() >= 0.05)
+        .collect();
+    units.sort_by(|a, b| b.1.abs().total_cmp(&a.1.abs()));
+    let units: Vec<String> = units.iter().map(|(n, v)| format!("{n} {v:+.2}")).collect();
+    println!(
+        "face at {:?} (confidence {:.2}): pitch {:+.0}°, yaw {:+.0}°, roll {:+.0}°; {}",
+        face.face_box.to_array(),
+        face.fit.confidence,
+        r.x.to_degrees(),
+        r.y.to_degrees(),
+        r.z.to_degrees(),
+        if units.is_empty() {
+            "a neutral expression".to_string()
+        } else {
+            units.join(", ")
+        }
+    );
+    println!(
+        "wrote {} (landmarks and mesh) and {} (the head, {})",
+        overlay.display(),
+        head_path.display(),
+        gpu.describe()
+    );
+    println!(
+        "For the live mirror run facemirror on a desktop with a webcam; for files: \
+         facemirror track --input VIDEO|DIR --out params.csv"
+    );
+    Ok(())
+}
+
+fn save<P: image::PixelWithColorType>(
+    img: &image::ImageBuffer<P, Vec<P::Subpixel>>,
+    path: &Path,
+) -> Result<(), LiveError>
+where
+    [P::Subpixel]: image::EncodableLayout,
+{
+    img.save(path).map_err(|e| LiveError::Screenshot {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    })
+}

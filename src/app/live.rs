@@ -1,0 +1,873 @@
+//! The live mirror: the camera (or a video or image folder standing in for one) is
+//! tracked on its own thread and the head on screen does what the face does.
+//!
+//! The window draws the orbitable head in the space left of the panel and egui on top:
+//! the panel shows the camera image with landmarks and the projected mesh, AU bars, SU
+//! values, rates and latency, and the buttons. Controls over the head: left drag orbits,
+//! right drag (or shift + left) pans, the wheel zooms; `R` resets the view, `W` cycles
+//! the wireframe, `S` saves a screenshot of the window, `Esc`/`Q` quits.
+
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant, SystemTime};
+
+use winit::application::ApplicationHandler;
+use winit::event::{ElementState, MouseButton, MouseScrollDelta, WindowEvent};
+use winit::event_loop::{ActiveEventLoop, ControlFlow, EventLoop};
+use winit::keyboard::{Key, ModifiersState, NamedKey};
+use winit::window::{Window, WindowId};
+
+use super::panel::{self, PanelAction, PanelState, WindowRates};
+use super::pipeline::{CaptureStatus, LiveResult, Pipeline, SourceChoice, TrackerCommand, Waker};
+use crate::candide::{skin_tone, Params};
+use crate::capture::{list_cameras, CameraRequest};
+use crate::cli::{parse_size, LookArgs};
+use crate::data::DataDirs;
+use crate::render::{
+    FrameTargets, Gpu, HeadRenderer, Offscreen, OrbitCamera, RenderError, Wireframe, BACKGROUND,
+};
+use crate::scene::{HeadScene, SceneError};
+use crate::track::{face_texture, FaceLandmarker, LandmarkerError, TrackerSettings};
+
+/// Options of the live window.
+#[derive(Debug, Clone, clap::Args)]
+pub struct LiveArgs {
+    /// Camera index (/dev/videoN); `facemirror cameras` lists them.
+    #[arg(long, default_value_t = 0)]
+    pub camera: u32,
+    /// Camera resolution wished for (the closest it offers).
+    #[arg(long, value_parser = parse_size, value_name = "WxH")]
+    pub resolution: Option<(u32, u32)>,
+    /// Camera frame rate wished for.
+    #[arg(long)]
+    pub camera_fps: Option<u32>,
+    /// Use a video file or a folder of images as the camera (played in a loop).
+    #[arg(long, value_name = "VIDEO|DIR")]
+    pub input: Option<PathBuf>,
+    /// Frame rate of an image folder given as --input.
+    #[arg(long, default_value_t = 30.0)]
+    pub fps: f64,
+    /// Landmark model (default: assets/asm68.bin).
+    #[arg(long, value_name = "FILE")]
+    pub model: Option<PathBuf>,
+    /// Calibrate the SUs on the first N tracked frames (0: only with the button).
+    #[arg(long, default_value_t = 20)]
+    pub calibrate: usize,
+    /// Show the camera image and the head unmirrored.
+    #[arg(long)]
+    pub no_mirror: bool,
+    #[command(flatten)]
+    pub look: LookArgs,
+    /// Quit after drawing N tracked frames (for tests and demos).
+    #[arg(long, value_name = "N")]
+    pub exit_after: Option<u64>,
+    /// Save a screenshot of the window to FILE when quitting.
+    #[arg(long, value_name = "FILE.png")]
+    pub screenshot_on_exit: Option<PathBuf>,
+}
+
+/// Why the live window could not run.
+#[derive(Debug, thiserror::Error)]
+pub enum LiveError {
+    #[error(transparent)]
+    Scene(#[from] SceneError),
+    #[error(transparent)]
+    Landmarker(#[from] LandmarkerError),
+    #[error(transparent)]
+    Render(#[from] RenderError),
+    #[error("the window system failed: {0}")]
+    Window(String),
+    #[error("{path}: cannot write the screenshot: {message}")]
+    Screenshot { path: PathBuf, message: String },
+    #[error("{0}")]
+    Headless(String),
+}
+
+/// Opens the live window. Without a display it says so and shows what the tracker does
+/// on a photo instead (see [`super::headless::fallback`]).
+pub fn run_live(data: &DataDirs, args: &LiveArgs) -> Result<(), LiveError> {
+    let scene = HeadScene::load(
+        data,
+        args.look.mesh.as_deref(),
+        args.look.texture.as_deref(),
+    )?;
+    let landmarker = FaceLandmarker::new(args.model.as_deref())?;
+    let no_display =
+        std::env::var_os("DISPLAY").is_none() && std::env::var_os("WAYLAND_DISPLAY").is_none();
+    let event_loop = if no_display {
+        None
+    } else {
+        EventLoop::<()>::with_user_event().build().ok()
+    };
+    let Some(event_loop) = event_loop else {
+        return super::headless::fallback(data, &scene, &landmarker, args);
+    };
+    let source = match &args.input {
+        Some(path) => SourceChoice::File {
+            path: path.clone(),
+            fps: args.fps,
+        },
+        None => SourceChoice::Camera(CameraRequest {
+            index: args.camera,
+            size: args.resolution,
+            fps: args.camera_fps,
+        }),
+    };
+    let proxy = Mutex::new(event_loop.create_proxy());
+    let waker = Waker::new(move || {
+        if let Ok(p) = proxy.lock() {
+            let _ = p.send_event(());
+        }
+    });
+    let settings = TrackerSettings {
+        calibrate_frames: args.calibrate,
+        ..TrackerSettings::default()
+    };
+    let pipeline = Pipeline::start(
+        source.clone(),
+        landmarker,
+        scene.model.clone(),
+        settings.clone(),
+        waker.clone(),
+    );
+    let ui = PanelState {
+        mirror: !args.no_mirror,
+        show_landmarks: true,
+        show_mesh: true,
+        wireframe: Wireframe::Off,
+        smoothing: settings.smooth,
+        smoothing_settings: settings.smoothing,
+        calibrate_frames: args.calibrate.max(10),
+        cameras: list_cameras(),
+        source,
+        wearing_face: false,
+    };
+    let edges = scene.head.mask_edges();
+    let mut app = Live {
+        scene,
+        edges,
+        pipeline,
+        waker,
+        ui,
+        latest: None,
+        new_frame: false,
+        status: CaptureStatus {
+            text: "starting…".into(),
+            running: false,
+        },
+        camera: OrbitCamera::default(),
+        window: None,
+        error: None,
+        drag: None,
+        cursor: (0.0, 0.0),
+        modifiers: ModifiersState::default(),
+        head_rect: [0.0; 4],
+        render_fps: RateCounter::new(),
+        latency_ms: 0.0,
+        drawn_results: 0,
+        exit_after: args.exit_after,
+        screenshot_on_exit: args.screenshot_on_exit.clone(),
+        message: None,
+        repaint_at: None,
+    };
+    event_loop
+        .run_app(&mut app)
+        .map_err(|e| LiveError::Window(e.to_string()))?;
+    app.pipeline.stop();
+    match app.error {
+        Some(e) => Err(e),
+        None => Ok(()),
+    }
+}
+
+struct RateCounter {
+    since: Instant,
+    count: u32,
+    rate: f32,
+}
+
+impl RateCounter {
+    fn new() -> Self {
+        RateCounter {
+            since: Instant::now(),
+            count: 0,
+            rate: 0.0,
+        }
+    }
+
+    fn tick(&mut self) {
+        self.count += 1;
+        let t = self.since.elapsed().as_secs_f32();
+        if t >= 1.0 {
+            self.rate = self.count as f32 / t;
+            self.count = 0;
+            self.since = Instant::now();
+        }
+    }
+}
+
+struct WindowState {
+    window: Arc<Window>,
+    surface: wgpu::Surface<'static>,
+    config: wgpu::SurfaceConfiguration,
+    gpu: Gpu,
+    renderer: HeadRenderer,
+    targets: FrameTargets,
+    samples: u32,
+    egui_ctx: egui::Context,
+    egui_state: egui_winit::State,
+    egui_renderer: egui_wgpu::Renderer,
+    camera_texture: Option<egui::TextureHandle>,
+}
+
+struct Live {
+    scene: HeadScene,
+    edges: Vec<[u32; 2]>,
+    pipeline: Pipeline,
+    waker: Waker,
+    ui: PanelState,
+    latest: Option<LiveResult>,
+    new_frame: bool,
+    status: CaptureStatus,
+    camera: OrbitCamera,
+    window: Option<WindowState>,
+    error: Option<LiveError>,
+    drag: Option<MouseButton>,
+    cursor: (f64, f64),
+    modifiers: ModifiersState,
+    /// The head's viewport in physical pixels: x, y, width, height.
+    head_rect: [f32; 4],
+    render_fps: RateCounter,
+    latency_ms: f32,
+    drawn_results: u64,
+    exit_after: Option<u64>,
+    screenshot_on_exit: Option<PathBuf>,
+    message: Option<(String, Instant)>,
+    repaint_at: Option<Instant>,
+}
+
+/// What one frame of the window draws, ready to encode (for the screen or a screenshot).
+struct FrameJobs {
+    paint: Vec<egui::ClippedPrimitive>,
+    screen: egui_wgpu::ScreenDescriptor,
+}
+
+impl Live {
+    /// The parameters the head shows: the tracked ones, turned as a mirror image would be.
+    fn display_params(&self) -> Params {
+        let mut p = self.latest.as_ref().map_or_else(
+            || self.scene.model.neutral_params(),
+            |r| r.result.params.clone(),
+        );
+        if self.ui.mirror {
+            p.pose.rotation.y = -p.pose.rotation.y;
+            p.pose.rotation.z = -p.pose.rotation.z;
+        }
+        p
+    }
+
+    fn say(&mut self, text: String) {
+        println!("{text}");
+        self.message = Some((text, Instant::now()));
+    }
+
+    fn create_window(&mut self, event_loop: &ActiveEventLoop) -> Result<WindowState, LiveError> {
+        let attrs = Window::default_attributes()
+            .with_title("facemirror")
+            .with_inner_size(winit::dpi::LogicalSize::new(1280.0, 760.0));
+        let window = Arc::new(
+            event_loop
+                .create_window(attrs)
+                .map_err(|e| LiveError::Window(e.to_string()))?,
+        );
+        let instance = Gpu::instance();
+        let surface = instance
+            .create_surface(window.clone())
+            .map_err(|e| RenderError::Surface(e.to_string()))?;
+        let gpu = Gpu::with_instance(instance, Some(&surface))?;
+        let caps = surface.get_capabilities(&gpu.adapter);
+        let format = caps
+            .formats
+            .iter()
+            .copied()
+            .find(|f| f.is_srgb())
+            .or_else(|| caps.formats.first().copied())
+            .ok_or_else(|| RenderError::Surface("the surface offers no format".into()))?;
+        let size = window.inner_size();
+        let config = wgpu::SurfaceConfiguration {
+            usage: wgpu::TextureUsages::RENDER_ATTACHMENT,
+            format,
+            color_space: wgpu::SurfaceColorSpace::Auto,
+            width: size.width.max(1),
+            height: size.height.max(1),
+            present_mode: wgpu::PresentMode::AutoVsync,
+            desired_maximum_frame_latency: 2,
+            alpha_mode: caps
+                .alpha_modes
+                .first()
+                .copied()
+                .unwrap_or(wgpu::CompositeAlphaMode::Auto),
+            view_formats: vec![],
+        };
+        surface.configure(&gpu.device, &config);
+        let samples = gpu.best_sample_count(format, 4);
+        let renderer = HeadRenderer::new(
+            &gpu,
+            &self.scene.head,
+            &self.scene.texture,
+            self.scene.skin,
+            format,
+            samples,
+        );
+        let targets = FrameTargets::new(&gpu.device, config.width, config.height, format, samples);
+        let egui_ctx = egui::Context::default();
+        let egui_state = egui_winit::State::new(
+            egui_ctx.clone(),
+            egui::ViewportId::ROOT,
+            &window,
+            Some(window.scale_factor() as f32),
+            None,
+            Some(gpu.device.limits().max_texture_dimension_2d as usize),
+        );
+        let egui_renderer =
+            egui_wgpu::Renderer::new(&gpu.device, format, egui_wgpu::RendererOptions::default());
+        Ok(WindowState {
+            window,
+            surface,
+            config,
+            gpu,
+            renderer,
+            targets,
+            samples,
+            egui_ctx,
+            egui_state,
+            egui_renderer,
+            camera_texture: None,
+        })
+    }
+
+    /// Runs the egui pass: the panel, the messages over the head; uploads textures.
+    fn build_ui(&mut self) -> Option<(FrameJobs, Vec<PanelAction>)> {
+        let st = self.window.as_mut()?;
+        if self.new_frame {
+            if let Some(r) = &self.latest {
+                let image = egui::ColorImage::from_rgb(
+                    [r.frame.width() as usize, r.frame.height() as usize],
+                    r.frame.as_raw(),
+                );
+                match &mut st.camera_texture {
+                    Some(t) => t.set(image, egui::TextureOptions::LINEAR),
+                    None => {
+                        st.camera_texture = Some(st.egui_ctx.load_texture(
+                            "camera",
+                            image,
+                            egui::TextureOptions::LINEAR,
+                        ))
+                    }
+                }
+            }
+        }
+        let raw = st.egui_state.take_egui_input(&st.window);
+        let rates = WindowRates {
+            render_fps: self.render_fps.rate,
+            latency_ms: self.latency_ms,
+            dropped_results: self.pipeline.dropped_results(),
+        };
+        let mut actions = Vec::new();
+        let mut head = egui::Rect::NOTHING;
+        let message = self
+            .message
+            .as_ref()
+            .filter(|(_, at)| at.elapsed() < Duration::from_secs(4))
+            .map(|(m, _)| m.clone());
+        let (ui_state, model, edges, latest, status, texture) = (
+            &mut self.ui,
+            &self.scene.model,
+            &self.edges,
+            self.latest.as_ref(),
+            &self.status,
+            st.camera_texture.as_ref(),
+        );
+        let out = st.egui_ctx.run_ui(raw, |ui| {
+            egui::Panel::right("panel")
+                .default_size(400.0)
+                .show(ui, |ui| {
+                    actions = panel::show(ui, ui_state, model, edges, latest, status, texture, rates);
+                });
+            head = ui.available_rect_before_wrap();
+            let painter = ui.painter_at(head);
+            if !status.running {
+                painter.text(
+                    head.center_top() + egui::vec2(0.0, 40.0),
+                    egui::Align2::CENTER_TOP,
+                    format!("No frames: {}", status.text),
+                    egui::FontId::proportional(20.0),
+                    egui::Color32::from_rgb(255, 130, 110),
+                );
+            } else if latest.is_some_and(|r| !r.result.success) {
+                painter.text(
+                    head.center_top() + egui::vec2(0.0, 40.0),
+                    egui::Align2::CENTER_TOP,
+                    "Looking for a face…",
+                    egui::FontId::proportional(20.0),
+                    egui::Color32::from_rgb(240, 200, 120),
+                );
+            }
+            if let Some(m) = &message {
+                painter.text(
+                    head.center_bottom() - egui::vec2(0.0, 40.0),
+                    egui::Align2::CENTER_BOTTOM,
+                    m,
+                    egui::FontId::proportional(16.0),
+                    egui::Color32::WHITE,
+                );
+            }
+            painter.text(
+                head.left_bottom() + egui::vec2(10.0, -10.0),
+                egui::Align2::LEFT_BOTTOM,
+                "drag: orbit · right drag: pan · wheel: zoom · R reset · W wireframe · S screenshot",
+                egui::FontId::proportional(13.0),
+                egui::Color32::from_gray(170),
+            );
+        });
+        st.egui_state
+            .handle_platform_output(&st.window, out.platform_output);
+        let ppp = out.pixels_per_point;
+        self.head_rect = [
+            head.min.x * ppp,
+            head.min.y * ppp,
+            head.width() * ppp,
+            head.height() * ppp,
+        ];
+        let repaint = out
+            .viewport_output
+            .get(&egui::ViewportId::ROOT)
+            .map_or(Duration::MAX, |v| v.repaint_delay);
+        self.repaint_at = (repaint < Duration::from_secs(1)).then(|| Instant::now() + repaint);
+        let gpu = &st.gpu;
+        for (id, deltas) in &out.textures_delta.set {
+            for delta in deltas {
+                st.egui_renderer
+                    .update_texture(&gpu.device, &gpu.queue, *id, delta);
+            }
+        }
+        for id in &out.textures_delta.free {
+            st.egui_renderer.free_texture(id);
+        }
+        let paint = st.egui_ctx.tessellate(out.shapes, ppp);
+        let screen = egui_wgpu::ScreenDescriptor {
+            size_in_pixels: [st.config.width, st.config.height],
+            pixels_per_point: ppp,
+        };
+        Some((FrameJobs { paint, screen }, actions))
+    }
+
+    /// Records the head and the egui overlay into `view` (of the surface's size).
+    fn encode(
+        &self,
+        st: &mut WindowState,
+        jobs: &FrameJobs,
+        targets: &FrameTargets,
+        view: &wgpu::TextureView,
+    ) -> Vec<wgpu::CommandBuffer> {
+        let gpu = &st.gpu;
+        let mut encoder = gpu.device.create_command_encoder(&Default::default());
+        let mut buffers = st.egui_renderer.update_buffers(
+            &gpu.device,
+            &gpu.queue,
+            &mut encoder,
+            &jobs.paint,
+            &jobs.screen,
+        );
+        let [x, y, w, h] = self.head_rect;
+        let (tw, th) = (targets.width as f32, targets.height as f32);
+        let (x, y) = (x.clamp(0.0, tw), y.clamp(0.0, th));
+        let (w, h) = (w.min(tw - x), h.min(th - y));
+        st.renderer.update(
+            &gpu.queue,
+            &self.display_params(),
+            &self.camera,
+            w.max(1.0) / h.max(1.0),
+            self.ui.wireframe == Wireframe::Only,
+        );
+        {
+            let mut pass = targets.begin_pass(&mut encoder, view, BACKGROUND);
+            if w >= 1.0 && h >= 1.0 {
+                pass.set_viewport(x, y, w, h, 0.0, 1.0);
+                st.renderer.draw(&mut pass, self.ui.wireframe);
+            }
+        }
+        {
+            let mut pass = encoder
+                .begin_render_pass(&wgpu::RenderPassDescriptor {
+                    label: Some("egui pass"),
+                    color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                        view,
+                        depth_slice: None,
+                        resolve_target: None,
+                        ops: wgpu::Operations {
+                            load: wgpu::LoadOp::Load,
+                            store: wgpu::StoreOp::Store,
+                        },
+                    })],
+                    depth_stencil_attachment: None,
+                    timestamp_writes: None,
+                    occlusion_query_set: None,
+                    multiview_mask: None,
+                })
+                .forget_lifetime();
+            st.egui_renderer
+                .render(&mut pass, &jobs.paint, &jobs.screen);
+        }
+        buffers.push(encoder.finish());
+        buffers
+    }
+
+    fn redraw(&mut self) -> Result<(), LiveError> {
+        let Some((jobs, actions)) = self.build_ui() else {
+            return Ok(());
+        };
+        let Some(mut st) = self.window.take() else {
+            return Ok(());
+        };
+        let result = self.present(&mut st, &jobs);
+        if result.is_ok() && self.new_frame {
+            self.new_frame = false;
+            self.drawn_results += 1;
+            if let Some(r) = &self.latest {
+                self.latency_ms = r.captured.elapsed().as_secs_f32() * 1e3;
+            }
+        }
+        self.render_fps.tick();
+        let screenshot = actions.contains(&PanelAction::Screenshot);
+        self.window = Some(st);
+        for a in actions {
+            self.act(a);
+        }
+        if screenshot {
+            let path = screenshot_path();
+            match self.screenshot(&jobs, &path) {
+                Ok(()) => self.say(format!("saved {}", path.display())),
+                Err(e) => self.say(e.to_string()),
+            }
+        }
+        result
+    }
+
+    fn present(&self, st: &mut WindowState, jobs: &FrameJobs) -> Result<(), LiveError> {
+        let frame = match st.surface.get_current_texture() {
+            wgpu::CurrentSurfaceTexture::Success(f)
+            | wgpu::CurrentSurfaceTexture::Suboptimal(f) => f,
+            wgpu::CurrentSurfaceTexture::Outdated | wgpu::CurrentSurfaceTexture::Lost => {
+                st.surface.configure(&st.gpu.device, &st.config);
+                return Ok(());
+            }
+            _ => return Ok(()),
+        };
+        let view = frame.texture.create_view(&Default::default());
+        let targets = std::mem::replace(
+            &mut st.targets,
+            FrameTargets::new(&st.gpu.device, 1, 1, st.config.format, st.samples),
+        );
+        let buffers = self.encode(st, jobs, &targets, &view);
+        st.targets = targets;
+        st.gpu.queue.submit(buffers);
+        st.window.pre_present_notify();
+        st.gpu.queue.present(frame);
+        Ok(())
+    }
+
+    /// Draws the current frame again off screen and saves it: a screenshot of the window.
+    fn screenshot(&mut self, jobs: &FrameJobs, path: &Path) -> Result<(), LiveError> {
+        let Some(mut st) = self.window.take() else {
+            return Ok(());
+        };
+        let result = (|| {
+            let off = Offscreen::with_format(
+                &st.gpu,
+                st.config.width,
+                st.config.height,
+                st.samples,
+                st.config.format,
+            )?;
+            let mut buffers = self.encode(&mut st, jobs, &off.targets, &off.view);
+            let mut encoder = st.gpu.device.create_command_encoder(&Default::default());
+            off.copy_out(&mut encoder);
+            buffers.push(encoder.finish());
+            st.gpu.queue.submit(buffers);
+            let image = off.read_image(&st.gpu)?;
+            image.save(path).map_err(|e| LiveError::Screenshot {
+                path: path.to_path_buf(),
+                message: e.to_string(),
+            })
+        })();
+        self.window = Some(st);
+        result
+    }
+
+    fn act(&mut self, action: PanelAction) {
+        match action {
+            PanelAction::Calibrate => {
+                let n = self.ui.calibrate_frames;
+                if self.pipeline.send(TrackerCommand::Calibrate(n)) {
+                    self.say(format!(
+                        "Calibrating on the next {n} frames: look at the camera with a relaxed face"
+                    ));
+                }
+            }
+            PanelAction::Smoothing => {
+                self.pipeline.send(TrackerCommand::Smoothing {
+                    enabled: self.ui.smoothing,
+                    settings: self.ui.smoothing_settings,
+                });
+            }
+            PanelAction::WearFace => self.wear_face(),
+            PanelAction::DefaultTexture => {
+                if let Some(st) = &mut self.window {
+                    st.renderer
+                        .set_texture(&st.gpu, &self.scene.texture, self.scene.skin);
+                }
+                self.ui.wearing_face = false;
+            }
+            PanelAction::Source(s) => {
+                self.ui.source = s.clone();
+                self.pipeline.switch_source(s);
+            }
+            PanelAction::RefreshCameras => {
+                self.ui.cameras = list_cameras();
+                let n = self.ui.cameras.len();
+                self.say(format!("{n} camera(s) found"));
+            }
+            PanelAction::ResetView => self.camera = OrbitCamera::default(),
+            PanelAction::Screenshot => {}
+        }
+    }
+
+    fn wear_face(&mut self) {
+        let Some(r) = self.latest.as_ref().filter(|r| r.result.success) else {
+            self.say("Wear my face: no face in the current frame".into());
+            return;
+        };
+        let texture = face_texture(
+            &self.scene.model,
+            &r.frame,
+            &r.result.params,
+            &self.scene.texture,
+        );
+        let skin = skin_tone(&self.scene.model, &texture);
+        if let Some(st) = &mut self.window {
+            st.renderer.set_texture(&st.gpu, &texture, skin);
+        }
+        self.ui.wearing_face = true;
+        self.say("The head now wears your face".into());
+    }
+
+    fn key(&mut self, event_loop: &ActiveEventLoop, key: &Key) {
+        match key {
+            Key::Named(NamedKey::Escape) => event_loop.exit(),
+            Key::Character(c) => match c.to_lowercase().as_str() {
+                "q" => event_loop.exit(),
+                "r" => self.camera = OrbitCamera::default(),
+                "w" => {
+                    self.ui.wireframe = match self.ui.wireframe {
+                        Wireframe::Off => Wireframe::Overlay,
+                        Wireframe::Overlay => Wireframe::Only,
+                        Wireframe::Only => Wireframe::Off,
+                    }
+                }
+                // Saved on the next redraw, from the frame as drawn.
+                "s" => self.pending_screenshot(),
+                _ => {}
+            },
+            _ => {}
+        }
+    }
+
+    fn pending_screenshot(&mut self) {
+        if let Some((jobs, actions)) = self.build_ui() {
+            for a in actions {
+                self.act(a);
+            }
+            let path = screenshot_path();
+            match self.screenshot(&jobs, &path) {
+                Ok(()) => self.say(format!("saved {}", path.display())),
+                Err(e) => self.say(e.to_string()),
+            }
+        }
+    }
+
+    /// Whether the cursor (physical pixels, as the viewport) is over the head.
+    fn over_head(&self) -> bool {
+        let [x, y, w, h] = self.head_rect;
+        let (cx, cy) = (self.cursor.0 as f32, self.cursor.1 as f32);
+        cx >= x && cy >= y && cx < x + w && cy < y + h
+    }
+
+    fn quit(&mut self, event_loop: &ActiveEventLoop) {
+        if let Some(path) = self.screenshot_on_exit.take() {
+            if let Some((jobs, _)) = self.build_ui() {
+                match self.screenshot(&jobs, &path) {
+                    Ok(()) => println!("saved {}", path.display()),
+                    Err(e) => self.error = Some(e),
+                }
+            }
+        }
+        event_loop.exit();
+    }
+}
+
+fn screenshot_path() -> PathBuf {
+    let stamp = SystemTime::now()
+        .duration_since(SystemTime::UNIX_EPOCH)
+        .map_or(0, |d| d.as_millis());
+    PathBuf::from(format!("facemirror-{stamp}.png"))
+}
+
+impl ApplicationHandler<()> for Live {
+    fn resumed(&mut self, event_loop: &ActiveEventLoop) {
+        if self.window.is_some() {
+            return;
+        }
+        match self.create_window(event_loop) {
+            Ok(s) => self.window = Some(s),
+            Err(e) => {
+                self.error = Some(e);
+                event_loop.exit();
+            }
+        }
+    }
+
+    fn user_event(&mut self, event_loop: &ActiveEventLoop, _: ()) {
+        self.waker.handled();
+        if let Some(s) = self.pipeline.status() {
+            if !s.running {
+                eprintln!("facemirror: {}", s.text);
+            }
+            self.status = s;
+        }
+        if let Some(r) = self.pipeline.latest() {
+            self.latest = Some(r);
+            self.new_frame = true;
+            self.status.running = true;
+        }
+        if self.exit_after.is_some_and(|n| self.drawn_results >= n) {
+            self.quit(event_loop);
+            return;
+        }
+        if let Some(st) = &self.window {
+            st.window.request_redraw();
+        }
+    }
+
+    fn window_event(&mut self, event_loop: &ActiveEventLoop, _id: WindowId, event: WindowEvent) {
+        let consumed = match &mut self.window {
+            Some(st) => {
+                let r = st.egui_state.on_window_event(&st.window, &event);
+                if r.repaint {
+                    st.window.request_redraw();
+                }
+                r.consumed
+            }
+            None => false,
+        };
+        match event {
+            WindowEvent::CloseRequested => self.quit(event_loop),
+            WindowEvent::Resized(size) => {
+                if let Some(st) = &mut self.window {
+                    st.config.width = size.width.max(1);
+                    st.config.height = size.height.max(1);
+                    st.surface.configure(&st.gpu.device, &st.config);
+                    st.targets = FrameTargets::new(
+                        &st.gpu.device,
+                        st.config.width,
+                        st.config.height,
+                        st.config.format,
+                        st.samples,
+                    );
+                    st.window.request_redraw();
+                }
+            }
+            WindowEvent::RedrawRequested => {
+                if let Err(e) = self.redraw() {
+                    self.error = Some(e);
+                    event_loop.exit();
+                }
+            }
+            WindowEvent::ModifiersChanged(m) => self.modifiers = m.state(),
+            WindowEvent::KeyboardInput { event, .. }
+                if event.state == ElementState::Pressed && !consumed =>
+            {
+                self.key(event_loop, &event.logical_key);
+                self.request_redraw();
+            }
+            WindowEvent::MouseInput { state, button, .. } => {
+                self.drag = (state == ElementState::Pressed && !consumed && self.over_head())
+                    .then_some(button);
+            }
+            WindowEvent::CursorMoved { position, .. } => {
+                let (dx, dy) = (
+                    (position.x - self.cursor.0) as f32,
+                    (position.y - self.cursor.1) as f32,
+                );
+                self.cursor = (position.x, position.y);
+                let height = self.head_rect[3].max(1.0);
+                let moved = match self.drag {
+                    Some(MouseButton::Left) if self.modifiers.shift_key() => {
+                        self.camera.pan(dx, dy, height);
+                        true
+                    }
+                    Some(MouseButton::Left) => {
+                        self.camera.drag(dx, dy);
+                        true
+                    }
+                    Some(MouseButton::Right | MouseButton::Middle) => {
+                        self.camera.pan(dx, dy, height);
+                        true
+                    }
+                    _ => false,
+                };
+                if moved {
+                    self.request_redraw();
+                }
+            }
+            WindowEvent::MouseWheel { delta, .. } if !consumed && self.over_head() => {
+                let steps = match delta {
+                    MouseScrollDelta::LineDelta(_, y) => y,
+                    MouseScrollDelta::PixelDelta(p) => p.y as f32 / 40.0,
+                };
+                self.camera.zoom(steps);
+                self.request_redraw();
+            }
+            _ => {}
+        }
+    }
+
+    fn about_to_wait(&mut self, event_loop: &ActiveEventLoop) {
+        // New results wake the loop through the proxy; egui may ask for a repaint later
+        // (animations, tooltips). Otherwise sleep until input.
+        match self.repaint_at {
+            Some(t) => {
+                if t <= Instant::now() {
+                    self.repaint_at = None;
+                    self.request_redraw();
+                    event_loop.set_control_flow(ControlFlow::Wait);
+                } else {
+                    event_loop.set_control_flow(ControlFlow::WaitUntil(t));
+                }
+            }
+            None => event_loop.set_control_flow(ControlFlow::Wait),
+        }
+    }
+
+    fn exiting(&mut self, _event_loop: &ActiveEventLoop) {
+        self.pipeline.stop();
+    }
+}
+
+impl Live {
+    fn request_redraw(&self) {
+        if let Some(st) = &self.window {
+            st.window.request_redraw();
+        }
+    }
+}
