@@ -23,7 +23,7 @@ fn motion(i: usize) -> (f64, f64, f64) {
     (60.0 * t, 12f64.to_radians() * t, 1.0 + 0.1 * t)
 }
 
-fn sequence() -> Vec<(GrayImage, Vec<[f64; 2]>)> {
+fn sequence(noise: f32) -> Vec<(GrayImage, Vec<[f64; 2]>)> {
     let photo = common::data()
         .find("faces68/val.manifest.txt", "")
         .unwrap()
@@ -55,7 +55,7 @@ fn sequence() -> Vec<(GrayImage, Vec<[f64; 2]>)> {
                 let inside =
                     px >= 0.0 && py >= 0.0 && px < gray.width() as f64 && py < gray.height() as f64;
                 let g = if inside { src.sample(px, py) } else { 110.0 };
-                let noise = rng.range(-6.0, 6.0);
+                let noise = rng.range(-noise, noise);
                 Luma([(g + noise).clamp(0.0, 255.0) as u8])
             });
             (img, truth.iter().map(|&p| fwd(p)).collect())
@@ -92,7 +92,7 @@ fn run(
 fn a_moving_face_is_tracked_and_the_smoothed_output_does_not_trail() {
     let model = common::model();
     let lm = FaceLandmarker::new(None).unwrap();
-    let seq = sequence();
+    let seq = sequence(6.0);
     let smoothed = run(&model, &lm, &seq, true);
     let raw = run(&model, &lm, &seq, false);
     let tracked = smoothed.iter().filter(|r| r.success).count();
@@ -131,4 +131,46 @@ fn a_moving_face_is_tracked_and_the_smoothed_output_does_not_trail() {
             .count()
             >= 85
     );
+}
+
+/// Jitter on the still stretches (frames 5–19 and 55–69): the mean distance of each
+/// frame's value from the midpoint of its neighbours (a second difference, blind to a
+/// slow drift), for the rotation in degrees (sum of the three angles) and the AUs (sum).
+fn still_jitter(results: &[TrackResult]) -> (f64, f64) {
+    let frames: Vec<usize> = (6..19).chain(56..69).collect();
+    let (mut rot, mut au) = (0.0, 0.0);
+    for &i in &frames {
+        let (a, b, c) = (
+            &results[i - 1].params,
+            &results[i].params,
+            &results[i + 1].params,
+        );
+        let r = b.pose.rotation - 0.5 * (a.pose.rotation + c.pose.rotation);
+        rot += (r.abs().element_sum() as f64).to_degrees();
+        au += (0..b.au.len())
+            .map(|k| (b.au[k] - 0.5 * (a.au[k] + c.au[k])).abs() as f64)
+            .sum::<f64>();
+    }
+    let n = frames.len() as f64;
+    (rot / n, au / n)
+}
+
+/// Sensor noise of the jitter test's sequence (± grey levels, uniform).
+const NOISY: f32 = 20.0;
+
+#[test]
+fn smoothing_cuts_jitter_on_a_still_face() {
+    let model = common::model();
+    let lm = FaceLandmarker::new(None).unwrap();
+    let seq = sequence(NOISY);
+    let smoothed = run(&model, &lm, &seq, true);
+    let raw = run(&model, &lm, &seq, false);
+    let (rot_s, au_s) = still_jitter(&smoothed);
+    let (rot_r, au_r) = still_jitter(&raw);
+    eprintln!("still-face jitter per frame: rotation {rot_r:.3}° → {rot_s:.3}°, AUs {au_r:.4} → {au_s:.4}");
+    assert!(
+        rot_s < 0.5 * rot_r,
+        "rotation jitter {rot_r:.3}° → {rot_s:.3}°"
+    );
+    assert!(au_s < 0.5 * au_r, "AU jitter {au_r:.4} → {au_s:.4}");
 }
