@@ -188,10 +188,12 @@ fn render_writes_the_png_it_names() {
 }
 
 #[test]
-fn without_a_display_the_default_command_renders_headless_and_says_why() {
+fn without_a_display_the_default_command_tracks_a_photo_and_says_why() {
     let dir = common::output_dir().join("no-display");
     std::fs::create_dir_all(&dir).unwrap();
-    let _ = std::fs::remove_file(dir.join("facemirror-head.png"));
+    for f in ["facemirror-head.png", "facemirror-fit.png"] {
+        let _ = std::fs::remove_file(dir.join(f));
+    }
     let out = Command::new(env!("CARGO_BIN_EXE_facemirror"))
         .current_dir(&dir)
         .env_remove("DISPLAY")
@@ -199,14 +201,24 @@ fn without_a_display_the_default_command_renders_headless_and_says_why() {
         .env("XDG_RUNTIME_DIR", std::env::temp_dir())
         .output()
         .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    assert!(stderr.contains("no display"), "{stderr}");
+    let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+        stdout.contains("pitch") && stdout.contains("yaw"),
+        "{stdout}"
     );
-    assert!(String::from_utf8_lossy(&out.stderr).contains("no display"));
-    let img = image::open(dir.join("facemirror-head.png")).unwrap();
-    assert_eq!(img.width(), 800);
+    let head = image::open(dir.join("facemirror-head.png")).unwrap();
+    assert_eq!(head.width(), 800);
+    let photo = common::data()
+        .find("photos/nasa_eileen_collins.jpg", "")
+        .unwrap();
+    let fit = image::open(dir.join("facemirror-fit.png")).unwrap();
+    assert_eq!(
+        (fit.width(), fit.height()),
+        image::image_dimensions(photo).unwrap()
+    );
 }
 
 #[test]
@@ -505,5 +517,124 @@ fn track_writes_one_csv_row_per_frame_and_refuses_bad_sources() {
     assert_fails_with(
         &["track", "--input", empty.to_str().unwrap()],
         "holds no JPEG or PNG images",
+    );
+}
+
+/// Encodes PNG frames into a lossless video with Debian's ffmpeg.
+fn encode_video(frames: &Path, out: &Path) {
+    let status = Command::new("ffmpeg")
+        .args(["-v", "error", "-y", "-framerate", "25", "-i"])
+        .arg(frames.join("f%03d.png"))
+        .args(["-c:v", "ffv1"])
+        .arg(out)
+        .status()
+        .expect("ffmpeg runs (Debian package ffmpeg; .ci/run installs it)");
+    assert!(status.success());
+}
+
+#[test]
+fn track_reads_a_video_as_it_reads_its_frames() {
+    let dir = common::output_dir().join("video-frames");
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let photo = common::data()
+        .find("faces68/val/helen_train_1385689774_1.jpg", "")
+        .unwrap();
+    let img = image::open(&photo).unwrap().to_rgb8();
+    // Eight frames, the face moving 3 px a frame inside a 640x480 frame.
+    for i in 0..8u32 {
+        let mut frame = image::RgbImage::from_pixel(640, 480, image::Rgb([100, 110, 120]));
+        image::imageops::overlay(&mut frame, &img, 60 + 3 * i as i64, 10);
+        frame.save(dir.join(format!("f{i:03}.png"))).unwrap();
+    }
+    let video = common::output_dir().join("moving.mkv");
+    encode_video(&dir, &video);
+    let from_video = facemirror(&[
+        "track",
+        "--input",
+        video.to_str().unwrap(),
+        "--json",
+        "--quiet",
+    ]);
+    assert!(
+        from_video.status.success(),
+        "{}",
+        String::from_utf8_lossy(&from_video.stderr)
+    );
+    let from_frames = facemirror(&[
+        "track",
+        "--input",
+        dir.to_str().unwrap(),
+        "--json",
+        "--fps",
+        "25",
+        "--quiet",
+    ]);
+    let rows = |o: &Output| -> Vec<serde_json::Value> {
+        String::from_utf8_lossy(&o.stdout)
+            .lines()
+            .map(|l| serde_json::from_str(l).unwrap())
+            .collect()
+    };
+    let (v, f) = (rows(&from_video), rows(&from_frames));
+    assert_eq!(v.len(), 8, "one row per video frame");
+    assert_eq!(f.len(), 8);
+    for (a, b) in v.iter().zip(&f) {
+        assert_eq!(a["success"], true);
+        assert!((a["timestamp"].as_f64().unwrap() - b["timestamp"].as_f64().unwrap()).abs() < 1e-6);
+        // A lossless codec: the same pixels, the same landmarks.
+        let (pa, pb) = (
+            a["points"].as_array().unwrap(),
+            b["points"].as_array().unwrap(),
+        );
+        for (p, q) in pa.iter().zip(pb) {
+            let d = (p[0].as_f64().unwrap() - q[0].as_f64().unwrap()).abs()
+                + (p[1].as_f64().unwrap() - q[1].as_f64().unwrap()).abs();
+            assert!(d < 1e-6, "video and frames disagree: {p} vs {q}");
+        }
+    }
+    // The face moves right: so do the tracked points.
+    let x = |r: &serde_json::Value| r["points"][30][0].as_f64().unwrap();
+    assert!(
+        x(&v[7]) - x(&v[0]) > 12.0,
+        "nose tip {} → {}",
+        x(&v[0]),
+        x(&v[7])
+    );
+
+    let not_video = common::output_dir().join("not-a-video.mp4");
+    std::fs::write(&not_video, "this is text, not a video").unwrap();
+    assert_fails_with(
+        &["track", "--input", not_video.to_str().unwrap()],
+        "not a readable video",
+    );
+}
+
+#[test]
+fn a_camera_that_does_not_exist_is_named() {
+    if Path::new("/dev/video9").exists() {
+        return;
+    }
+    let out = facemirror(&["cameras"]);
+    if !Path::new("/dev/video0").exists() {
+        assert!(!out.status.success());
+        assert_eq!(error_lines(&out).len(), 1, "{:?}", error_lines(&out));
+        assert!(error_lines(&out)[0].contains("no cameras found"));
+    }
+    // Without a display the live command falls back to the photo; with a missing
+    // camera and an --input that does not exist it fails naming the input.
+    let out = Command::new(env!("CARGO_BIN_EXE_facemirror"))
+        .args(["live", "--camera", "9", "--input", "/nonexistent/clip.mp4"])
+        .env_remove("DISPLAY")
+        .env_remove("WAYLAND_DISPLAY")
+        .env("XDG_RUNTIME_DIR", std::env::temp_dir())
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let lines = error_lines(&out);
+    assert_eq!(lines.len(), 1, "{lines:?}");
+    assert!(
+        lines[0].contains("/nonexistent/clip.mp4: no such file"),
+        "{lines:?}"
     );
 }

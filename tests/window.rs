@@ -1,0 +1,164 @@
+//! The live window under Xvfb: the app starts on an image folder standing in for the
+//! camera, tracks it, draws the head and the camera overlay, saves a screenshot of the
+//! window and closes cleanly (its threads joined, exit status 0).
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// An X server of our own for the test, killed when dropped.
+struct Xvfb {
+    child: Child,
+    display: String,
+}
+
+impl Xvfb {
+    fn start() -> Xvfb {
+        // A display number nobody holds: X servers leave a lock file per display.
+        let n = (90..200)
+            .find(|n| !Path::new(&format!("/tmp/.X{n}-lock")).exists())
+            .expect("a free X display number");
+        let child = Command::new("Xvfb")
+            .arg(format!(":{n}"))
+            .args(["-screen", "0", "1400x900x24", "-nolisten", "tcp"])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("Xvfb runs (Debian package xvfb; .ci/run installs it)");
+        let socket = PathBuf::from(format!("/tmp/.X11-unix/X{n}"));
+        let start = Instant::now();
+        while !socket.exists() {
+            assert!(
+                start.elapsed() < Duration::from_secs(20),
+                "Xvfb did not start"
+            );
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        Xvfb {
+            child,
+            display: format!(":{n}"),
+        }
+    }
+}
+
+impl Drop for Xvfb {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// Runs `cmd` to its end or kills it after `limit`; the exit status and both outputs.
+fn run_with_limit(mut cmd: Command, limit: Duration) -> (Option<i32>, String, String) {
+    let mut child = cmd
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("facemirror starts");
+    let start = Instant::now();
+    let status = loop {
+        if let Some(s) = child.try_wait().expect("wait") {
+            break Some(s);
+        }
+        if start.elapsed() > limit {
+            let _ = child.kill();
+            let _ = child.wait();
+            break None;
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    let out = child.wait_with_output().expect("outputs");
+    (
+        status.and_then(|s| s.code()),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn the_live_window_shows_the_tracked_head_and_closes_cleanly() {
+    let xvfb = Xvfb::start();
+    let dir = common::output_dir().join("window_frames");
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let photo = common::data()
+        .find("faces68/val/helen_train_1385689774_1.jpg", "")
+        .unwrap();
+    for i in 0..6 {
+        std::fs::copy(&photo, dir.join(format!("frame{i:02}.jpg"))).unwrap();
+    }
+    let shot = common::output_dir().join("window.png");
+    let _ = std::fs::remove_file(&shot);
+    let xdg = std::env::temp_dir().join("facemirror-test-xdg");
+    std::fs::create_dir_all(&xdg).unwrap();
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_facemirror"));
+    cmd.args(["live", "--input"])
+        .arg(&dir)
+        .args(["--exit-after", "25", "--screenshot-on-exit"])
+        .arg(&shot)
+        .env("DISPLAY", &xvfb.display)
+        .env_remove("WAYLAND_DISPLAY")
+        .env("XDG_RUNTIME_DIR", &xdg);
+    let (code, stdout, stderr) = run_with_limit(cmd, Duration::from_secs(240));
+    assert_eq!(
+        code,
+        Some(0),
+        "facemirror live exits cleanly\nstdout: {stdout}\nstderr: {stderr}"
+    );
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    assert!(stdout.contains("saved"), "{stdout}");
+
+    let img = image::open(&shot)
+        .expect("the screenshot is a PNG")
+        .to_rgb8();
+    let (w, h) = img.dimensions();
+    assert!(w >= 1000 && h >= 600, "window of {w}x{h}");
+    // The head: the left part of the window is mostly background, with a lit,
+    // skin-coloured head in the middle.
+    let (bg, head_w) = ([36u8, 41, 48], (w as f32 * 0.55) as u32);
+    let mut skin = 0;
+    let mut not_bg = 0;
+    for y in 0..h {
+        for x in 0..head_w {
+            let p = img.get_pixel(x, y).0;
+            let d = (0..3)
+                .map(|c| (p[c] as i32 - bg[c] as i32).abs())
+                .max()
+                .unwrap();
+            if d > 30 {
+                not_bg += 1;
+            }
+            if p[0] > 150 && p[0] > p[2] + 40 && p[1] > 90 {
+                skin += 1;
+            }
+        }
+    }
+    let area = (head_w * h) as f64;
+    eprintln!(
+        "head area: {:.1} % drawn, {:.1} % skin",
+        100.0 * not_bg as f64 / area,
+        100.0 * skin as f64 / area
+    );
+    assert!(
+        not_bg as f64 > 0.12 * area && skin as f64 > 0.08 * area,
+        "head area: {:.1} % drawn, {:.1} % skin",
+        100.0 * not_bg as f64 / area,
+        100.0 * skin as f64 / area
+    );
+    // The panel shows the camera image: many distinct colours in its upper part.
+    let mut colours = std::collections::HashSet::new();
+    for y in 0..h / 2 {
+        for x in (w as f32 * 0.7) as u32..w {
+            let p = img.get_pixel(x, y).0;
+            colours.insert([p[0] >> 3, p[1] >> 3, p[2] >> 3]);
+        }
+    }
+    eprintln!("{} colours in the panel", colours.len());
+    assert!(
+        colours.len() > 500,
+        "{} colours in the panel",
+        colours.len()
+    );
+}
