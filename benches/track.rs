@@ -7,7 +7,7 @@ use facemirror::candide::CandideModel;
 use facemirror::data::DataDirs;
 use facemirror::detect::to_gray;
 use facemirror::fit::{CandideFitter, FitSettings};
-use facemirror::track::{FaceLandmarker, Tracker, TrackerSettings};
+use facemirror::track::{FaceLandmarker, StageTimes, Tracker, TrackerSettings};
 
 fn benches(c: &mut Criterion) {
     let data = DataDirs::new(None);
@@ -23,42 +23,71 @@ fn benches(c: &mut Criterion) {
         &model,
         FitSettings {
             temporal: 0.3,
+            predict: false,
             ..FitSettings::new(&model)
         },
     );
-    let mut tracker = Tracker::new(
-        &lm,
-        &fitter,
-        model.neutral_params(),
-        TrackerSettings::default(),
+    let tracker = |calibrate_frames| {
+        Tracker::new(
+            &lm,
+            &fitter,
+            model.neutral_params(),
+            TrackerSettings {
+                calibrate_frames,
+                ..TrackerSettings::default()
+            },
+        )
+    };
+    let mut calibrated = tracker(10);
+    for i in 0..12 {
+        assert!(calibrated.process(&gray, i, i as f64 / 30.0).success);
+    }
+    assert!(calibrated.calibrated, "calibrated on the first 10 frames");
+    let mut uncalibrated = tracker(0);
+    assert!(
+        uncalibrated.process(&gray, 0, 0.0).success,
+        "the face is acquired"
     );
-    let first = tracker.process(&gray, 0, 0.0);
-    assert!(first.success, "the face is acquired");
-    let mut i = 1;
+    let mut i = 12;
     let mut group = c.benchmark_group("track 640x480");
     group.bench_function("track frame", |b| {
         b.iter(|| {
             i += 1;
-            tracker.process(&gray, i, i as f64 / 30.0)
+            calibrated.process(&gray, i, i as f64 / 30.0)
         })
     });
-    let r = tracker.process(&gray, i + 1, 0.0);
-    eprintln!(
-        "track frame split ms: {:?} (state {})",
-        r.ms,
-        r.state.name()
-    );
-    group.bench_function("acquire frame", |b| {
+    group.bench_function("track frame, SUs free (before calibration)", |b| {
         b.iter(|| {
-            let mut t = Tracker::new(
-                &lm,
-                &fitter,
-                model.neutral_params(),
-                TrackerSettings::default(),
-            );
-            t.process(&gray, 0, 0.0)
+            i += 1;
+            uncalibrated.process(&gray, i, i as f64 / 30.0)
         })
     });
+    group.bench_function("acquire frame", |b| {
+        b.iter(|| tracker(0).process(&gray, 0, 0.0))
+    });
+    // The stage split: medians over 100 frames of each kind.
+    let split = |name: &str, mut frame: Box<dyn FnMut(u64) -> StageTimes + '_>| {
+        let mut rows: Vec<StageTimes> = (0..100).map(&mut frame).collect();
+        let median = |f: fn(&StageTimes) -> f64, rows: &mut Vec<StageTimes>| {
+            rows.sort_by(|a, b| f(a).total_cmp(&f(b)));
+            f(&rows[rows.len() / 2])
+        };
+        eprintln!(
+            "{name}: median ms detect {:.3}, landmarks {:.3}, fit {:.3}, total {:.3}",
+            median(|t| t.detect, &mut rows),
+            median(|t| t.landmarks, &mut rows),
+            median(|t| t.fit, &mut rows),
+            median(|t| t.total, &mut rows)
+        );
+    };
+    split(
+        "track frame",
+        Box::new(|k| calibrated.process(&gray, i + k, (i + k) as f64 / 30.0).ms),
+    );
+    split(
+        "acquire frame",
+        Box::new(|_| tracker(0).process(&gray, 0, 0.0).ms),
+    );
     group.finish();
 }
 

@@ -161,4 +161,41 @@ fn the_live_window_shows_the_tracked_head_and_closes_cleanly() {
         "{} colours in the panel",
         colours.len()
     );
+
+    // No camera: the window still opens, says so over the head, and keeps retrying.
+    if !Path::new("/dev/video9").exists() {
+        let shot = common::output_dir().join("window_no_camera.png");
+        let _ = std::fs::remove_file(&shot);
+        let mut cmd = Command::new(env!("CARGO_BIN_EXE_facemirror"));
+        cmd.args([
+            "live",
+            "--camera",
+            "9",
+            "--exit-after-seconds",
+            "3",
+            "--screenshot-on-exit",
+        ])
+        .arg(&shot)
+        .env("DISPLAY", &xvfb.display)
+        .env_remove("WAYLAND_DISPLAY")
+        .env("XDG_RUNTIME_DIR", &xdg);
+        let (code, _, stderr) = run_with_limit(cmd, Duration::from_secs(120));
+        assert_eq!(code, Some(0), "{stderr}");
+        assert!(stderr.contains("/dev/video9 does not exist"), "{stderr}");
+        assert_eq!(
+            stderr.matches("retrying").count(),
+            1,
+            "the message is said once, not every retry: {stderr}"
+        );
+        let img = image::open(&shot).unwrap().to_rgb8();
+        // The red message across the top of the head view.
+        let red = (0..80)
+            .flat_map(|y| (0..img.width() / 2).map(move |x| (x, y)))
+            .filter(|&(x, y)| {
+                let p = img.get_pixel(x, y).0;
+                p[0] > 200 && p[1] < 170 && p[2] < 160
+            })
+            .count();
+        assert!(red > 300, "{red} message pixels");
+    }
 }

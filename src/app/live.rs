@@ -61,6 +61,9 @@ pub struct LiveArgs {
     /// Quit after drawing N tracked frames (for tests and demos).
     #[arg(long, value_name = "N")]
     pub exit_after: Option<u64>,
+    /// Quit after this many seconds (for tests and demos).
+    #[arg(long, value_name = "SECONDS")]
+    pub exit_after_seconds: Option<f64>,
     /// Save a screenshot of the window to FILE when quitting.
     #[arg(long, value_name = "FILE.png")]
     pub screenshot_on_exit: Option<PathBuf>,
@@ -166,6 +169,9 @@ pub fn run_live(data: &DataDirs, args: &LiveArgs) -> Result<(), LiveError> {
         latency_ms: 0.0,
         drawn_results: 0,
         exit_after: args.exit_after,
+        deadline: args
+            .exit_after_seconds
+            .map(|s| Instant::now() + Duration::from_secs_f64(s.clamp(0.0, 1e6))),
         screenshot_on_exit: args.screenshot_on_exit.clone(),
         message: None,
         repaint_at: None,
@@ -241,6 +247,7 @@ struct Live {
     latency_ms: f32,
     drawn_results: u64,
     exit_after: Option<u64>,
+    deadline: Option<Instant>,
     screenshot_on_exit: Option<PathBuf>,
     message: Option<(String, Instant)>,
     repaint_at: Option<Instant>,
@@ -740,7 +747,7 @@ impl ApplicationHandler<()> for Live {
     fn user_event(&mut self, event_loop: &ActiveEventLoop, _: ()) {
         self.waker.handled();
         if let Some(s) = self.pipeline.status() {
-            if !s.running {
+            if !s.running && s.text != self.status.text {
                 eprintln!("facemirror: {}", s.text);
             }
             self.status = s;
@@ -845,18 +852,24 @@ impl ApplicationHandler<()> for Live {
     fn about_to_wait(&mut self, event_loop: &ActiveEventLoop) {
         // New results wake the loop through the proxy; egui may ask for a repaint later
         // (animations, tooltips). Otherwise sleep until input.
-        match self.repaint_at {
-            Some(t) => {
-                if t <= Instant::now() {
-                    self.repaint_at = None;
-                    self.request_redraw();
-                    event_loop.set_control_flow(ControlFlow::Wait);
-                } else {
-                    event_loop.set_control_flow(ControlFlow::WaitUntil(t));
-                }
-            }
-            None => event_loop.set_control_flow(ControlFlow::Wait),
+        let now = Instant::now();
+        if self.deadline.is_some_and(|d| d <= now) {
+            self.deadline = None;
+            self.quit(event_loop);
+            return;
         }
+        if self.repaint_at.is_some_and(|t| t <= now) {
+            self.repaint_at = None;
+            self.request_redraw();
+        }
+        let wake = match (self.repaint_at, self.deadline) {
+            (Some(a), Some(b)) => Some(a.min(b)),
+            (a, b) => a.or(b),
+        };
+        event_loop.set_control_flow(match wake {
+            Some(t) => ControlFlow::WaitUntil(t),
+            None => ControlFlow::Wait,
+        });
     }
 
     fn exiting(&mut self, _event_loop: &ActiveEventLoop) {
