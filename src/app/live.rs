@@ -429,13 +429,19 @@ impl Live {
                     egui::Color32::WHITE,
                 );
             }
-            painter.text(
-                head.left_bottom() + egui::vec2(10.0, -10.0),
-                egui::Align2::LEFT_BOTTOM,
-                "drag: orbit · right drag: pan · wheel: zoom · R reset · W wireframe · S screenshot",
+            let hint = painter.layout_no_wrap(
+                "drag: orbit · right drag: pan · wheel: zoom · R reset · W wireframe · S screenshot"
+                    .into(),
                 egui::FontId::proportional(13.0),
-                egui::Color32::from_gray(170),
+                egui::Color32::from_gray(190),
             );
+            let at = head.left_bottom() + egui::vec2(8.0, -8.0 - hint.size().y);
+            painter.rect_filled(
+                egui::Rect::from_min_size(at, hint.size()).expand(4.0),
+                4.0,
+                egui::Color32::from_black_alpha(150),
+            );
+            painter.galley(at, hint, egui::Color32::from_gray(190));
         });
         st.egui_state
             .handle_platform_output(&st.window, out.platform_output);
