@@ -399,7 +399,8 @@ impl Live {
             egui::Panel::right("panel")
                 .default_size(400.0)
                 .show(ui, |ui| {
-                    actions = panel::show(ui, ui_state, model, edges, latest, status, texture, rates);
+                    actions =
+                        panel::show(ui, ui_state, model, edges, latest, status, texture, rates);
                 });
             head = ui.available_rect_before_wrap();
             let painter = ui.painter_at(head);
