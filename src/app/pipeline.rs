@@ -140,6 +140,8 @@ pub struct Pipeline {
     results: Arc<Slot<LiveResult>>,
     status: Arc<Slot<CaptureStatus>>,
     capture_stop: Arc<Slot<()>>,
+    /// Closed by the capture thread when it ends.
+    capture_done: Arc<Slot<()>>,
     capture: Option<JoinHandle<()>>,
     tracker: Option<JoinHandle<()>>,
     commands: SyncSender<TrackerCommand>,
@@ -183,6 +185,7 @@ impl Pipeline {
             results,
             status: Arc::new(Slot::new()),
             capture_stop: Arc::new(Slot::new()),
+            capture_done: Arc::new(Slot::new()),
             capture: None,
             tracker,
             commands,
@@ -193,20 +196,36 @@ impl Pipeline {
         p
     }
 
-    /// Stops the capture thread and starts one on `source`.
-    pub fn switch_source(&mut self, source: SourceChoice) {
+    /// Stops the capture thread. A camera read that hangs (a driver that never returns a
+    /// frame) cannot be interrupted: after a grace period the thread is left to end on
+    /// its own rather than hang the window.
+    fn stop_capture(&mut self) {
         self.capture_stop.close();
         if let Some(t) = self.capture.take() {
-            let _ = t.join();
+            if self.capture_done.sleep_while_open(Duration::from_secs(2)) {
+                eprintln!("facemirror: the capture thread does not stop (a camera read hangs); leaving it");
+            } else {
+                let _ = t.join();
+            }
         }
+    }
+
+    /// Stops the capture thread and starts one on `source`.
+    pub fn switch_source(&mut self, source: SourceChoice) {
+        self.stop_capture();
         let stop = Arc::new(Slot::new());
         self.capture_stop = stop.clone();
+        let done = Arc::new(Slot::new());
+        self.capture_done = done.clone();
         let (frames, status, waker) =
             (self.frames.clone(), self.status.clone(), self.waker.clone());
         let started = self.started;
         self.capture = std::thread::Builder::new()
             .name("capture".into())
-            .spawn(move || capture_loop(source, started, &frames, &status, &stop, &waker))
+            .spawn(move || {
+                capture_loop(source, started, &frames, &status, &stop, &waker);
+                done.close();
+            })
             .ok();
     }
 
