@@ -43,6 +43,18 @@ fn benches(c: &mut Criterion) {
         assert!(calibrated.process(&gray, i, i as f64 / 30.0).success);
     }
     assert!(calibrated.calibrated, "calibrated on the first 10 frames");
+    // A tracker that re-detects around the face on every frame (as on a frame whose
+    // confidence fell): the worst case of the track state.
+    let mut redetecting = Tracker::new(
+        &lm,
+        &fitter,
+        model.neutral_params(),
+        TrackerSettings {
+            redetect_below: 1.1,
+            ..TrackerSettings::default()
+        },
+    );
+    assert!(redetecting.process(&gray, 0, 0.0).success);
     let mut uncalibrated = tracker(0);
     assert!(
         uncalibrated.process(&gray, 0, 0.0).success,
@@ -60,6 +72,12 @@ fn benches(c: &mut Criterion) {
         b.iter(|| {
             i += 1;
             uncalibrated.process(&gray, i, i as f64 / 30.0)
+        })
+    });
+    group.bench_function("track frame with ROI re-detection", |b| {
+        b.iter(|| {
+            i += 1;
+            redetecting.process(&gray, i, i as f64 / 30.0)
         })
     });
     group.bench_function("acquire frame", |b| {
@@ -83,6 +101,10 @@ fn benches(c: &mut Criterion) {
     split(
         "track frame",
         Box::new(|k| calibrated.process(&gray, i + k, (i + k) as f64 / 30.0).ms),
+    );
+    split(
+        "track frame with ROI re-detection",
+        Box::new(|k| redetecting.process(&gray, i + k, (i + k) as f64 / 30.0).ms),
     );
     split(
         "acquire frame",

@@ -18,7 +18,9 @@ use winit::keyboard::{Key, ModifiersState, NamedKey};
 use winit::window::{Window, WindowId};
 
 use super::panel::{self, PanelAction, PanelState, WindowRates};
-use super::pipeline::{CaptureStatus, LiveResult, Pipeline, SourceChoice, TrackerCommand, Waker};
+use super::pipeline::{
+    CaptureStatus, LiveResult, Pipeline, RateMeter, SourceChoice, TrackerCommand, Waker,
+};
 use crate::candide::{skin_tone, Params};
 use crate::capture::{list_cameras, CameraRequest};
 use crate::cli::{parse_size, LookArgs};
@@ -165,7 +167,7 @@ pub fn run_live(data: &DataDirs, args: &LiveArgs) -> Result<(), LiveError> {
         cursor: (0.0, 0.0),
         modifiers: ModifiersState::default(),
         head_rect: [0.0; 4],
-        render_fps: RateCounter::new(),
+        render_fps: RateMeter::new(),
         latency_ms: 0.0,
         drawn_results: 0,
         exit_after: args.exit_after,
@@ -183,32 +185,6 @@ pub fn run_live(data: &DataDirs, args: &LiveArgs) -> Result<(), LiveError> {
     match app.error {
         Some(e) => Err(e),
         None => Ok(()),
-    }
-}
-
-struct RateCounter {
-    since: Instant,
-    count: u32,
-    rate: f32,
-}
-
-impl RateCounter {
-    fn new() -> Self {
-        RateCounter {
-            since: Instant::now(),
-            count: 0,
-            rate: 0.0,
-        }
-    }
-
-    fn tick(&mut self) {
-        self.count += 1;
-        let t = self.since.elapsed().as_secs_f32();
-        if t >= 1.0 {
-            self.rate = self.count as f32 / t;
-            self.count = 0;
-            self.since = Instant::now();
-        }
     }
 }
 
@@ -243,7 +219,7 @@ struct Live {
     modifiers: ModifiersState,
     /// The head's viewport in physical pixels: x, y, width, height.
     head_rect: [f32; 4],
-    render_fps: RateCounter,
+    render_fps: RateMeter,
     latency_ms: f32,
     drawn_results: u64,
     exit_after: Option<u64>,

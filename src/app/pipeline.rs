@@ -79,14 +79,14 @@ struct Captured {
 }
 
 /// A rate over the last second or so of events.
-struct RateMeter {
+pub(crate) struct RateMeter {
     since: Instant,
     count: u32,
-    rate: f32,
+    pub(crate) rate: f32,
 }
 
 impl RateMeter {
-    fn new() -> Self {
+    pub(crate) fn new() -> Self {
         RateMeter {
             since: Instant::now(),
             count: 0,
@@ -94,7 +94,8 @@ impl RateMeter {
         }
     }
 
-    fn tick(&mut self) -> f32 {
+    /// Counts one event; the rate of the last full second.
+    pub(crate) fn tick(&mut self) -> f32 {
         self.count += 1;
         let elapsed = self.since.elapsed().as_secs_f32();
         if elapsed >= 1.0 {
