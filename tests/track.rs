@@ -105,6 +105,7 @@ fn a_moving_face_is_tracked_and_the_smoothed_output_does_not_trail() {
         .collect();
     let mean = errors.iter().sum::<f64>() / errors.len() as f64;
     let worst = errors.iter().cloned().fold(0.0, f64::max);
+    eprintln!("{tracked}/90 tracked, NME mean {mean:.4}, worst {worst:.4}");
     assert!(
         mean < 0.06 && worst < 0.10,
         "landmark NME mean {mean:.4}, worst {worst:.4}"
@@ -117,9 +118,10 @@ fn a_moving_face_is_tracked_and_the_smoothed_output_does_not_trail() {
         })
         .collect();
     let lag = lag.iter().sum::<f64>() / lag.len() as f64;
-    // Measured 1.96 px (the face moves 2 px a frame).
+    eprintln!("smoothed translation trails the raw one by {lag:.2} px");
+    // Measured 1.17 px with β = 12 (1.97 with β = 4); the face moves 2 px a frame.
     assert!(
-        lag < 2.5,
+        lag < 1.6,
         "smoothed translation trails the raw one by {lag:.2} px"
     );
     // The tracker acquires once, then tracks.

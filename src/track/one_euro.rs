@@ -17,7 +17,7 @@ impl Default for OneEuroSettings {
     fn default() -> Self {
         OneEuroSettings {
             min_cutoff: 1.0,
-            beta: 4.0,
+            beta: 12.0,
             d_cutoff: 1.0,
         }
     }
