@@ -21,11 +21,7 @@ fn benches(c: &mut Criterion) {
     let lm = FaceLandmarker::new(None).expect("assets/asm68.bin");
     let fitter = CandideFitter::new(
         &model,
-        FitSettings {
-            temporal: 0.3,
-            predict: false,
-            ..FitSettings::new(&model)
-        },
+        FitSettings::tracking(&model),
     );
     let tracker = |calibrate_frames| {
         Tracker::new(

@@ -152,11 +152,7 @@ pub fn run(args: &TrackArgs, data: &DataDirs) -> Result<(), TrackCmdError> {
     let landmarker = FaceLandmarker::new(args.model.as_deref())?;
     let fitter = CandideFitter::new(
         model,
-        FitSettings {
-            temporal: 0.3,
-            predict: false,
-            ..FitSettings::new(model)
-        },
+        FitSettings::tracking(model),
     );
     let settings = TrackerSettings {
         smooth: !args.no_smoothing,

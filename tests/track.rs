@@ -71,11 +71,7 @@ fn run(
 ) -> Vec<TrackResult> {
     let fitter = CandideFitter::new(
         model,
-        FitSettings {
-            temporal: 0.3,
-            predict: false,
-            ..FitSettings::new(model)
-        },
+        FitSettings::tracking(model),
     );
     let settings = TrackerSettings {
         smooth,

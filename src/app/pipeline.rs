@@ -371,11 +371,7 @@ fn tracker_loop(
 ) {
     let fitter = CandideFitter::new(
         model,
-        FitSettings {
-            temporal: 0.3,
-            predict: false,
-            ..FitSettings::new(model)
-        },
+        FitSettings::tracking(model),
     );
     let basis = DeformBasis::from_model(model);
     let mut tracker = Tracker::new(landmarker, &fitter, model.neutral_params(), settings);

@@ -134,6 +134,17 @@ impl FitSettings {
             lm: LmSettings::default(),
         }
     }
+
+    /// The settings of a video tracker: a pull (weight 0.3) toward the previous frame,
+    /// held rather than predicted, since a constant-velocity prediction makes a still
+    /// face drift.
+    pub fn tracking(model: &CandideModel) -> Self {
+        FitSettings {
+            temporal: 0.3,
+            predict: false,
+            ..FitSettings::new(model)
+        }
+    }
 }
 
 /// Which parameters one solve moves: pose always, some AUs, some SUs.
