@@ -150,10 +150,7 @@ pub fn run(args: &TrackArgs, data: &DataDirs) -> Result<(), TrackCmdError> {
     let scene = HeadScene::load(data, None, None)?;
     let model = &scene.model;
     let landmarker = FaceLandmarker::new(args.model.as_deref())?;
-    let fitter = CandideFitter::new(
-        model,
-        FitSettings::tracking(model),
-    );
+    let fitter = CandideFitter::new(model, FitSettings::tracking(model));
     let settings = TrackerSettings {
         smooth: !args.no_smoothing,
         calibrate_frames: args.calibrate,

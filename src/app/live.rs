@@ -12,11 +12,12 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant, SystemTime};
 
 use winit::application::ApplicationHandler;
-use winit::event::{ElementState, MouseButton, MouseScrollDelta, WindowEvent};
+use winit::event::{ElementState, WindowEvent};
 use winit::event_loop::{ActiveEventLoop, ControlFlow, EventLoop};
-use winit::keyboard::{Key, ModifiersState, NamedKey};
+use winit::keyboard::{Key, NamedKey};
 use winit::window::{Window, WindowId};
 
+use super::orbit_input::OrbitInput;
 use super::panel::{self, PanelAction, PanelState, WindowRates};
 use super::pipeline::{
     CaptureStatus, LiveResult, Pipeline, RateMeter, SourceChoice, TrackerCommand, Waker,
@@ -26,7 +27,8 @@ use crate::capture::{list_cameras, CameraRequest};
 use crate::cli::{parse_size, LookArgs};
 use crate::data::DataDirs;
 use crate::render::{
-    FrameTargets, Gpu, HeadRenderer, Offscreen, OrbitCamera, RenderError, Wireframe, BACKGROUND,
+    FrameTargets, Gpu, HeadRenderer, Offscreen, OrbitCamera, RenderError, WindowSurface, Wireframe,
+    BACKGROUND,
 };
 use crate::scene::{HeadScene, SceneError};
 use crate::track::{face_texture, FaceLandmarker, LandmarkerError, TrackerSettings};
@@ -163,9 +165,7 @@ pub fn run_live(data: &DataDirs, args: &LiveArgs) -> Result<(), LiveError> {
         camera: OrbitCamera::default(),
         window: None,
         error: None,
-        drag: None,
-        cursor: (0.0, 0.0),
-        modifiers: ModifiersState::default(),
+        mouse: OrbitInput::default(),
         head_rect: [0.0; 4],
         render_fps: RateMeter::new(),
         latency_ms: 0.0,
@@ -177,6 +177,7 @@ pub fn run_live(data: &DataDirs, args: &LiveArgs) -> Result<(), LiveError> {
         screenshot_on_exit: args.screenshot_on_exit.clone(),
         message: None,
         repaint_at: None,
+        screenshot_wanted: false,
     };
     event_loop
         .run_app(&mut app)
@@ -189,13 +190,8 @@ pub fn run_live(data: &DataDirs, args: &LiveArgs) -> Result<(), LiveError> {
 }
 
 struct WindowState {
-    window: Arc<Window>,
-    surface: wgpu::Surface<'static>,
-    config: wgpu::SurfaceConfiguration,
-    gpu: Gpu,
+    screen: WindowSurface,
     renderer: HeadRenderer,
-    targets: FrameTargets,
-    samples: u32,
     egui_ctx: egui::Context,
     egui_state: egui_winit::State,
     egui_renderer: egui_wgpu::Renderer,
@@ -214,9 +210,7 @@ struct Live {
     camera: OrbitCamera,
     window: Option<WindowState>,
     error: Option<LiveError>,
-    drag: Option<MouseButton>,
-    cursor: (f64, f64),
-    modifiers: ModifiersState,
+    mouse: OrbitInput,
     /// The head's viewport in physical pixels: x, y, width, height.
     head_rect: [f32; 4],
     render_fps: RateMeter,
@@ -227,6 +221,8 @@ struct Live {
     screenshot_on_exit: Option<PathBuf>,
     message: Option<(String, Instant)>,
     repaint_at: Option<Instant>,
+    /// `S` or the button: save the next drawn frame.
+    screenshot_wanted: bool,
 }
 
 /// What one frame of the window draws, ready to encode (for the screen or a screenshot).
@@ -263,65 +259,30 @@ impl Live {
                 .create_window(attrs)
                 .map_err(|e| LiveError::Window(e.to_string()))?,
         );
-        let instance = Gpu::instance();
-        let surface = instance
-            .create_surface(window.clone())
-            .map_err(|e| RenderError::Surface(e.to_string()))?;
-        let gpu = Gpu::with_instance(instance, Some(&surface))?;
-        let caps = surface.get_capabilities(&gpu.adapter);
-        let format = caps
-            .formats
-            .iter()
-            .copied()
-            .find(|f| f.is_srgb())
-            .or_else(|| caps.formats.first().copied())
-            .ok_or_else(|| RenderError::Surface("the surface offers no format".into()))?;
-        let size = window.inner_size();
-        let config = wgpu::SurfaceConfiguration {
-            usage: wgpu::TextureUsages::RENDER_ATTACHMENT,
-            format,
-            color_space: wgpu::SurfaceColorSpace::Auto,
-            width: size.width.max(1),
-            height: size.height.max(1),
-            present_mode: wgpu::PresentMode::AutoVsync,
-            desired_maximum_frame_latency: 2,
-            alpha_mode: caps
-                .alpha_modes
-                .first()
-                .copied()
-                .unwrap_or(wgpu::CompositeAlphaMode::Auto),
-            view_formats: vec![],
-        };
-        surface.configure(&gpu.device, &config);
-        let samples = gpu.best_sample_count(format, 4);
+        let screen = WindowSurface::new(window)?;
+        let (gpu, format) = (&screen.gpu, screen.format());
         let renderer = HeadRenderer::new(
-            &gpu,
+            gpu,
             &self.scene.head,
             &self.scene.texture,
             self.scene.skin,
             format,
-            samples,
+            screen.samples,
         );
-        let targets = FrameTargets::new(&gpu.device, config.width, config.height, format, samples);
         let egui_ctx = egui::Context::default();
         let egui_state = egui_winit::State::new(
             egui_ctx.clone(),
             egui::ViewportId::ROOT,
-            &window,
-            Some(window.scale_factor() as f32),
+            &screen.window,
+            Some(screen.window.scale_factor() as f32),
             None,
             Some(gpu.device.limits().max_texture_dimension_2d as usize),
         );
         let egui_renderer =
             egui_wgpu::Renderer::new(&gpu.device, format, egui_wgpu::RendererOptions::default());
         Ok(WindowState {
-            window,
-            surface,
-            config,
-            gpu,
+            screen,
             renderer,
-            targets,
-            samples,
             egui_ctx,
             egui_state,
             egui_renderer,
@@ -350,7 +311,7 @@ impl Live {
                 }
             }
         }
-        let raw = st.egui_state.take_egui_input(&st.window);
+        let raw = st.egui_state.take_egui_input(&st.screen.window);
         let rates = WindowRates {
             render_fps: self.render_fps.rate,
             latency_ms: self.latency_ms,
@@ -421,7 +382,7 @@ impl Live {
             painter.galley(at, hint, egui::Color32::from_gray(190));
         });
         st.egui_state
-            .handle_platform_output(&st.window, out.platform_output);
+            .handle_platform_output(&st.screen.window, out.platform_output);
         let ppp = out.pixels_per_point;
         self.head_rect = [
             head.min.x * ppp,
@@ -434,7 +395,7 @@ impl Live {
             .get(&egui::ViewportId::ROOT)
             .map_or(Duration::MAX, |v| v.repaint_delay);
         self.repaint_at = (repaint < Duration::from_secs(1)).then(|| Instant::now() + repaint);
-        let gpu = &st.gpu;
+        let gpu = &st.screen.gpu;
         for (id, deltas) in &out.textures_delta.set {
             for delta in deltas {
                 st.egui_renderer
@@ -446,7 +407,7 @@ impl Live {
         }
         let paint = st.egui_ctx.tessellate(out.shapes, ppp);
         let screen = egui_wgpu::ScreenDescriptor {
-            size_in_pixels: [st.config.width, st.config.height],
+            size_in_pixels: [st.screen.config.width, st.screen.config.height],
             pixels_per_point: ppp,
         };
         Some((FrameJobs { paint, screen }, actions))
@@ -455,14 +416,15 @@ impl Live {
     /// Records the head and the egui overlay into `view` (of the surface's size).
     fn encode(
         &self,
-        st: &mut WindowState,
+        gpu: &Gpu,
+        renderer: &HeadRenderer,
+        egui_renderer: &mut egui_wgpu::Renderer,
         jobs: &FrameJobs,
         targets: &FrameTargets,
         view: &wgpu::TextureView,
     ) -> Vec<wgpu::CommandBuffer> {
-        let gpu = &st.gpu;
         let mut encoder = gpu.device.create_command_encoder(&Default::default());
-        let mut buffers = st.egui_renderer.update_buffers(
+        let mut buffers = egui_renderer.update_buffers(
             &gpu.device,
             &gpu.queue,
             &mut encoder,
@@ -473,7 +435,7 @@ impl Live {
         let (tw, th) = (targets.width as f32, targets.height as f32);
         let (x, y) = (x.clamp(0.0, tw), y.clamp(0.0, th));
         let (w, h) = (w.min(tw - x), h.min(th - y));
-        st.renderer.update(
+        renderer.update(
             &gpu.queue,
             &self.display_params(),
             &self.camera,
@@ -484,7 +446,7 @@ impl Live {
             let mut pass = targets.begin_pass(&mut encoder, view, BACKGROUND);
             if w >= 1.0 && h >= 1.0 {
                 pass.set_viewport(x, y, w, h, 0.0, 1.0);
-                st.renderer.draw(&mut pass, self.ui.wireframe);
+                renderer.draw(&mut pass, self.ui.wireframe);
             }
         }
         {
@@ -506,65 +468,52 @@ impl Live {
                     multiview_mask: None,
                 })
                 .forget_lifetime();
-            st.egui_renderer
-                .render(&mut pass, &jobs.paint, &jobs.screen);
+            egui_renderer.render(&mut pass, &jobs.paint, &jobs.screen);
         }
         buffers.push(encoder.finish());
         buffers
     }
 
-    fn redraw(&mut self) -> Result<(), LiveError> {
+    fn redraw(&mut self) {
         let Some((jobs, actions)) = self.build_ui() else {
-            return Ok(());
+            return;
         };
         let Some(mut st) = self.window.take() else {
-            return Ok(());
+            return;
         };
-        let result = self.present(&mut st, &jobs);
-        if result.is_ok() && self.new_frame {
-            self.new_frame = false;
-            self.drawn_results += 1;
-            if let Some(r) = &self.latest {
-                self.latency_ms = r.captured.elapsed().as_secs_f32() * 1e3;
+        if let Some(frame) = st.screen.next_frame() {
+            let view = frame.texture.create_view(&Default::default());
+            let sc = &st.screen;
+            let buffers = self.encode(
+                &sc.gpu,
+                &st.renderer,
+                &mut st.egui_renderer,
+                &jobs,
+                &sc.targets,
+                &view,
+            );
+            sc.gpu.queue.submit(buffers);
+            sc.present(frame);
+            if self.new_frame {
+                self.new_frame = false;
+                self.drawn_results += 1;
+                if let Some(r) = &self.latest {
+                    self.latency_ms = r.captured.elapsed().as_secs_f32() * 1e3;
+                }
             }
         }
         self.render_fps.tick();
-        let screenshot = actions.contains(&PanelAction::Screenshot);
         self.window = Some(st);
         for a in actions {
             self.act(a);
         }
-        if screenshot {
+        if std::mem::take(&mut self.screenshot_wanted) {
             let path = screenshot_path();
             match self.screenshot(&jobs, &path) {
                 Ok(()) => self.say(format!("saved {}", path.display())),
                 Err(e) => self.say(e.to_string()),
             }
         }
-        result
-    }
-
-    fn present(&self, st: &mut WindowState, jobs: &FrameJobs) -> Result<(), LiveError> {
-        let frame = match st.surface.get_current_texture() {
-            wgpu::CurrentSurfaceTexture::Success(f)
-            | wgpu::CurrentSurfaceTexture::Suboptimal(f) => f,
-            wgpu::CurrentSurfaceTexture::Outdated | wgpu::CurrentSurfaceTexture::Lost => {
-                st.surface.configure(&st.gpu.device, &st.config);
-                return Ok(());
-            }
-            _ => return Ok(()),
-        };
-        let view = frame.texture.create_view(&Default::default());
-        let targets = std::mem::replace(
-            &mut st.targets,
-            FrameTargets::new(&st.gpu.device, 1, 1, st.config.format, st.samples),
-        );
-        let buffers = self.encode(st, jobs, &targets, &view);
-        st.targets = targets;
-        st.gpu.queue.submit(buffers);
-        st.window.pre_present_notify();
-        st.gpu.queue.present(frame);
-        Ok(())
     }
 
     /// Draws the current frame again off screen and saves it: a screenshot of the window.
@@ -573,19 +522,27 @@ impl Live {
             return Ok(());
         };
         let result = (|| {
+            let sc = &st.screen;
             let off = Offscreen::with_format(
-                &st.gpu,
-                st.config.width,
-                st.config.height,
-                st.samples,
-                st.config.format,
+                &sc.gpu,
+                sc.config.width,
+                sc.config.height,
+                sc.samples,
+                sc.config.format,
             )?;
-            let mut buffers = self.encode(&mut st, jobs, &off.targets, &off.view);
-            let mut encoder = st.gpu.device.create_command_encoder(&Default::default());
+            let mut buffers = self.encode(
+                &sc.gpu,
+                &st.renderer,
+                &mut st.egui_renderer,
+                jobs,
+                &off.targets,
+                &off.view,
+            );
+            let mut encoder = sc.gpu.device.create_command_encoder(&Default::default());
             off.copy_out(&mut encoder);
             buffers.push(encoder.finish());
-            st.gpu.queue.submit(buffers);
-            let image = off.read_image(&st.gpu)?;
+            sc.gpu.queue.submit(buffers);
+            let image = off.read_image(&sc.gpu)?;
             image.save(path).map_err(|e| LiveError::Screenshot {
                 path: path.to_path_buf(),
                 message: e.to_string(),
@@ -615,7 +572,7 @@ impl Live {
             PanelAction::DefaultTexture => {
                 if let Some(st) = &mut self.window {
                     st.renderer
-                        .set_texture(&st.gpu, &self.scene.texture, self.scene.skin);
+                        .set_texture(&st.screen.gpu, &self.scene.texture, self.scene.skin);
                 }
                 self.ui.wearing_face = false;
             }
@@ -629,7 +586,7 @@ impl Live {
                 self.say(format!("{n} camera(s) found"));
             }
             PanelAction::ResetView => self.camera = OrbitCamera::default(),
-            PanelAction::Screenshot => {}
+            PanelAction::Screenshot => self.screenshot_wanted = true,
         }
     }
 
@@ -646,7 +603,7 @@ impl Live {
         );
         let skin = skin_tone(&self.scene.model, &texture);
         if let Some(st) = &mut self.window {
-            st.renderer.set_texture(&st.gpu, &texture, skin);
+            st.renderer.set_texture(&st.screen.gpu, &texture, skin);
         }
         self.ui.wearing_face = true;
         self.say("The head now wears your face".into());
@@ -658,39 +615,19 @@ impl Live {
             Key::Character(c) => match c.to_lowercase().as_str() {
                 "q" => event_loop.exit(),
                 "r" => self.camera = OrbitCamera::default(),
-                "w" => {
-                    self.ui.wireframe = match self.ui.wireframe {
-                        Wireframe::Off => Wireframe::Overlay,
-                        Wireframe::Overlay => Wireframe::Only,
-                        Wireframe::Only => Wireframe::Off,
-                    }
-                }
+                "w" => self.ui.wireframe = self.ui.wireframe.next(),
                 // Saved on the next redraw, from the frame as drawn.
-                "s" => self.pending_screenshot(),
+                "s" => self.screenshot_wanted = true,
                 _ => {}
             },
             _ => {}
         }
     }
 
-    fn pending_screenshot(&mut self) {
-        if let Some((jobs, actions)) = self.build_ui() {
-            for a in actions {
-                self.act(a);
-            }
-            let path = screenshot_path();
-            match self.screenshot(&jobs, &path) {
-                Ok(()) => self.say(format!("saved {}", path.display())),
-                Err(e) => self.say(e.to_string()),
-            }
+    fn request_redraw(&self) {
+        if let Some(st) = &self.window {
+            st.screen.window.request_redraw();
         }
-    }
-
-    /// Whether the cursor (physical pixels, as the viewport) is over the head.
-    fn over_head(&self) -> bool {
-        let [x, y, w, h] = self.head_rect;
-        let (cx, cy) = (self.cursor.0 as f32, self.cursor.1 as f32);
-        cx >= x && cy >= y && cx < x + w && cy < y + h
     }
 
     fn quit(&mut self, event_loop: &ActiveEventLoop) {
@@ -744,88 +681,45 @@ impl ApplicationHandler<()> for Live {
             self.quit(event_loop);
             return;
         }
-        if let Some(st) = &self.window {
-            st.window.request_redraw();
-        }
+        self.request_redraw();
     }
 
     fn window_event(&mut self, event_loop: &ActiveEventLoop, _id: WindowId, event: WindowEvent) {
         let consumed = match &mut self.window {
             Some(st) => {
-                let r = st.egui_state.on_window_event(&st.window, &event);
+                let r = st.egui_state.on_window_event(&st.screen.window, &event);
                 if r.repaint {
-                    st.window.request_redraw();
+                    st.screen.window.request_redraw();
                 }
                 r.consumed
             }
             None => false,
         };
+        // The mouse moves the camera only over the head, not over the panel.
+        let [x, y, w, h] = self.head_rect;
+        let over_head = |(cx, cy): (f64, f64)| {
+            let (cx, cy) = (cx as f32, cy as f32);
+            !consumed && cx >= x && cy >= y && cx < x + w && cy < y + h
+        };
+        if self
+            .mouse
+            .handle(&event, &mut self.camera, h.max(1.0), over_head)
+        {
+            self.request_redraw();
+        }
         match event {
             WindowEvent::CloseRequested => self.quit(event_loop),
             WindowEvent::Resized(size) => {
                 if let Some(st) = &mut self.window {
-                    st.config.width = size.width.max(1);
-                    st.config.height = size.height.max(1);
-                    st.surface.configure(&st.gpu.device, &st.config);
-                    st.targets = FrameTargets::new(
-                        &st.gpu.device,
-                        st.config.width,
-                        st.config.height,
-                        st.config.format,
-                        st.samples,
-                    );
-                    st.window.request_redraw();
+                    st.screen.resize(size.width, size.height);
                 }
+                self.request_redraw();
             }
-            WindowEvent::RedrawRequested => {
-                if let Err(e) = self.redraw() {
-                    self.error = Some(e);
-                    event_loop.exit();
-                }
-            }
-            WindowEvent::ModifiersChanged(m) => self.modifiers = m.state(),
+            WindowEvent::RedrawRequested => self.redraw(),
             WindowEvent::KeyboardInput { event, .. }
                 if event.state == ElementState::Pressed && !consumed =>
             {
                 self.key(event_loop, &event.logical_key);
-                self.request_redraw();
-            }
-            WindowEvent::MouseInput { state, button, .. } => {
-                self.drag = (state == ElementState::Pressed && !consumed && self.over_head())
-                    .then_some(button);
-            }
-            WindowEvent::CursorMoved { position, .. } => {
-                let (dx, dy) = (
-                    (position.x - self.cursor.0) as f32,
-                    (position.y - self.cursor.1) as f32,
-                );
-                self.cursor = (position.x, position.y);
-                let height = self.head_rect[3].max(1.0);
-                let moved = match self.drag {
-                    Some(MouseButton::Left) if self.modifiers.shift_key() => {
-                        self.camera.pan(dx, dy, height);
-                        true
-                    }
-                    Some(MouseButton::Left) => {
-                        self.camera.drag(dx, dy);
-                        true
-                    }
-                    Some(MouseButton::Right | MouseButton::Middle) => {
-                        self.camera.pan(dx, dy, height);
-                        true
-                    }
-                    _ => false,
-                };
-                if moved {
-                    self.request_redraw();
-                }
-            }
-            WindowEvent::MouseWheel { delta, .. } if !consumed && self.over_head() => {
-                let steps = match delta {
-                    MouseScrollDelta::LineDelta(_, y) => y,
-                    MouseScrollDelta::PixelDelta(p) => p.y as f32 / 40.0,
-                };
-                self.camera.zoom(steps);
                 self.request_redraw();
             }
             _ => {}
@@ -857,13 +751,5 @@ impl ApplicationHandler<()> for Live {
 
     fn exiting(&mut self, _event_loop: &ActiveEventLoop) {
         self.pipeline.stop();
-    }
-}
-
-impl Live {
-    fn request_redraw(&self) {
-        if let Some(st) = &self.window {
-            st.window.request_redraw();
-        }
     }
 }

@@ -2,6 +2,7 @@
 //! by latest-value slots, with an egui panel) and the demo viewer.
 mod headless;
 mod live;
+mod orbit_input;
 mod panel;
 mod pipeline;
 mod slot;

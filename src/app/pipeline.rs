@@ -369,10 +369,7 @@ fn tracker_loop(
     commands: &Receiver<TrackerCommand>,
     waker: &Waker,
 ) {
-    let fitter = CandideFitter::new(
-        model,
-        FitSettings::tracking(model),
-    );
+    let fitter = CandideFitter::new(model, FitSettings::tracking(model));
     let basis = DeformBasis::from_model(model);
     let mut tracker = Tracker::new(landmarker, &fitter, model.neutral_params(), settings);
     let mut meter = RateMeter::new();

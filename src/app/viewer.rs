@@ -10,16 +10,17 @@ use std::sync::Arc;
 use std::time::{Duration, Instant, SystemTime};
 
 use winit::application::ApplicationHandler;
-use winit::event::{ElementState, MouseButton, MouseScrollDelta, WindowEvent};
+use winit::event::{ElementState, WindowEvent};
 use winit::event_loop::{ActiveEventLoop, ControlFlow, EventLoop};
-use winit::keyboard::{Key, ModifiersState, NamedKey};
+use winit::keyboard::{Key, NamedKey};
 use winit::window::{Window, WindowId};
 
+use super::orbit_input::OrbitInput;
 use crate::candide::{CandideModel, Params, ParamsError};
 use crate::cli::{LookArgs, ParamArgs};
 use crate::data::DataDirs;
 use crate::render::{
-    render_image, FrameTargets, Gpu, HeadRenderer, OrbitCamera, RenderError, SnapshotOptions,
+    render_image, Gpu, HeadRenderer, OrbitCamera, RenderError, SnapshotOptions, WindowSurface,
     Wireframe, BACKGROUND,
 };
 use crate::scene::{HeadScene, SceneError};
@@ -94,9 +95,7 @@ pub fn run_viewer(data: &DataDirs, args: &ViewArgs) -> Result<(), ViewerError> {
         wireframe: Wireframe::Off,
         state: None,
         error: None,
-        drag: None,
-        cursor: (0.0, 0.0),
-        modifiers: ModifiersState::default(),
+        mouse: OrbitInput::default(),
         frames: 0,
         fps_since: Instant::now(),
         fps: 0.0,
@@ -148,13 +147,8 @@ fn save_png(image: &image::RgbaImage, path: &Path) -> Result<(), ViewerError> {
 }
 
 struct WindowState {
-    window: Arc<Window>,
-    surface: wgpu::Surface<'static>,
-    config: wgpu::SurfaceConfiguration,
-    gpu: Gpu,
+    screen: WindowSurface,
     renderer: HeadRenderer,
-    targets: FrameTargets,
-    samples: u32,
 }
 
 struct Viewer {
@@ -171,9 +165,7 @@ struct Viewer {
     wireframe: Wireframe,
     state: Option<WindowState>,
     error: Option<ViewerError>,
-    drag: Option<MouseButton>,
-    cursor: (f64, f64),
-    modifiers: ModifiersState,
+    mouse: OrbitInput,
     frames: u32,
     fps_since: Instant,
     fps: f32,
@@ -256,55 +248,16 @@ impl Viewer {
                 .create_window(attrs)
                 .map_err(|e| ViewerError::Window(e.to_string()))?,
         );
-        let instance = Gpu::instance();
-        let surface = instance
-            .create_surface(window.clone())
-            .map_err(|e| RenderError::Surface(e.to_string()))?;
-        let gpu = Gpu::with_instance(instance, Some(&surface))?;
-        let caps = surface.get_capabilities(&gpu.adapter);
-        let format = caps
-            .formats
-            .iter()
-            .copied()
-            .find(|f| f.is_srgb())
-            .or_else(|| caps.formats.first().copied())
-            .ok_or_else(|| RenderError::Surface("the surface offers no format".into()))?;
-        let size = window.inner_size();
-        let config = wgpu::SurfaceConfiguration {
-            usage: wgpu::TextureUsages::RENDER_ATTACHMENT,
-            format,
-            color_space: wgpu::SurfaceColorSpace::Auto,
-            width: size.width.max(1),
-            height: size.height.max(1),
-            present_mode: wgpu::PresentMode::AutoVsync,
-            desired_maximum_frame_latency: 2,
-            alpha_mode: caps
-                .alpha_modes
-                .first()
-                .copied()
-                .unwrap_or(wgpu::CompositeAlphaMode::Auto),
-            view_formats: vec![],
-        };
-        surface.configure(&gpu.device, &config);
-        let samples = gpu.best_sample_count(format, 4);
+        let screen = WindowSurface::new(window)?;
         let renderer = HeadRenderer::new(
-            &gpu,
+            &screen.gpu,
             &self.scene.head,
             &self.scene.texture,
             self.scene.skin,
-            format,
-            samples,
+            screen.format(),
+            screen.samples,
         );
-        let targets = FrameTargets::new(&gpu.device, config.width, config.height, format, samples);
-        Ok(WindowState {
-            window,
-            surface,
-            config,
-            gpu,
-            renderer,
-            targets,
-            samples,
-        })
+        Ok(WindowState { screen, renderer })
     }
 
     fn redraw(&mut self) -> Result<(), ViewerError> {
@@ -313,32 +266,26 @@ impl Viewer {
         let Some(st) = &mut self.state else {
             return Ok(());
         };
-        let frame = match st.surface.get_current_texture() {
-            wgpu::CurrentSurfaceTexture::Success(f)
-            | wgpu::CurrentSurfaceTexture::Suboptimal(f) => f,
-            wgpu::CurrentSurfaceTexture::Outdated | wgpu::CurrentSurfaceTexture::Lost => {
-                st.surface.configure(&st.gpu.device, &st.config);
-                return Ok(());
-            }
-            _ => return Ok(()),
+        let Some(frame) = st.screen.next_frame() else {
+            return Ok(());
         };
         let view = frame.texture.create_view(&Default::default());
-        let aspect = st.config.width as f32 / st.config.height as f32;
+        let sc = &st.screen;
+        let aspect = sc.config.width as f32 / sc.config.height as f32;
         st.renderer.update(
-            &st.gpu.queue,
+            &sc.gpu.queue,
             &params,
             &self.camera,
             aspect,
             self.wireframe == Wireframe::Only,
         );
-        let mut encoder = st.gpu.device.create_command_encoder(&Default::default());
+        let mut encoder = sc.gpu.device.create_command_encoder(&Default::default());
         {
-            let mut pass = st.targets.begin_pass(&mut encoder, &view, BACKGROUND);
+            let mut pass = sc.targets.begin_pass(&mut encoder, &view, BACKGROUND);
             st.renderer.draw(&mut pass, self.wireframe);
         }
-        st.gpu.queue.submit([encoder.finish()]);
-        st.window.pre_present_notify();
-        st.gpu.queue.present(frame);
+        sc.gpu.queue.submit([encoder.finish()]);
+        sc.present(frame);
 
         self.frames += 1;
         let elapsed = self.fps_since.elapsed().as_secs_f32();
@@ -356,7 +303,8 @@ impl Viewer {
         } else {
             "params"
         };
-        st.window
+        st.screen
+            .window
             .set_title(&format!("facemirror — {mode}: {label} — {:.0} fps — drag orbit, wheel zoom, R reset, W wireframe, S screenshot", self.fps));
         Ok(())
     }
@@ -364,14 +312,15 @@ impl Viewer {
     fn screenshot(&self) -> Result<(), ViewerError> {
         let Some(st) = &self.state else { return Ok(()) };
         let (params, _) = self.current_params();
+        let sc = &st.screen;
         let options = SnapshotOptions {
-            width: st.config.width,
-            height: st.config.height,
-            msaa: st.samples,
+            width: sc.config.width,
+            height: sc.config.height,
+            msaa: sc.samples,
             wireframe: self.wireframe,
             background: BACKGROUND,
         };
-        let image = render_image(&st.gpu, &self.scene, &params, &self.camera, options)?;
+        let image = render_image(&sc.gpu, &self.scene, &params, &self.camera, options)?;
         let stamp = SystemTime::now()
             .duration_since(SystemTime::UNIX_EPOCH)
             .map_or(0, |d| d.as_millis());
@@ -394,13 +343,7 @@ impl Viewer {
             Key::Character(c) => match c.to_lowercase().as_str() {
                 "q" => event_loop.exit(),
                 "r" => self.camera = OrbitCamera::default(),
-                "w" => {
-                    self.wireframe = match self.wireframe {
-                        Wireframe::Off => Wireframe::Overlay,
-                        Wireframe::Overlay => Wireframe::Only,
-                        Wireframe::Only => Wireframe::Off,
-                    }
-                }
+                "w" => self.wireframe = self.wireframe.next(),
                 "s" => {
                     if let Err(e) = self.screenshot() {
                         eprintln!("facemirror: {e}");
@@ -426,66 +369,35 @@ impl ApplicationHandler for Viewer {
     }
 
     fn window_event(&mut self, event_loop: &ActiveEventLoop, _id: WindowId, event: WindowEvent) {
-        let mut changed = true;
+        let height = self
+            .state
+            .as_ref()
+            .map_or(1.0, |s| s.screen.config.height as f32);
+        let mut changed = self
+            .mouse
+            .handle(&event, &mut self.camera, height, |_| true);
         match event {
             WindowEvent::CloseRequested => event_loop.exit(),
             WindowEvent::Resized(size) => {
                 if let Some(st) = &mut self.state {
-                    st.config.width = size.width.max(1);
-                    st.config.height = size.height.max(1);
-                    st.surface.configure(&st.gpu.device, &st.config);
-                    st.targets = FrameTargets::new(
-                        &st.gpu.device,
-                        st.config.width,
-                        st.config.height,
-                        st.config.format,
-                        st.samples,
-                    );
+                    st.screen.resize(size.width, size.height);
                 }
+                changed = true;
             }
             WindowEvent::RedrawRequested => {
-                changed = false;
                 if let Err(e) = self.redraw() {
                     self.fail(event_loop, e);
                 }
             }
-            WindowEvent::ModifiersChanged(m) => self.modifiers = m.state(),
             WindowEvent::KeyboardInput { event, .. } if event.state == ElementState::Pressed => {
-                self.key(event_loop, &event.logical_key)
+                self.key(event_loop, &event.logical_key);
+                changed = true;
             }
-            WindowEvent::MouseInput { state, button, .. } => {
-                self.drag = (state == ElementState::Pressed).then_some(button);
-            }
-            WindowEvent::CursorMoved { position, .. } => {
-                let (dx, dy) = (
-                    (position.x - self.cursor.0) as f32,
-                    (position.y - self.cursor.1) as f32,
-                );
-                self.cursor = (position.x, position.y);
-                let height = self.state.as_ref().map_or(1.0, |s| s.config.height as f32);
-                match self.drag {
-                    Some(MouseButton::Left) if self.modifiers.shift_key() => {
-                        self.camera.pan(dx, dy, height)
-                    }
-                    Some(MouseButton::Left) => self.camera.drag(dx, dy),
-                    Some(MouseButton::Right | MouseButton::Middle) => {
-                        self.camera.pan(dx, dy, height)
-                    }
-                    _ => changed = false,
-                }
-            }
-            WindowEvent::MouseWheel { delta, .. } => {
-                let steps = match delta {
-                    MouseScrollDelta::LineDelta(_, y) => y,
-                    MouseScrollDelta::PixelDelta(p) => p.y as f32 / 40.0,
-                };
-                self.camera.zoom(steps);
-            }
-            _ => changed = false,
+            _ => {}
         }
         if changed {
             if let Some(st) = &self.state {
-                st.window.request_redraw();
+                st.screen.window.request_redraw();
             }
         }
     }
@@ -497,14 +409,14 @@ impl ApplicationHandler for Viewer {
         if animating {
             event_loop.set_control_flow(ControlFlow::Wait);
             if let Some(st) = &self.state {
-                st.window.request_redraw();
+                st.screen.window.request_redraw();
             }
         } else if self.params_file.is_some() {
             event_loop.set_control_flow(ControlFlow::WaitUntil(
                 Instant::now() + Duration::from_millis(500),
             ));
             if let Some(st) = &self.state {
-                st.window.request_redraw();
+                st.screen.window.request_redraw();
             }
         } else {
             event_loop.set_control_flow(ControlFlow::Wait);

@@ -28,6 +28,17 @@ pub enum Wireframe {
     Only,
 }
 
+impl Wireframe {
+    /// The next mode of the `W` key: off → overlay → only → off.
+    pub fn next(self) -> Wireframe {
+        match self {
+            Wireframe::Off => Wireframe::Overlay,
+            Wireframe::Overlay => Wireframe::Only,
+            Wireframe::Only => Wireframe::Off,
+        }
+    }
+}
+
 #[repr(C)]
 #[derive(Clone, Copy, Pod, Zeroable)]
 struct Uniforms {
