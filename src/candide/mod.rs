@@ -23,7 +23,7 @@ pub use deform::{rotation_matrix, vertex_normals, DeformBasis, VertexFans};
 pub use head::{HeadMesh, MeshPart};
 pub use obj::{export_obj, import_neutral_obj, ObjError};
 pub use params::{Params, ParamsError, Pose, UnitKind};
-pub use texture::{paint_default_texture, rasterize_mask, skin_tone};
+pub use texture::{paint_default_texture, rasterize_mask, skin_tone, uv_to_texel};
 pub use wfm::{parse_wfm, read_wfm, WfmError};
 
 use glam::{Vec2, Vec3};

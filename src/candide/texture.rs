@@ -204,6 +204,12 @@ pub fn paint_default_texture(model: &CandideModel, size: u32) -> RgbaImage {
     img
 }
 
+/// Texture coordinates to texel coordinates in a texture of `size` (texel centres at
+/// whole numbers).
+pub fn uv_to_texel(uv: Vec2, size: Vec2) -> Vec2 {
+    uv * size - Vec2::splat(0.5)
+}
+
 /// Rasterises every textured mask triangle of `model` into `img` in texture space
 /// (texel centre `uv · size − ½`): `shade(face, [w0, w1, w2])` gets the barycentric
 /// coordinates of each texel and gives its colour, or `None` to leave it. One texel of
@@ -222,7 +228,7 @@ pub fn rasterize_mask(
         if !f.iter().all(|&i| textured(i)) {
             continue;
         }
-        let uv = f.map(|i| model.uvs[i as usize] * size - Vec2::splat(0.5));
+        let uv = f.map(|i| uv_to_texel(model.uvs[i as usize], size));
         let area = (uv[1] - uv[0]).perp_dot(uv[2] - uv[0]);
         if area.abs() < 1e-9 {
             continue;

@@ -9,7 +9,7 @@
 use glam::Vec2;
 use image::{RgbImage, Rgba, RgbaImage};
 
-use crate::candide::{rasterize_mask, CandideModel, DeformBasis, Params};
+use crate::candide::{rasterize_mask, uv_to_texel, CandideModel, DeformBasis, Params};
 use crate::fit::CandideFitter;
 
 /// A triangle whose projection covers less than this share of its frontal area is
@@ -79,7 +79,7 @@ pub fn face_texture(
 
 /// Where a model vertex lands in a texture of `size` (texel coordinates).
 pub fn texel_of(model: &CandideModel, vertex: usize, size: (u32, u32)) -> Vec2 {
-    model.uvs[vertex] * Vec2::new(size.0 as f32, size.1 as f32) - Vec2::splat(0.5)
+    uv_to_texel(model.uvs[vertex], Vec2::new(size.0 as f32, size.1 as f32))
 }
 
 #[cfg(test)]
