@@ -8,6 +8,7 @@ pub mod cli;
 pub mod data;
 pub mod detect;
 pub mod detect_cmd;
+pub mod eval_track_cmd;
 pub mod fit;
 pub mod fit_cmd;
 pub mod imageio;

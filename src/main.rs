@@ -43,6 +43,8 @@ enum Command {
     Fit(facemirror::fit_cmd::FitArgs),
     /// Track a face through a video or a folder of frames: per-frame parameters as CSV or JSON.
     Track(facemirror::track_cmd::TrackArgs),
+    /// Measure the tracker over time: real clips against dlib's points, moving sequences against the truth.
+    EvalTrack(facemirror::eval_track_cmd::EvalTrackArgs),
     /// Train the landmark model (default: on faces68/train, into assets/asm68.bin).
     TrainAsm(facemirror::landmarks_cmd::TrainArgs),
     /// Time one head frame (with and without MSAA) against an empty frame.
@@ -154,6 +156,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Eval(args) => facemirror::landmarks_cmd::run_eval(&args, &data)?,
         Command::Fit(args) => facemirror::fit_cmd::run(&args, &data)?,
         Command::Track(args) => facemirror::track_cmd::run(&args, &data)?,
+        Command::EvalTrack(args) => facemirror::eval_track_cmd::run(&args, &data)?,
         Command::TrainAsm(args) => facemirror::landmarks_cmd::run_train(&args, &data)?,
     }
     Ok(())

@@ -486,6 +486,14 @@ impl AsmModel {
         start_in(&self.cascades, &FaceBox { rect, cascade }).apply_all(&self.reference)
     }
 
+    /// The mean shape placed where `shape` is, by its similarity alone: a start that keeps
+    /// a previous frame's position, size and roll but none of its shape, so a search from
+    /// it is a fresh search (no error carried from frame to frame), started from a box
+    /// that is better than a detector's.
+    pub fn start_from_shape(&self, shape: &[[f64; 2]]) -> Vec<[f64; 2]> {
+        align(&self.reference, shape).apply_all(&self.reference)
+    }
+
     /// The model shape `x̄ + P·b` moved by `t` (`t` maps Procrustes units to pixels).
     pub fn shape_points(&self, t: &Similarity, b: &DVector<f64>) -> Vec<[f64; 2]> {
         t.apply_all(&to_points(&self.shape.reconstruct(b)))

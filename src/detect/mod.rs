@@ -11,6 +11,7 @@ mod integral;
 mod preprocess;
 mod resize;
 mod scan;
+mod upright;
 
 pub use cascade::{
     Cascade, CascadeError, FeatureType, HaarFeature, Node, Stage, WeakTree, WinRect, NAMED_CASCADES,
@@ -21,6 +22,7 @@ pub use integral::IntegralImage;
 pub use preprocess::{equalize_hist, to_gray};
 pub use resize::resize_linear;
 pub use scan::{scale_levels, scan_level, ScaleLevel};
+pub use upright::UprightView;
 
 use image::GrayImage;
 use rayon::prelude::*;

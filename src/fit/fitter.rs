@@ -135,12 +135,13 @@ impl FitSettings {
         }
     }
 
-    /// The settings of a video tracker: a pull (weight 0.3) toward the previous frame,
-    /// held rather than predicted, since a constant-velocity prediction makes a still
-    /// face drift.
+    /// The settings of a video tracker: warm-started from the previous frame but with no
+    /// pull toward it, so a frame's parameters are what its points say (the tracker
+    /// smooths the points instead; a pull of 0.3 held the jaw drop still while the
+    /// mouth opened and closed).
     pub fn tracking(model: &CandideModel) -> Self {
         FitSettings {
-            temporal: 0.3,
+            temporal: 0.0,
             predict: false,
             ..FitSettings::new(model)
         }

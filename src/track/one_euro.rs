@@ -23,6 +23,19 @@ impl Default for OneEuroSettings {
     }
 }
 
+impl OneEuroSettings {
+    /// The tracker's landmark smoothing, speeds in eye-corner distances per second:
+    /// a still face's points are held (1 Hz), a face moving 2 px a frame is followed
+    /// within about a pixel.
+    pub fn landmarks() -> Self {
+        OneEuroSettings {
+            min_cutoff: 1.0,
+            beta: 20.0,
+            d_cutoff: 1.0,
+        }
+    }
+}
+
 /// One filter per component of a vector signal.
 #[derive(Debug, Clone, PartialEq)]
 pub struct OneEuroFilter {

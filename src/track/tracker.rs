@@ -1,6 +1,18 @@
-//! The per-frame tracker: acquire (full-frame detection), track (landmarks from the last
-//! shape, a region-of-interest re-detection when confidence falls), lost (hold the last
-//! good pose, ease toward neutral, re-detect with back-off).
+//! The per-frame tracker: acquire (whole-frame scans, upright and turned for rolled
+//! faces), track (a fresh landmark search every frame from the last face's position,
+//! size and roll; an upright re-detection around it when confidence falls and every
+//! few frames as a check), lost (hold the last good pose, ease toward neutral, scan
+//! again with back-off).
+//!
+//! **No drift by construction**: a tracked frame's search starts from the mean shape
+//! placed by the previous shape's similarity (position, scale, roll), never from the
+//! previous shape itself, so no frame inherits the last one's shape error; the start is
+//! a better box than a detector's and the search runs its full cascade of stages.
+//!
+//! **Smoothing** is one explicit step: a One-Euro filter on the landmarks (cutoff rising
+//! with their speed: a still face is held, a moving one followed), the fit then runs on
+//! the smoothed points with no pull toward the previous frame, so the parameters are
+//! exactly a fresh fit of the points the tracker reports.
 
 use std::time::Instant;
 
@@ -8,9 +20,9 @@ use image::GrayImage;
 
 use super::landmarker::{rect_f64, FaceLandmarker};
 use super::one_euro::{OneEuroFilter, OneEuroSettings};
-use crate::asm::{AsmFit, ImagePyramid};
+use crate::asm::{align, AsmFit, ImagePyramid};
 use crate::candide::Params;
-use crate::detect::{detect_roi, equalize_hist, Rect};
+use crate::detect::{detect, equalize_hist, DetectParams, Rect, UprightView};
 use crate::fit::CandideFitter;
 
 /// Where the tracker stands.
@@ -40,9 +52,18 @@ pub struct TrackerSettings {
     pub lost_below: f64,
     /// Each lost frame multiplies the held AUs by this (easing toward neutral).
     pub lost_decay: f32,
-    /// Full-frame detection while lost runs every 1, 2, 4 … frames, at most this many.
+    /// Full-frame scans while lost run every frame for the first `scan_every_frame`
+    /// lost frames, then every 2, 4 … frames, at most `max_backoff`.
     pub max_backoff: u32,
-    /// Output smoothing of the parameters.
+    pub scan_every_frame: u32,
+    /// Rolls (radians) of the whole-frame scans, one a frame in turn.
+    pub scan_rolls: Vec<f64>,
+    /// Every this many tracked frames the face is re-detected around its shape as a
+    /// check that the shape is still on a face.
+    pub verify_every: u32,
+    /// The first stage of a tracked frame's search (0: the whole cascade).
+    pub track_first_stage: usize,
+    /// Smoothing of the landmarks (speeds in eye-corner distances per second).
     pub smoothing: OneEuroSettings,
     pub smooth: bool,
     /// Calibrate the SUs on this many first tracked frames (0: no automatic calibration).
@@ -57,7 +78,11 @@ impl Default for TrackerSettings {
             lost_below: 0.35,
             lost_decay: 0.85,
             max_backoff: 8,
-            smoothing: OneEuroSettings::default(),
+            scan_every_frame: 30,
+            scan_rolls: vec![0.0, 22f64.to_radians(), -22f64.to_radians()],
+            verify_every: 10,
+            track_first_stage: 0,
+            smoothing: OneEuroSettings::landmarks(),
             smooth: true,
             calibrate_frames: 0,
         }
@@ -101,20 +126,45 @@ pub struct Tracker<'a> {
     pub calibrated: bool,
     calibration: Option<Calibration>,
     state: TrackState,
+    /// The last search's points (unsmoothed): where the next search starts from.
     shape: Option<Vec<[f64; 2]>>,
+    /// The last reported (smoothed) points.
+    reported: Option<Vec<[f64; 2]>>,
     face_box: Option<Rect>,
     fitted: Option<Params>,
-    before: Option<Params>,
     held: Params,
     filter: OneEuroFilter,
     lost_frames: u32,
     last_time: Option<f64>,
+    /// Which whole-frame scan runs next.
+    scan_slot: usize,
+    since_verify: u32,
 }
 
 /// Frames gathered for an SU calibration.
 struct Calibration {
     wanted: usize,
     frames: Vec<Vec<[f64; 2]>>,
+}
+
+/// The roll of a shape: the angle of its outer-eye-corner line, radians (image axes).
+pub fn shape_roll(points: &[[f64; 2]]) -> f64 {
+    let (l, r) = (points[36], points[45]);
+    (r[1] - l[1]).atan2(r[0] - l[0])
+}
+
+/// A frame being processed: its pyramid, and its equalised copy once a detector needs it.
+struct FrameImages<'g> {
+    gray: &'g GrayImage,
+    pyr: ImagePyramid,
+    equalised: Option<GrayImage>,
+}
+
+impl FrameImages<'_> {
+    fn equalised(&mut self) -> &GrayImage {
+        self.equalised
+            .get_or_insert_with(|| equalize_hist(self.gray))
+    }
 }
 
 impl<'a> Tracker<'a> {
@@ -137,12 +187,14 @@ impl<'a> Tracker<'a> {
             settings,
             state: TrackState::Acquire,
             shape: None,
+            reported: None,
             face_box: None,
             fitted: None,
-            before: None,
             held: neutral,
             lost_frames: 0,
             last_time: None,
+            scan_slot: 0,
+            since_verify: 0,
         }
     }
 
@@ -150,7 +202,7 @@ impl<'a> Tracker<'a> {
         self.state
     }
 
-    /// Changes the output smoothing (restarting the filter when the settings differ).
+    /// Changes the landmark smoothing (restarting the filter when the settings differ).
     pub fn set_smoothing(&mut self, settings: OneEuroSettings) {
         if settings != self.settings.smoothing {
             self.settings.smoothing = settings;
@@ -191,23 +243,88 @@ impl<'a> Tracker<'a> {
         self.calibration = None;
     }
 
-    /// Full-frame detection and a search from the largest face's box.
-    fn acquire(
+    /// Searches from every box `detect` finds in `view` (boxes in the view's pixels, by
+    /// cascade `cascade`), keeping the most confident fit, in image pixels.
+    fn search_boxes(
         &self,
-        gray: &GrayImage,
-        pyr: &ImagePyramid,
+        frame: &FrameImages,
+        view: Option<&UprightView>,
+        boxes: &[Rect],
+        cascade: usize,
         ms: &mut StageTimes,
     ) -> Option<(Rect, AsmFit)> {
+        let model = &self.landmarker.model;
         let t = Instant::now();
-        let found = self.landmarker.chain.detect_first(&equalize_hist(gray));
-        ms.detect += t.elapsed().as_secs_f64() * 1e3;
-        let d = found?;
-        let r = *d.faces.iter().max_by_key(|r| r.area())?;
-        let t = Instant::now();
-        let start = self.landmarker.model.start_from_box(rect_f64(r), d.cascade);
-        let fit = self.landmarker.model.search(pyr, &start, 0);
+        let mut best: Option<(Rect, AsmFit)> = None;
+        // The largest boxes first; at most three are searched.
+        let mut boxes = boxes.to_vec();
+        boxes.sort_by_key(|r| -r.area());
+        for r in boxes.into_iter().take(3) {
+            let mut start = model.start_from_box(rect_f64(r), cascade);
+            let mut image_box = r;
+            if let Some(v) = view {
+                start = start.iter().map(|&p| v.to_image(p)).collect();
+                image_box = v.box_to_image(r);
+            }
+            let fit = model.search(&frame.pyr, &start, 0);
+            if best
+                .as_ref()
+                .is_none_or(|b| fit.confidence > b.1.confidence)
+            {
+                best = Some((image_box, fit));
+            }
+        }
         ms.landmarks += t.elapsed().as_secs_f64() * 1e3;
-        Some((r, fit))
+        best
+    }
+
+    /// One whole-frame scan: the next roll of [`TrackerSettings::scan_rolls`] in turn
+    /// (upright scans go through the chain's cascades in turn, turned ones use the
+    /// first), so no frame pays for more than one scan.
+    fn scan(&mut self, frame: &mut FrameImages, ms: &mut StageTimes) -> Option<(Rect, AsmFit)> {
+        let rolls = &self.settings.scan_rolls;
+        let k = self.scan_slot;
+        self.scan_slot = self.scan_slot.wrapping_add(1);
+        let roll = rolls.get(k % rolls.len().max(1)).copied().unwrap_or(0.0);
+        let chain = &self.landmarker.chain;
+        let cascade = if roll == 0.0 {
+            (k / rolls.len().max(1)) % chain.cascades.len().max(1)
+        } else {
+            0
+        };
+        let t = Instant::now();
+        let eq = frame.equalised();
+        let view = (roll != 0.0).then(|| UprightView::whole(eq, roll));
+        let img = view.as_ref().map_or(eq, |v| &v.image);
+        let faces = detect(&chain.cascades[cascade].1, img, &chain.params);
+        ms.detect += t.elapsed().as_secs_f64() * 1e3;
+        self.search_boxes(frame, view.as_ref(), &faces, cascade, ms)
+    }
+
+    /// Re-detection around `shape` in a region turned upright by its roll.
+    fn detect_near(
+        &self,
+        frame: &mut FrameImages,
+        shape: &[[f64; 2]],
+        ms: &mut StageTimes,
+    ) -> Option<(Rect, AsmFit)> {
+        let model = &self.landmarker.model;
+        let t = Instant::now();
+        let sim = align(&model.reference, shape);
+        let width = sim.scale() * model.settings.face_width;
+        let side = (width * 2.2).round().clamp(24.0, 4096.0) as u32;
+        let centre = sim.t;
+        let roll = shape_roll(shape);
+        let view = UprightView::new(frame.equalised(), centre, roll, side, side);
+        let chain = &self.landmarker.chain;
+        let params = DetectParams {
+            min_size: ((width * 0.6) as u32).max(chain.params.min_size.min(width as u32)),
+            max_size: Some((width * 1.8).ceil() as u32),
+            ..chain.params
+        };
+        let faces = detect(&chain.cascades[0].1, &view.image, &params);
+        ms.detect += t.elapsed().as_secs_f64() * 1e3;
+        self.search_boxes(frame, Some(&view), &faces, 0, ms)
     }
 
     /// Processes one grayscale frame taken at `timestamp` seconds.
@@ -215,58 +332,29 @@ impl<'a> Tracker<'a> {
         let start = Instant::now();
         let mut ms = StageTimes::default();
         let state = self.state;
-        let pyr = ImagePyramid::new(gray);
-        let model = &self.landmarker.model;
-        let mut found: Option<(Rect, AsmFit)> = None;
-        match state {
-            TrackState::Track => {
-                let prev = self.shape.clone().expect("tracking has a shape");
-                let t = Instant::now();
-                let first = model
-                    .stages
-                    .len()
-                    .saturating_sub(model.settings.track_stages);
-                let fit = model.search(&pyr, &prev, first);
-                ms.landmarks += t.elapsed().as_secs_f64() * 1e3;
-                let bbox = bounding_box(&fit.points);
-                if fit.confidence >= self.settings.redetect_below {
-                    found = Some((bbox, fit));
+        let mut images = FrameImages {
+            gray,
+            pyr: ImagePyramid::new(gray),
+            equalised: None,
+        };
+        let found = match (state, self.shape.clone()) {
+            (TrackState::Track, Some(prev)) => self.track(&mut images, &prev, &mut ms),
+            (TrackState::Lost, _) => {
+                // Back-off: every frame at first, then every 2, 4, … frames.
+                let over = self
+                    .lost_frames
+                    .saturating_sub(self.settings.scan_every_frame);
+                let period = (1u32 << (over / 8).min(8)).clamp(1, self.settings.max_backoff.max(1));
+                if self.lost_frames < self.settings.scan_every_frame
+                    || self.lost_frames.is_multiple_of(period)
+                {
+                    self.scan(&mut images, &mut ms)
                 } else {
-                    // Re-detect around the last box and search again from there.
-                    let t = Instant::now();
-                    let cascade = &self.landmarker.chain.cascades[0].1;
-                    let roi = detect_roi(
-                        cascade,
-                        &equalize_hist(gray),
-                        self.face_box.unwrap_or(bbox),
-                        0.4,
-                        1.4,
-                        &self.landmarker.chain.params,
-                    );
-                    ms.detect += t.elapsed().as_secs_f64() * 1e3;
-                    let mut best = fit;
-                    let mut best_box = bbox;
-                    if let Some(r) = roi.into_iter().max_by_key(|r| r.area()) {
-                        let t = Instant::now();
-                        let again = model.search(&pyr, &model.start_from_box(rect_f64(r), 0), 0);
-                        ms.landmarks += t.elapsed().as_secs_f64() * 1e3;
-                        if again.confidence > best.confidence {
-                            best = again;
-                            best_box = r;
-                        }
-                    }
-                    found = Some((best_box, best));
+                    None
                 }
             }
-            TrackState::Acquire => found = self.acquire(gray, &pyr, &mut ms),
-            TrackState::Lost => {
-                // Back-off: detect on frames 1, 2, 4, … after losing the face.
-                let period = (1u32 << (self.lost_frames / 4).min(8)).min(self.settings.max_backoff);
-                if self.lost_frames.is_multiple_of(period.max(1)) {
-                    found = self.acquire(gray, &pyr, &mut ms);
-                }
-            }
-        }
+            _ => self.scan(&mut images, &mut ms),
+        };
         let good = found
             .as_ref()
             .filter(|(_, f)| f.confidence >= self.settings.lost_below);
@@ -274,47 +362,36 @@ impl<'a> Tracker<'a> {
             .last_time
             .map_or(1.0 / 30.0, |t| (timestamp - t).max(1e-3));
         self.last_time = Some(timestamp);
-        let (success, confidence, points, face_box, raw) = match good {
+        let (success, confidence, points, face_box, params) = match good {
             Some((r, fit)) => {
+                let points = self.smooth(&fit.points, dt);
                 let t = Instant::now();
-                let warm = self.fitted.clone();
                 let free: Vec<usize> = if self.calibrated {
                     Vec::new()
                 } else {
                     (0..self.su.len()).collect()
                 };
-                let result = self.fitter.fit_units(
-                    &fit.points,
-                    &self.su,
-                    &free,
-                    warm.as_ref(),
-                    self.before.as_ref(),
-                );
+                let result =
+                    self.fitter
+                        .fit_units(&points, &self.su, &free, self.fitted.as_ref(), None);
                 ms.fit += t.elapsed().as_secs_f64() * 1e3;
                 match result {
                     Ok(res) => {
-                        self.before = self.fitted.take();
                         self.fitted = Some(res.params.clone());
                         self.shape = Some(fit.points.clone());
+                        self.reported = Some(points.clone());
                         self.face_box = Some(*r);
                         self.state = TrackState::Track;
                         self.lost_frames = 0;
                         self.held = res.params.clone();
-                        self.gather_calibration(&fit.points);
-                        (
-                            true,
-                            fit.confidence,
-                            fit.points.clone(),
-                            Some(*r),
-                            res.params,
-                        )
+                        self.gather_calibration(&points);
+                        (true, fit.confidence, points, Some(*r), res.params)
                     }
-                    Err(_) => self.lose(found.as_ref().map_or(0.0, |f| f.1.confidence)),
+                    Err(_) => self.lose(fit.confidence),
                 }
             }
             None => self.lose(found.as_ref().map_or(0.0, |f| f.1.confidence)),
         };
-        let params = self.smooth(&raw, dt);
         ms.total = start.elapsed().as_secs_f64() * 1e3;
         TrackResult {
             frame,
@@ -329,6 +406,45 @@ impl<'a> Tracker<'a> {
         }
     }
 
+    /// A tracked frame: a fresh search from the previous shape's similarity; when its
+    /// confidence falls (or a check is due) an upright re-detection around the face;
+    /// when the face is gone, a whole-frame scan at once.
+    fn track(
+        &mut self,
+        frame: &mut FrameImages,
+        prev: &[[f64; 2]],
+        ms: &mut StageTimes,
+    ) -> Option<(Rect, AsmFit)> {
+        let model = &self.landmarker.model;
+        let t = Instant::now();
+        let start = model.start_from_shape(prev);
+        let first = self.settings.track_first_stage.min(model.stages.len());
+        let fit = model.search(&frame.pyr, &start, first);
+        ms.landmarks += t.elapsed().as_secs_f64() * 1e3;
+        let mut best = (bounding_box(&fit.points), fit);
+        self.since_verify += 1;
+        if best.1.confidence < self.settings.redetect_below
+            || self.since_verify >= self.settings.verify_every.max(1)
+        {
+            self.since_verify = 0;
+            if let Some(again) = self.detect_near(frame, prev, ms) {
+                if again.1.confidence > best.1.confidence {
+                    best = again;
+                }
+            }
+        }
+        if best.1.confidence < self.settings.lost_below {
+            if let Some(again) = self.scan(frame, ms) {
+                if again.1.confidence > best.1.confidence {
+                    best = again;
+                    // A new face: its smoothing starts afresh.
+                    self.filter.reset();
+                }
+            }
+        }
+        Some(best)
+    }
+
     /// A frame without a face: hold the last pose, ease the AUs toward neutral.
     fn lose(&mut self, confidence: f64) -> (bool, f64, Vec<[f64; 2]>, Option<Rect>, Params) {
         if self.state == TrackState::Track {
@@ -338,40 +454,24 @@ impl<'a> Tracker<'a> {
             self.lost_frames += 1;
         }
         self.fitted = None;
-        self.before = None;
+        self.filter.reset();
         for a in self.held.au.iter_mut() {
             *a *= self.settings.lost_decay;
         }
-        let points = self.shape.clone().unwrap_or_default();
+        let points = self.reported.clone().unwrap_or_default();
         (false, confidence, points, self.face_box, self.held.clone())
     }
 
-    fn smooth(&mut self, p: &Params, dt: f64) -> Params {
+    /// The One-Euro filter over the points, speeds in eye-corner distances per second.
+    fn smooth(&mut self, points: &[[f64; 2]], dt: f64) -> Vec<[f64; 2]> {
         if !self.settings.smooth {
-            return p.clone();
+            return points.to_vec();
         }
-        let s = p.pose.scale.max(1.0) as f64;
-        let mut x = vec![
-            p.pose.rotation.x as f64,
-            p.pose.rotation.y as f64,
-            p.pose.rotation.z as f64,
-            p.pose.scale as f64,
-            p.pose.translation.x as f64,
-            p.pose.translation.y as f64,
-        ];
-        // Speeds in natural units: radians, face scale, face widths.
-        let mut scale = vec![1.0, 1.0, 1.0, s, s, s];
-        x.extend(p.au.iter().map(|&a| a as f64));
-        scale.extend(p.au.iter().map(|_| 1.0));
+        let d = super::eval::eye_corner_distance(points);
+        let x: Vec<f64> = points.iter().flat_map(|p| [p[0], p[1]]).collect();
+        let scale = vec![d; x.len()];
         let y = self.filter.filter(&x, dt, &scale);
-        let mut out = p.clone();
-        out.pose.rotation = glam::Vec3::new(y[0] as f32, y[1] as f32, y[2] as f32);
-        out.pose.scale = y[3] as f32;
-        out.pose.translation = glam::Vec3::new(y[4] as f32, y[5] as f32, 0.0);
-        for (a, v) in out.au.iter_mut().zip(&y[6..]) {
-            *a = *v as f32;
-        }
-        out
+        y.chunks_exact(2).map(|c| [c[0], c[1]]).collect()
     }
 }
 
