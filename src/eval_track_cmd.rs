@@ -79,18 +79,12 @@ fn au_value(model: &CandideModel, p: &Params, name: &str) -> f64 {
         .unwrap_or(0.0) as f64
 }
 
-/// The tracker as the window and `track` run it.
-pub fn tracker<'a>(
-    landmarker: &'a FaceLandmarker,
-    fitter: &'a CandideFitter,
-    model: &CandideModel,
-    smooth: bool,
-) -> Tracker<'a> {
-    let settings = TrackerSettings {
+/// The tracker settings as the window and `track` run them, smoothing on or off.
+pub fn settings(smooth: bool) -> TrackerSettings {
+    TrackerSettings {
         smooth,
         ..TrackerSettings::default()
-    };
-    Tracker::new(landmarker, fitter, model.neutral_params(), settings)
+    }
 }
 
 /// Tracks a video and measures it against its reference; also the median track ms.
@@ -100,11 +94,11 @@ pub fn eval_clip(
     landmarker: &FaceLandmarker,
     fitter: &CandideFitter,
     model: &CandideModel,
-    smooth: bool,
+    settings: &TrackerSettings,
 ) -> Result<(ClipReport, f64), EvalTrackError> {
     let reference = read_reference(reference)?;
     let mut source = open_input(video, 30.0)?;
-    let mut t = tracker(landmarker, fitter, model, smooth);
+    let mut t = Tracker::new(landmarker, fitter, model.neutral_params(), settings.clone());
     let mut ours = Vec::new();
     let mut ms = Vec::new();
     while let Some(frame) = source.next_frame() {
@@ -116,23 +110,26 @@ pub fn eval_clip(
     Ok((measure_clip(&ours, &reference), median(ms)))
 }
 
-/// Tracks a moving sequence and measures it against its truth.
+/// Tracks a moving sequence and measures it against its truth; also the median track
+/// ms.
 pub fn eval_sequence(
     seq: &MovingSequence,
     landmarker: &FaceLandmarker,
     fitter: &CandideFitter,
     model: &CandideModel,
-    smooth: bool,
-) -> SequenceReport {
-    let mut t = tracker(landmarker, fitter, model, smooth);
+    settings: &TrackerSettings,
+) -> (SequenceReport, f64) {
+    let mut t = Tracker::new(landmarker, fitter, model.neutral_params(), settings.clone());
     let mut ours = Vec::new();
     let mut truth = Vec::new();
+    let mut ms = Vec::new();
     for i in 0..seq.len() {
         let r = t.process(&seq.frame(i), i as u64, i as f64 / 30.0);
+        ms.push(r.ms.total);
         ours.push(r.success.then_some(r.points));
         truth.push(seq.truth(i));
     }
-    measure_sequence(&ours, &truth, &STILL, CUT)
+    (measure_sequence(&ours, &truth, &STILL, CUT), median(ms))
 }
 
 /// `n` photos of `faces68/val`, evenly spread over its manifest, with their points.
@@ -181,7 +178,7 @@ pub fn run(args: &EvalTrackArgs, data: &DataDirs) -> Result<(), EvalTrackError> 
     let model = CandideModel::load(&data.candide()?)?;
     let landmarker = FaceLandmarker::new(args.model.as_deref())?;
     let fitter = CandideFitter::new(&model, FitSettings::tracking(&model));
-    let smooth = !args.no_smoothing;
+    let settings = settings(!args.no_smoothing);
     let clips: Vec<(PathBuf, PathBuf)> = match (&args.input, &args.reference) {
         (Some(v), Some(r)) => vec![(v.clone(), r.clone())],
         _ => ["talking_cap12", "moving_capture5"]
@@ -204,7 +201,7 @@ pub fn run(args: &EvalTrackArgs, data: &DataDirs) -> Result<(), EvalTrackError> 
         println!("clip | frames | dlib agreement | mean error | tracked | jaw~mouth r | eyes r | brows r | jitter / dlib's | track ms");
     }
     for (video, reference) in &clips {
-        let (c, ms) = eval_clip(video, reference, &landmarker, &fitter, &model, smooth)?;
+        let (c, ms) = eval_clip(video, reference, &landmarker, &fitter, &model, &settings)?;
         let name = video.file_stem().unwrap_or_default().to_string_lossy();
         if args.json {
             println!(
@@ -235,7 +232,7 @@ pub fn run(args: &EvalTrackArgs, data: &DataDirs) -> Result<(), EvalTrackError> 
         return Ok(());
     }
     if !args.json {
-        println!("sequence | tracked | mean error | drift | still jitter | re-acquired after");
+        println!("sequence | tracked | mean error | drift | still jitter | re-acquired after | off the face | track ms");
     }
     for (k, (photo, truth)) in val_photos(data, n)?.into_iter().enumerate() {
         let gray =
@@ -245,23 +242,25 @@ pub fn run(args: &EvalTrackArgs, data: &DataDirs) -> Result<(), EvalTrackError> 
                     message: e.to_string(),
                 })?,
             );
-        let seq = MovingSequence::new(&gray, &truth, 90.0, k as u64);
-        let s = eval_sequence(&seq, &landmarker, &fitter, &model, smooth);
+        let seq = MovingSequence::new(&gray, &truth, 100.0, k as u64);
+        let (s, ms) = eval_sequence(&seq, &landmarker, &fitter, &model, &settings);
         let name = photo.file_stem().unwrap_or_default().to_string_lossy();
         if args.json {
             println!(
                 "{}",
                 json!({"sequence": name, "tracked": s.tracked, "mean_error": s.mean_error,
-                    "drift": s.drift, "still_jitter": s.still_jitter, "reacquire": s.reacquire})
+                    "drift": s.drift, "still_jitter": s.still_jitter, "reacquire": s.reacquire, "off_face": s.off_face,
+                    "track_ms_median": ms})
             );
         } else {
             println!(
-                "{name} | {:.1} % | {:.4} | {:+.4} | {:.4} | {} frames",
+                "{name} | {:.1} % | {:.4} | {:+.4} | {:.4} | {} frames | {:.1} % | {ms:.2}",
                 100.0 * s.tracked,
                 s.mean_error,
                 s.drift,
                 s.still_jitter,
-                s.reacquire
+                s.reacquire,
+                100.0 * s.off_face
             );
         }
     }

@@ -100,15 +100,7 @@ pub fn describe(pyr: &ImagePyramid, p: [f64; 2], axis: [f64; 2], out: &mut [f32]
     let (ax, ay) = (axis[0] * f, axis[1] * f);
     const N: usize = GRID + 2;
     let mut g = [0f32; N * N];
-    let half = (N as f64 - 1.0) / 2.0;
-    for v in 0..N {
-        let dv = v as f64 - half;
-        for u in 0..N {
-            let du = u as f64 - half;
-            // x axis (ax, ay), y axis (−ay, ax).
-            g[v * N + u] = img.sample(px + du * ax - dv * ay, py + du * ay + dv * ax);
-        }
-    }
+    sample_grid(img, [px, py], [ax, ay], &mut g);
     out.fill(0.0);
     // The Gaussian weight is separable: w(u, v) = g(u)·g(v), σ = half the grid.
     let c = GRID as f32 / 2.0 - 0.5;
@@ -120,21 +112,25 @@ pub fn describe(pyr: &ImagePyramid, p: [f64; 2], axis: [f64; 2], out: &mut [f32]
     }
     let bin_scale = BINS as f32 / std::f32::consts::TAU;
     for v in 0..GRID {
+        // First the row's magnitudes and bin positions (branch-free, so it vectorises),
+        // then the votes.
+        let mut mag = [0f32; GRID];
+        let mut pos = [0f32; GRID];
+        let above = &g[v * N + 1..v * N + 1 + GRID];
+        let below = &g[(v + 2) * N + 1..(v + 2) * N + 1 + GRID];
+        let row = &g[(v + 1) * N..(v + 1) * N + N];
+        for u in 0..GRID {
+            let gx = row[u + 2] - row[u];
+            let gy = below[u] - above[u];
+            mag[u] = (gx * gx + gy * gy).sqrt() * gauss[u] * gauss[v];
+            let a = fast_atan2(gy, gx) * bin_scale;
+            pos[u] = if a < 0.0 { a + BINS as f32 } else { a };
+        }
         let row_cell = (v * CELLS / GRID) * CELLS;
         for u in 0..GRID {
-            let i = (v + 1) * N + u + 1;
-            let gx = g[i + 1] - g[i - 1];
-            let gy = g[i + N] - g[i - N];
-            let m = (gx * gx + gy * gy).sqrt() * gauss[u] * gauss[v];
-            if m == 0.0 {
-                continue;
-            }
-            let mut a = fast_atan2(gy, gx) * bin_scale;
-            if a < 0.0 {
-                a += BINS as f32;
-            }
-            let b0 = (a as usize).min(BINS - 1);
-            let w1 = a - b0 as f32;
+            let m = mag[u];
+            let b0 = (pos[u] as usize).min(BINS - 1);
+            let w1 = pos[u] - b0 as f32;
             let b1 = (b0 + 1) % BINS;
             let cell = row_cell + u * CELLS / GRID;
             out[cell * BINS + b0] += m * (1.0 - w1);
@@ -144,24 +140,64 @@ pub fn describe(pyr: &ImagePyramid, p: [f64; 2], axis: [f64; 2], out: &mut [f32]
     normalise_clipped(out);
 }
 
+/// Samples the `N × N` grid (`N = GRID + 2`) centred on `p` with x axis `a` and y axis
+/// `a` turned by +90° into `g`, row by row. The grid is affine, so positions advance by
+/// constant steps; a grid wholly inside the image skips the border clamps.
+fn sample_grid(img: &FloatImage, p: [f64; 2], a: [f64; 2], g: &mut [f32]) {
+    const N: usize = GRID + 2;
+    let half = (N as f64 - 1.0) / 2.0;
+    // Grid point (u, v) = p + (u − half)·a + (v − half)·(−a_y, a_x).
+    let at = |u: f64, v: f64| {
+        let (du, dv) = (u - half, v - half);
+        [p[0] + du * a[0] - dv * a[1], p[1] + du * a[1] + dv * a[0]]
+    };
+    let corners = [at(0.0, 0.0), at(half * 2.0, 0.0), at(0.0, half * 2.0), at(half * 2.0, half * 2.0)];
+    let (maxx, maxy) = ((img.width - 1) as f64, (img.height - 1) as f64);
+    let inside = corners
+        .iter()
+        .all(|c| c[0] >= 0.0 && c[1] >= 0.0 && c[0] < maxx && c[1] < maxy);
+    if !inside {
+        for v in 0..N {
+            for u in 0..N {
+                let q = at(u as f64, v as f64);
+                g[v * N + u] = img.sample(q[0], q[1]);
+            }
+        }
+        return;
+    }
+    let w = img.width;
+    let data = &img.data[..];
+    for v in 0..N {
+        let row = at(0.0, v as f64);
+        for u in 0..N {
+            // Positions from the row start, not accumulated, so rounding cannot walk out.
+            let x = row[0] + u as f64 * a[0];
+            let y = row[1] + u as f64 * a[1];
+            // Inside the image, so truncation is the floor and x0 + 1, y0 + 1 exist
+            // (x < width − 1).
+            let (x0, y0) = (x as usize, y as usize);
+            let (fx, fy) = ((x - x0 as f64) as f32, (y - y0 as f64) as f32);
+            let i = y0 * w + x0;
+            let (p00, p01, p10, p11) = (data[i], data[i + 1], data[i + w], data[i + w + 1]);
+            let top = p00 + (p01 - p00) * fx;
+            let bottom = p10 + (p11 - p10) * fx;
+            g[v * N + u] = top + (bottom - top) * fy;
+        }
+    }
+}
+
 /// `atan2(y, x)` within 0.0015 rad (a bin is 0.785 rad wide), by a cubic on the octant.
-#[inline]
+#[inline(always)]
 fn fast_atan2(y: f32, x: f32) -> f32 {
     use std::f32::consts::{FRAC_PI_2, PI};
     let (ax, ay) = (x.abs(), y.abs());
-    let (num, den) = if ax >= ay { (ay, ax) } else { (ax, ay) };
-    if den == 0.0 {
-        return 0.0;
-    }
-    let t = num / den;
-    // atan(t) on [0, 1].
-    let mut r = t * (0.995_354 + t * t * (-0.288_679 + t * t * 0.079_331));
-    if ay > ax {
-        r = FRAC_PI_2 - r;
-    }
-    if x < 0.0 {
-        r = PI - r;
-    }
+    let (num, den) = (ax.min(ay), ax.max(ay));
+    // 0 for a zero gradient (0 / tiny), as atan2(0, 0) is taken to be.
+    let t = num / den.max(f32::MIN_POSITIVE);
+    // atan(t) on [0, 1]; the selects below are branch-free.
+    let r = t * (0.995_354 + t * t * (-0.288_679 + t * t * 0.079_331));
+    let r = if ay > ax { FRAC_PI_2 - r } else { r };
+    let r = if x < 0.0 { PI - r } else { r };
     if y < 0.0 {
         -r
     } else {

@@ -452,6 +452,16 @@ impl AsmModel {
     }
 
     fn apply_stage(&self, pyr: &ImagePyramid, stage: &Stage, shape: &[[f64; 2]]) -> Vec<[f64; 2]> {
+        self.apply_stage_with_features(pyr, stage, shape).0
+    }
+
+    /// [`Self::apply_stage`], also handing back the descriptors it read (at `shape`).
+    fn apply_stage_with_features(
+        &self,
+        pyr: &ImagePyramid,
+        stage: &Stage,
+        shape: &[[f64; 2]],
+    ) -> (Vec<[f64; 2]>, Vec<f32>) {
         let (t, feats) = self.features(pyr, shape, stage.step);
         let mut y = vec![0f32; self.basis.ncols()];
         stage.update.predict(&feats, &mut y);
@@ -467,13 +477,18 @@ impl AsmModel {
             .collect();
         let mut b = DVector::zeros(self.shape.n_modes());
         let fit = self.fit_shape(&moved, &mut b);
-        self.shape_points(&fit, &b)
+        (self.shape_points(&fit, &b), feats)
     }
 
     /// Cosine similarity of each point's descriptor with its training mean.
     fn point_agreement(&self, pyr: &ImagePyramid, shape: &[[f64; 2]]) -> Vec<f64> {
         let last = *self.settings.steps.last().unwrap_or(&1.0);
         let (_, feats) = self.features(pyr, shape, last);
+        self.agreement_of(&feats)
+    }
+
+    /// [`Self::point_agreement`] from descriptors already read at the last step.
+    fn agreement_of(&self, feats: &[f32]) -> Vec<f64> {
         feats
             .chunks_exact(DESCRIPTOR_LEN)
             .zip(&self.point_means)
@@ -529,13 +544,23 @@ impl AsmModel {
         self.search(&pyr, shape, first)
     }
 
-    /// Runs the stages from `first` on, starting at `start`.
+    /// Runs the stages from `first` on, starting at `start`. Confidence is read from the
+    /// descriptors the last stage sampled when it runs at the last step (they lie within
+    /// its final move, a fraction of a pixel, of the result), which saves a descriptor
+    /// pass per search.
     pub fn search(&self, pyr: &ImagePyramid, start: &[[f64; 2]], first: usize) -> AsmFit {
         let mut shape = start.to_vec();
+        let last_step = *self.settings.steps.last().unwrap_or(&1.0);
+        let mut last_feats = None;
         for stage in &self.stages[first.min(self.stages.len())..] {
-            shape = self.apply_stage(pyr, stage, &shape);
+            let (next, feats) = self.apply_stage_with_features(pyr, stage, &shape);
+            last_feats = (stage.step == last_step).then_some(feats);
+            shape = next;
         }
-        let agreement = self.point_agreement(pyr, &shape);
+        let agreement = match last_feats {
+            Some(f) => self.agreement_of(&f),
+            None => self.point_agreement(pyr, &shape),
+        };
         let span = (self.agreement_good - self.agreement_bad).max(1e-6);
         let quality: Vec<f64> = agreement
             .iter()

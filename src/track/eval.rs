@@ -287,6 +287,8 @@ pub struct SequenceReport {
     pub still_jitter: f64,
     /// Frames after the cut until the face is tracked again (0: on the cut's frame).
     pub reacquire: usize,
+    /// Share of frames that report a face whose points are off it (error ≥ 0.10).
+    pub off_face: f64,
 }
 
 /// Measures `ours` (the points of each frame, `None` when no face was reported) against
@@ -335,7 +337,13 @@ pub fn measure_sequence(
         }
         jitters.push(sd / 136.0 / eye_corner_distance(&truth[r.start]));
     }
+    let off = ours
+        .iter()
+        .zip(truth)
+        .filter(|(o, t)| o.as_ref().is_some_and(|p| nme(p, t) >= 0.10))
+        .count();
     SequenceReport {
+        off_face: off as f64 / ours.len().max(1) as f64,
         tracked: good.len() as f64 / ours.len().max(1) as f64,
         mean_error: good.iter().sum::<f64>() / good.len().max(1) as f64,
         drift: window_mean(30..40) - window_mean(0..10),

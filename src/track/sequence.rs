@@ -122,6 +122,17 @@ impl MovingSequence {
         eye_distance: f64,
         variant: u64,
     ) -> MovingSequence {
+        MovingSequence::with_placements(gray, truth, eye_distance, variant, placements(variant))
+    }
+
+    /// A sequence of the given placements (one a frame) instead of the standard shape.
+    pub fn with_placements(
+        gray: &GrayImage,
+        truth: &[[f64; 2]],
+        eye_distance: f64,
+        variant: u64,
+        placements: Vec<Placement>,
+    ) -> MovingSequence {
         let d = crate::track::eye_corner_distance(truth);
         let k = eye_distance / d;
         // Resize first so the per-frame sampling never minifies much (no aliasing).
@@ -144,7 +155,7 @@ impl MovingSequence {
             truth,
             centre,
             radius,
-            placements: placements(variant),
+            placements,
             seed: variant.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ 0x5EED,
         }
     }

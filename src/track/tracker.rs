@@ -274,6 +274,18 @@ impl<'a> Tracker<'a> {
                 best = Some((image_box, fit));
             }
         }
+        // Once more from the found shape's similarity, as the next frame will search:
+        // a detector's box is a rougher start, and a still face should not move
+        // between its first frame and its second.
+        if let Some((r, fit)) = best.take() {
+            let again = model.search(&frame.pyr, &model.start_from_shape(&fit.points), 0);
+            let keep = if again.confidence >= 0.9 * fit.confidence {
+                again
+            } else {
+                fit
+            };
+            best = Some((r, keep));
+        }
         ms.landmarks += t.elapsed().as_secs_f64() * 1e3;
         best
     }
@@ -355,6 +367,31 @@ impl<'a> Tracker<'a> {
             }
             _ => self.scan(&mut images, &mut ms),
         };
+        self.follow(found, state, frame, timestamp, start, ms)
+    }
+
+    /// A frame's landmarks from another source (`None`: no face), taken as a search's
+    /// result: smoothing, the fit and the state follow as in [`Self::process`].
+    pub fn process_landmarks(
+        &mut self,
+        found: Option<(Rect, AsmFit)>,
+        frame: u64,
+        timestamp: f64,
+    ) -> TrackResult {
+        let state = self.state;
+        self.follow(found, state, frame, timestamp, Instant::now(), StageTimes::default())
+    }
+
+    /// The second half of a frame: the landmarks smoothed, the fit, the state.
+    fn follow(
+        &mut self,
+        found: Option<(Rect, AsmFit)>,
+        state: TrackState,
+        frame: u64,
+        timestamp: f64,
+        start: Instant,
+        mut ms: StageTimes,
+    ) -> TrackResult {
         let good = found
             .as_ref()
             .filter(|(_, f)| f.confidence >= self.settings.lost_below);
