@@ -18,5 +18,8 @@ fn main() {
         let f = m.search(&pyr, &m.start_from_shape(&pts), 0);
         c += f.confidence;
     }
-    println!("{:.3} ms per pyramid+search ({c})", t.elapsed().as_secs_f64() * 1e3 / n as f64);
+    println!(
+        "{:.3} ms per pyramid+search ({c})",
+        t.elapsed().as_secs_f64() * 1e3 / n as f64
+    );
 }

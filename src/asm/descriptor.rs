@@ -151,7 +151,12 @@ fn sample_grid(img: &FloatImage, p: [f64; 2], a: [f64; 2], g: &mut [f32]) {
         let (du, dv) = (u - half, v - half);
         [p[0] + du * a[0] - dv * a[1], p[1] + du * a[1] + dv * a[0]]
     };
-    let corners = [at(0.0, 0.0), at(half * 2.0, 0.0), at(0.0, half * 2.0), at(half * 2.0, half * 2.0)];
+    let corners = [
+        at(0.0, 0.0),
+        at(half * 2.0, 0.0),
+        at(0.0, half * 2.0),
+        at(half * 2.0, half * 2.0),
+    ];
     let (maxx, maxy) = ((img.width - 1) as f64, (img.height - 1) as f64);
     let inside = corners
         .iter()

@@ -48,28 +48,37 @@ pub struct MovingSequence {
     seed: u64,
 }
 
-fn ease(t: f64) -> f64 {
-    let t = t.clamp(0.0, 1.0);
-    t * t * (3.0 - 2.0 * t)
+/// Time eased in: starts with zero speed and reaches full speed after 15 frames
+/// (`τ²/30`, then `τ − 7.5`).
+fn eased(tau: f64) -> f64 {
+    if tau < 15.0 {
+        tau * tau / 30.0
+    } else {
+        tau - 7.5
+    }
 }
 
-/// The wander around `base` at time `tau` frames after it starts, eased in over 15 frames.
-fn wander(base: Placement, tau: f64, phase: f64) -> Placement {
-    let w = ease(tau / 15.0);
-    let two_pi = std::f64::consts::TAU;
-    let s = |period: f64, ph: f64| (two_pi * tau / period + ph + phase).sin();
+/// The wander around `base` at `tau` frames after it starts: every component starts at
+/// its base value with zero speed; `variant` changes the periods and directions.
+fn wander(base: Placement, tau: f64, variant: u64) -> Placement {
+    let e = eased(tau);
+    let v = variant as f64;
+    let sign = |k: u64| if (variant >> k) & 1 == 0 { 1.0 } else { -1.0 };
+    let s = |period: f64| (std::f64::consts::TAU * e / period).sin();
+    let light = s(61.0 + 7.0 * v);
     Placement {
-        x: base.x + w * 100.0 * s(97.0, 0.0),
-        y: base.y + w * 50.0 * s(71.0, 1.3),
-        roll: base.roll + w * 25f64.to_radians() * s(83.0, 2.1),
-        scale: base.scale * (1.0 + w * 0.2 * s(113.0, 0.7)),
-        brightness: base.brightness + w * (0.925 + 0.225 * s(61.0, 2.9) - base.brightness),
+        x: base.x + sign(0) * 100.0 * s(97.0 + 5.0 * v),
+        y: base.y + sign(1) * 50.0 * s(71.0 + 3.0 * v),
+        roll: (base.roll + sign(2) * 25f64.to_radians() * s(83.0 + 4.0 * v))
+            .clamp(-25f64.to_radians(), 25f64.to_radians()),
+        scale: (base.scale * (1.0 + sign(3) * 0.2 * s(113.0 - 6.0 * v))).clamp(0.8, 1.2),
+        brightness: (base.brightness * (1.0 + if light > 0.0 { 0.15 } else { 0.3 } * light))
+            .clamp(0.7, 1.15),
     }
 }
 
 /// The placement of every frame; `variant` changes the phases and the cut's direction.
 pub fn placements(variant: u64) -> Vec<Placement> {
-    let phase = variant as f64 * 1.7;
     let start = Placement {
         x: WIDTH as f64 / 2.0,
         y: HEIGHT as f64 / 2.0,
@@ -82,7 +91,7 @@ pub fn placements(variant: u64) -> Vec<Placement> {
             if i < 40 {
                 start
             } else {
-                wander(start, (i - 40) as f64, phase)
+                wander(start, (i - 40) as f64, variant)
             }
         })
         .collect();
@@ -104,10 +113,7 @@ pub fn placements(variant: u64) -> Vec<Placement> {
         if i < 200 {
             cut
         } else {
-            let mut p = wander(cut, (i - 200) as f64, phase + 0.5);
-            // Keep the roll within ±25° after the cut as before it.
-            p.roll = p.roll.clamp(-25f64.to_radians(), 25f64.to_radians());
-            p
+            wander(cut, (i - 200) as f64, variant + 1)
         }
     }));
     out

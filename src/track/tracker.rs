@@ -379,7 +379,14 @@ impl<'a> Tracker<'a> {
         timestamp: f64,
     ) -> TrackResult {
         let state = self.state;
-        self.follow(found, state, frame, timestamp, Instant::now(), StageTimes::default())
+        self.follow(
+            found,
+            state,
+            frame,
+            timestamp,
+            Instant::now(),
+            StageTimes::default(),
+        )
     }
 
     /// The second half of a frame: the landmarks smoothed, the fit, the state.
@@ -505,6 +512,19 @@ impl<'a> Tracker<'a> {
             return points.to_vec();
         }
         let d = super::eval::eye_corner_distance(points);
+        // A jump of a third of the eye-corner distance or more is a cut (or a new face):
+        // the output jumps with it rather than smearing across.
+        if let Some(last) = &self.reported {
+            let moved = points
+                .iter()
+                .zip(last)
+                .map(|(p, q)| (p[0] - q[0]).hypot(p[1] - q[1]))
+                .sum::<f64>()
+                / points.len() as f64;
+            if moved > d / 3.0 {
+                self.filter.reset();
+            }
+        }
         let x: Vec<f64> = points.iter().flat_map(|p| [p[0], p[1]]).collect();
         let scale = vec![d; x.len()];
         let y = self.filter.filter(&x, dt, &scale);

@@ -1,0 +1,218 @@
+//! The tracker over time, end to end, against references it did not make: two real
+//! webcam clips against the points dlib finds on every frame, and moving sequences made
+//! from val photos against their true points. Each stillness measure has its
+//! responsiveness twin: points steadier than dlib's and AUs that follow dlib's mouth,
+//! eyes and brows; a still face that stays put and a moving, rolling, cut face that is
+//! kept.
+
+mod common;
+
+use facemirror::candide::CandideModel;
+use facemirror::capture::open_input;
+use facemirror::detect::to_gray;
+use facemirror::eval_track_cmd::{eval_sequence, settings, tracked_frame, val_photos};
+use facemirror::fit::{CandideFitter, FitSettings};
+use facemirror::track::sequence::{placements, MovingSequence, Placement};
+use facemirror::track::{measure_clip, read_reference, ClipReport, FaceLandmarker, Tracker};
+
+fn clip(model: &CandideModel, lm: &FaceLandmarker, name: &str) -> (ClipReport, f64) {
+    let data = common::data();
+    let video = data.find(&format!("video/{name}.mp4"), "").unwrap();
+    let reference = read_reference(
+        &data
+            .find(&format!("video/reference/{name}.dlib.jsonl"), "")
+            .unwrap(),
+    )
+    .unwrap();
+    let fitter = CandideFitter::new(model, FitSettings::tracking(model));
+    let mut t = Tracker::new(lm, &fitter, model.neutral_params(), settings(true));
+    let mut source = open_input(&video, 30.0).unwrap();
+    let mut ours = Vec::new();
+    // The tracked AUs against a fresh fit of the reported points (every 10th frame).
+    let all: Vec<usize> = (0..model.sus.len()).collect();
+    let mut worst = 0f64;
+    while let Some(frame) = source.next_frame() {
+        let frame = frame.unwrap();
+        let r = t.process(&to_gray(&frame.image), frame.index, frame.timestamp);
+        if r.success && frame.index % 10 == 0 {
+            let fresh = fitter
+                .fit_units(&r.points, &t.su, &all, None, None)
+                .unwrap();
+            for au in ["Jaw drop", "Eyes closed"] {
+                let i = model.au_index(au).unwrap();
+                worst = worst.max((fresh.params.au[i] - r.params.au[i]).abs() as f64);
+            }
+        }
+        ours.push(tracked_frame(model, &r));
+    }
+    let c = measure_clip(&ours, &reference);
+    eprintln!(
+        "{name}: {} frames, dlib agreement {:.1} %, mean error {:.4}, jaw~mouth r {:.2}, eyes r {:.2}, brows r {:.2}, jitter {:.4} vs dlib's {:.4} ({:.2}x), worst AU vs a fresh fit {worst:.3}",
+        c.frames,
+        100.0 * c.agreement,
+        c.mean_error,
+        c.mouth_r,
+        c.eyes_r,
+        c.brows_r,
+        c.jitter,
+        c.reference_jitter,
+        c.jitter / c.reference_jitter
+    );
+    (c, worst)
+}
+
+#[test]
+fn the_talking_clip_is_mirrored() {
+    let model = common::model();
+    let lm = FaceLandmarker::new(None).unwrap();
+    let (c, worst) = clip(&model, &lm, "talking_cap12");
+    assert_eq!(c.frames, 1337);
+    // The points agree with dlib's and are steadier than dlib's...
+    assert!(c.agreement >= 0.97, "agreement {:.3}", c.agreement);
+    assert!(
+        c.jitter <= 0.8 * c.reference_jitter,
+        "jitter {:.4} against dlib's {:.4}",
+        c.jitter,
+        c.reference_jitter
+    );
+    // ...and the head follows the face: mouth, eyes and brows over time.
+    assert!(
+        c.mouth_r >= 0.85,
+        "jaw drop ~ mouth opening r = {:.2}",
+        c.mouth_r
+    );
+    assert!(
+        c.eyes_r >= 0.6,
+        "eyes closed ~ eye closure r = {:.2}",
+        c.eyes_r
+    );
+    assert!(
+        c.brows_r >= 0.5,
+        "brow raisers ~ brow height r = {:.2}",
+        c.brows_r
+    );
+    assert!(
+        worst < 0.1,
+        "tracked AUs differ from a fresh fit by {worst:.3}"
+    );
+}
+
+#[test]
+fn the_moving_clip_is_kept() {
+    let model = common::model();
+    let lm = FaceLandmarker::new(None).unwrap();
+    let (c, _) = clip(&model, &lm, "moving_capture5");
+    assert!(c.tracked >= 0.98, "tracked {:.3}", c.tracked);
+    assert!(c.agreement >= 0.95, "agreement {:.3}", c.agreement);
+    assert!(
+        c.jitter <= 0.9 * c.reference_jitter,
+        "jitter {:.4} against dlib's {:.4}",
+        c.jitter,
+        c.reference_jitter
+    );
+}
+
+#[test]
+fn moving_sequences_are_tracked_through_roll_scale_light_and_a_cut() {
+    let model = common::model();
+    let lm = FaceLandmarker::new(None).unwrap();
+    let fitter = CandideFitter::new(&model, FitSettings::tracking(&model));
+    let data = common::data();
+    let photos = val_photos(&data, 6).unwrap();
+    // Three of the six evenly spread val photos (the others are for `eval-track`).
+    for k in [1usize, 3, 5] {
+        let (photo, truth) = &photos[k];
+        let gray = to_gray(&facemirror::imageio::load_rgb(photo).unwrap());
+        let seq = MovingSequence::new(&gray, truth, 100.0, k as u64);
+        let (s, _) = eval_sequence(&seq, &lm, &fitter, &model, &settings(true));
+        let name = photo.file_stem().unwrap().to_string_lossy();
+        eprintln!(
+            "{name}: tracked {:.1} %, mean error {:.4}, drift {:+.4}, still jitter {:.4}, re-acquired after {} frames, off the face {:.1} %",
+            100.0 * s.tracked,
+            s.mean_error,
+            s.drift,
+            s.still_jitter,
+            s.reacquire,
+            100.0 * s.off_face
+        );
+        assert!(s.tracked >= 0.97, "{name}: tracked {:.3}", s.tracked);
+        assert!(
+            s.mean_error <= 0.045,
+            "{name}: mean error {:.4}",
+            s.mean_error
+        );
+        assert!(s.drift.abs() <= 0.003, "{name}: drift {:+.4}", s.drift);
+        assert!(
+            s.still_jitter <= 0.0044,
+            "{name}: jitter {:.4}",
+            s.still_jitter
+        );
+        assert!(
+            s.reacquire <= 3,
+            "{name}: re-acquired after {}",
+            s.reacquire
+        );
+        assert!(s.off_face <= 0.01, "{name}: off the face {:.3}", s.off_face);
+    }
+}
+
+#[test]
+fn a_still_face_stays_where_a_fresh_search_puts_it() {
+    let model = common::model();
+    let lm = FaceLandmarker::new(None).unwrap();
+    let fitter = CandideFitter::new(&model, FitSettings::tracking(&model));
+    let data = common::data();
+    let (photo, truth) = &val_photos(&data, 6).unwrap()[3];
+    let gray = to_gray(&facemirror::imageio::load_rgb(photo).unwrap());
+    let still = vec![placements(3)[0]; 120];
+    let seq = MovingSequence::with_placements(&gray, truth, 100.0, 3, still);
+    let mut t = Tracker::new(&lm, &fitter, model.neutral_params(), settings(true));
+    let tracked: Vec<Vec<[f64; 2]>> = (0..seq.len())
+        .map(|i| t.process(&seq.frame(i), i as u64, i as f64 / 30.0).points)
+        .collect();
+    // Fresh searches from a detection box on the same frames.
+    let fresh: Vec<Vec<[f64; 2]>> = (0..seq.len())
+        .step_by(10)
+        .map(|i| lm.run_gray(&seq.frame(i)).faces[0].fit.points.clone())
+        .collect();
+    let mean = |v: &[Vec<[f64; 2]>], i: usize| facemirror::asm::nme(&v[i], &seq.truth(0));
+    let early = (0..10).map(|i| mean(&tracked, i)).sum::<f64>() / 10.0;
+    let late = (110..120).map(|i| mean(&tracked, i)).sum::<f64>() / 10.0;
+    let gap = (0..fresh.len())
+        .map(|k| facemirror::asm::nme(&tracked[10 * k], &fresh[k]))
+        .sum::<f64>()
+        / fresh.len() as f64;
+    eprintln!("still face: error {early:.4} at the start, {late:.4} after 110 frames; {gap:.4} from a fresh search");
+    assert!(
+        (late - early).abs() < 0.002,
+        "a still face walked: {early:.4} -> {late:.4}"
+    );
+    assert!(
+        gap < 0.02,
+        "tracked points are {gap:.4} from a fresh search"
+    );
+}
+
+#[test]
+fn faces_rolled_up_to_35_degrees_are_acquired() {
+    let model = common::model();
+    let lm = FaceLandmarker::new(None).unwrap();
+    let fitter = CandideFitter::new(&model, FitSettings::tracking(&model));
+    let data = common::data();
+    let (photo, truth) = &val_photos(&data, 6).unwrap()[1];
+    let gray = to_gray(&facemirror::imageio::load_rgb(photo).unwrap());
+    for deg in [-35.0f64, -20.0, 20.0, 35.0] {
+        let p = Placement {
+            roll: deg.to_radians(),
+            ..placements(1)[0]
+        };
+        let seq = MovingSequence::with_placements(&gray, truth, 100.0, 1, vec![p; 8]);
+        let mut t = Tracker::new(&lm, &fitter, model.neutral_params(), settings(true));
+        let first = (0..seq.len()).find(|&i| {
+            let r = t.process(&seq.frame(i), i as u64, i as f64 / 30.0);
+            r.success && facemirror::asm::nme(&r.points, &seq.truth(i)) < 0.10
+        });
+        eprintln!("rolled {deg}°: acquired on frame {first:?}");
+        assert!(first.is_some_and(|f| f <= 3), "rolled {deg}°: {first:?}");
+    }
+}
