@@ -1,5 +1,5 @@
 //! Criterion benchmarks of the landmark search with the committed model, on one core: from
-//! a detector box (all stages), from the previous frame's shape (the tracker's call), and
+//! a detector box (all stages), from the previous frame's similarity (the tracker's call: all stages), and
 //! the image pyramid both need.
 
 use criterion::{criterion_group, criterion_main, Criterion};
@@ -29,11 +29,7 @@ fn benches(c: &mut Criterion) {
         .model
         .start_from_box(rect_f64(face.face_box), face.cascade);
     let pyr = ImagePyramid::new(&gray);
-    let first_tracked = lm
-        .model
-        .stages
-        .len()
-        .saturating_sub(lm.model.settings.track_stages);
+    let tracked_start = lm.model.start_from_shape(&truth);
     let mut group = c.benchmark_group(format!(
         "landmarks {}x{} face {}px",
         gray.width(),
@@ -44,9 +40,10 @@ fn benches(c: &mut Criterion) {
     group.bench_function("search from box", |b| {
         b.iter(|| lm.model.search(&pyr, &start, 0))
     });
-    group.bench_function("search from previous shape", |b| {
-        b.iter(|| lm.model.search(&pyr, &truth, first_tracked))
-    });
+    group.bench_function(
+        "search from the previous shape's similarity (tracking)",
+        |b| b.iter(|| lm.model.search(&pyr, &tracked_start, 0)),
+    );
     group.finish();
 }
 

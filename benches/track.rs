@@ -1,6 +1,7 @@
 //! Criterion benchmarks of one tracker frame at 640×480 on one core (capture and render
-//! excluded): the track state (landmarks from the last shape + fit) and the acquire state
-//! (full-frame detection + landmarks from the box + cold fit).
+//! excluded): the track state (a fresh search from the last shape's similarity + fit),
+//! the same with an upright re-detection around the face, and the acquire state (one
+//! whole-frame scan, upright or turned, + a search from the box refined once + cold fit).
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use facemirror::candide::CandideModel;
@@ -76,6 +77,35 @@ fn benches(c: &mut Criterion) {
     group.bench_function("acquire frame", |b| {
         b.iter(|| tracker(0).process(&gray, 0, 0.0))
     });
+    // The same face rolled 25°, found by the turned scans (four rolls on a copy reduced
+    // to 320×240), which every second frame of an acquiring or lost tracker runs.
+    let rolled = facemirror::detect::UprightView::whole(&gray, -25f64.to_radians()).image;
+    let empty = image::GrayImage::from_pixel(640, 480, image::Luma([90]));
+    // A tracker whose next scan is the turned one (its first, upright, frame saw nothing).
+    let turned = || {
+        let mut t = tracker(0);
+        assert!(!t.process(&empty, 0, 0.0).success);
+        t
+    };
+    assert!(
+        turned().process(&rolled, 1, 1.0 / 30.0).success,
+        "the turned scans find the rolled face"
+    );
+    group.bench_function("acquire frame, turned scans (rolled face)", |b| {
+        b.iter_batched(
+            turned,
+            |mut t| t.process(&rolled, 1, 1.0 / 30.0),
+            criterion::BatchSize::SmallInput,
+        )
+    });
+    group.bench_function("lost frame (no face, one scan)", |b| {
+        let mut lost = tracker(0);
+        let mut k = 0;
+        b.iter(|| {
+            k += 1;
+            lost.process(&empty, k, k as f64 / 30.0)
+        })
+    });
     // The stage split: medians over 100 frames of each kind.
     let split = |name: &str, mut frame: Box<dyn FnMut(u64) -> StageTimes + '_>| {
         let mut rows: Vec<StageTimes> = (0..100).map(&mut frame).collect();
@@ -102,6 +132,10 @@ fn benches(c: &mut Criterion) {
     split(
         "acquire frame",
         Box::new(|_| tracker(0).process(&gray, 0, 0.0).ms),
+    );
+    split(
+        "acquire frame, turned scans",
+        Box::new(|_| turned().process(&rolled, 1, 1.0 / 30.0).ms),
     );
     group.finish();
 }

@@ -35,7 +35,7 @@ pub struct EvalTrackArgs {
     /// One JSON object per clip or sequence instead of a table.
     #[arg(long)]
     pub json: bool,
-    /// No One-Euro smoothing of the output parameters.
+    /// No One-Euro smoothing of the landmarks (the parameters are fitted to them).
     #[arg(long)]
     pub no_smoothing: bool,
     /// Landmark model (default: assets/asm68.bin).

@@ -40,7 +40,7 @@ pub struct TrackArgs {
     /// Frame rate of a folder's frames (for timestamps and smoothing; a video has its own).
     #[arg(long, default_value_t = 30.0)]
     pub fps: f64,
-    /// No One-Euro smoothing of the output parameters.
+    /// No One-Euro smoothing of the landmarks (the parameters are fitted to them).
     #[arg(long)]
     pub no_smoothing: bool,
     /// Landmark model (default: assets/asm68.bin).

@@ -255,14 +255,16 @@ pub fn show(
             .default_open(false)
             .show(ui, |ui| {
                 let before = (state.smoothing, state.smoothing_settings);
-                ui.checkbox(&mut state.smoothing, "One-Euro filter on the parameters");
+                ui.checkbox(&mut state.smoothing, "One-Euro filter on the landmarks");
                 let s = &mut state.smoothing_settings;
                 ui.add(
                     egui::Slider::new(&mut s.min_cutoff, 0.05..=10.0)
                         .logarithmic(true)
                         .text("min cutoff (Hz)"),
                 );
-                ui.add(egui::Slider::new(&mut s.beta, 0.0..=20.0).text("beta (speed)"));
+                ui.add(
+                    egui::Slider::new(&mut s.beta, 0.0..=60.0).text("beta (per eye distance/s)"),
+                );
                 ui.add(
                     egui::Slider::new(&mut s.d_cutoff, 0.1..=10.0)
                         .logarithmic(true)

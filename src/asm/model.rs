@@ -39,7 +39,9 @@ pub struct AsmSettings {
     /// Starting shapes per training face: the detector's, the rest drawn from the spread
     /// of the detector's starts over the whole training set.
     pub starts_per_face: usize,
-    /// How many of the last stages run when search starts from a previous shape.
+    /// How many of the last stages [`AsmModel::search_from_shape`] runs (the tracker runs
+    /// every stage from the previous shape's similarity instead: see
+    /// [`AsmModel::start_from_shape`]).
     pub track_stages: usize,
     /// Seed of the training draws.
     pub seed: u64,

@@ -25,10 +25,13 @@ use super::Rect;
 #[derive(Debug, Clone)]
 pub struct UprightView {
     pub image: GrayImage,
-    /// The image point at the view's centre.
+    /// The point at the view's centre, in the pixels of the image the view was sampled
+    /// from (the image itself, or its copy reduced `reduction` times).
     pub centre: [f64; 2],
     /// How far the view is turned, radians.
     pub angle: f64,
+    /// Image pixels per view pixel (1, or the factor of a reduced copy).
+    pub reduction: u32,
 }
 
 impl UprightView {
@@ -38,6 +41,7 @@ impl UprightView {
             image: GrayImage::new(w.max(1), h.max(1)),
             centre,
             angle,
+            reduction: 1,
         };
         if gray.width() == 0 || gray.height() == 0 {
             return view;
@@ -70,6 +74,32 @@ impl UprightView {
         UprightView::new(gray, centre, angle, gray.width(), gray.height())
     }
 
+    /// The whole image reduced `factor` times (means of `factor × factor` blocks, so a
+    /// scan of it costs about `1/factor²` and sees no aliasing) and turned by `angle`.
+    pub fn whole_reduced(gray: &GrayImage, angle: f64, factor: u32) -> UprightView {
+        let f = factor.max(1);
+        if f == 1 {
+            return UprightView::whole(gray, angle);
+        }
+        let (w, h) = (gray.width() / f, gray.height() / f);
+        let small = GrayImage::from_fn(w.max(1), h.max(1), |x, y| {
+            let mut sum = 0u32;
+            for dy in 0..f {
+                for dx in 0..f {
+                    let (sx, sy) = (
+                        (x * f + dx).min(gray.width() - 1),
+                        (y * f + dy).min(gray.height() - 1),
+                    );
+                    sum += gray.get_pixel(sx, sy)[0] as u32;
+                }
+            }
+            Luma([((sum + f * f / 2) / (f * f)) as u8])
+        });
+        let mut view = UprightView::whole(&small, angle);
+        view.reduction = f;
+        view
+    }
+
     /// The image point shown at view point `q`.
     pub fn to_image(&self, q: [f64; 2]) -> [f64; 2] {
         let (sin, cos) = self.angle.sin_cos();
@@ -78,10 +108,13 @@ impl UprightView {
             (self.image.height() as f64 - 1.0) / 2.0,
         );
         let (u, v) = (q[0] - mx, q[1] - my);
-        [
+        let p = [
             self.centre[0] + cos * u - sin * v,
             self.centre[1] + sin * u + cos * v,
-        ]
+        ];
+        // A reduced copy's pixel centre x is the image's (x + ½)·f − ½.
+        let f = self.reduction.max(1) as f64;
+        [(p[0] + 0.5) * f - 0.5, (p[1] + 0.5) * f - 0.5]
     }
 
     /// The image's bounding box of a box of the view.
@@ -144,6 +177,17 @@ mod tests {
             assert!(v.image.get_pixel(x, 50)[0] > 200, "x {x}");
             assert!(v.image.get_pixel(x, 40)[0] < 60, "x {x}");
         }
+    }
+
+    #[test]
+    fn a_reduced_view_maps_back_to_the_full_image() {
+        let img = GrayImage::from_fn(80, 60, |x, y| Luma([(x + 2 * y) as u8]));
+        let v = UprightView::whole_reduced(&img, 0.0, 2);
+        assert_eq!(v.image.dimensions(), (40, 30));
+        // Reduced pixel (10, 5) averages image pixels 20–21 × 10–11, centred on 20.5, 10.5.
+        let p = v.to_image([10.0, 5.0]);
+        assert!((p[0] - 20.5).abs() < 1e-9 && (p[1] - 10.5).abs() < 1e-9);
+        assert_eq!(v.image.get_pixel(10, 5)[0], (20.5f64 + 21.0).round() as u8);
     }
 
     #[test]

@@ -56,7 +56,7 @@ pub struct TrackerSettings {
     /// lost frames, then every 2, 4 … frames, at most `max_backoff`.
     pub max_backoff: u32,
     pub scan_every_frame: u32,
-    /// Rolls (radians) of the whole-frame scans, one a frame in turn.
+    /// Rolls (radians) of the turned whole-frame scans, which alternate with upright ones.
     pub scan_rolls: Vec<f64>,
     /// Every this many tracked frames the face is re-detected around its shape as a
     /// check that the shape is still on a face.
@@ -79,7 +79,10 @@ impl Default for TrackerSettings {
             lost_decay: 0.85,
             max_backoff: 8,
             scan_every_frame: 30,
-            scan_rolls: vec![0.0, 22f64.to_radians(), -22f64.to_radians()],
+            scan_rolls: [18.0f64, -18.0, 34.0, -34.0]
+                .iter()
+                .map(|d| d.to_radians())
+                .collect(),
             verify_every: 10,
             track_first_stage: 0,
             smoothing: OneEuroSettings::landmarks(),
@@ -140,6 +143,10 @@ pub struct Tracker<'a> {
     scan_slot: usize,
     since_verify: u32,
 }
+
+/// Searches from the found shape's similarity after an acquisition: the fixed point a
+/// still face settles on within a few frames, reached on its first.
+const ACQUIRE_REFINEMENTS: usize = 1;
 
 /// Frames gathered for an SU calibration.
 struct Calibration {
@@ -277,40 +284,69 @@ impl<'a> Tracker<'a> {
         // Once more from the found shape's similarity, as the next frame will search:
         // a detector's box is a rougher start, and a still face should not move
         // between its first frame and its second.
-        if let Some((r, fit)) = best.take() {
-            let again = model.search(&frame.pyr, &model.start_from_shape(&fit.points), 0);
-            let keep = if again.confidence >= 0.9 * fit.confidence {
-                again
-            } else {
-                fit
-            };
-            best = Some((r, keep));
+        if let Some((r, mut fit)) = best.take() {
+            for _ in 0..ACQUIRE_REFINEMENTS {
+                let again = model.search(&frame.pyr, &model.start_from_shape(&fit.points), 0);
+                if again.confidence < 0.9 * fit.confidence {
+                    break;
+                }
+                fit = again;
+            }
+            best = Some((r, fit));
         }
         ms.landmarks += t.elapsed().as_secs_f64() * 1e3;
         best
     }
 
-    /// One whole-frame scan: the next roll of [`TrackerSettings::scan_rolls`] in turn
-    /// (upright scans go through the chain's cascades in turn, turned ones use the
-    /// first), so no frame pays for more than one scan.
+    /// One whole-frame scan, in turn: upright (going through the chain's cascades in
+    /// turn; the tracker's first frame runs the chain until a cascade finds a face), then
+    /// turned by every roll of [`TrackerSettings::scan_rolls`] on a copy reduced to at
+    /// most 320 pixels across (four turned scans of a quarter of the pixels cost about
+    /// one upright scan). So a rolled face is found on the second frame at the latest and
+    /// no frame pays for more than one scan's worth.
     fn scan(&mut self, frame: &mut FrameImages, ms: &mut StageTimes) -> Option<(Rect, AsmFit)> {
-        let rolls = &self.settings.scan_rolls;
         let k = self.scan_slot;
         self.scan_slot = self.scan_slot.wrapping_add(1);
-        let roll = rolls.get(k % rolls.len().max(1)).copied().unwrap_or(0.0);
+        let turned = k % 2 == 1 && !self.settings.scan_rolls.is_empty();
         let chain = &self.landmarker.chain;
-        let cascade = if roll == 0.0 {
-            (k / rolls.len().max(1)) % chain.cascades.len().max(1)
-        } else {
-            0
-        };
         let t = Instant::now();
         let eq = frame.equalised();
-        let view = (roll != 0.0).then(|| UprightView::whole(eq, roll));
-        let img = view.as_ref().map_or(eq, |v| &v.image);
-        let faces = detect(&chain.cascades[cascade].1, img, &chain.params);
-        ms.detect += t.elapsed().as_secs_f64() * 1e3;
-        self.search_boxes(frame, view.as_ref(), &faces, cascade, ms)
+        if !turned {
+            if k == 0 {
+                let found = chain.detect_first(eq);
+                ms.detect += t.elapsed().as_secs_f64() * 1e3;
+                let d = found?;
+                return self.search_boxes(frame, None, &d.faces, d.cascade, ms);
+            }
+            let cascade = (k / 2) % chain.cascades.len().max(1);
+            let faces = detect(&chain.cascades[cascade].1, eq, &chain.params);
+            ms.detect += t.elapsed().as_secs_f64() * 1e3;
+            return self.search_boxes(frame, None, &faces, cascade, ms);
+        }
+        let reduction = (eq.width().max(eq.height()) / 320).clamp(1, 4);
+        let mut best: Option<(Rect, AsmFit)> = None;
+        for &roll in &self.settings.scan_rolls {
+            let t = Instant::now();
+            let view = UprightView::whole_reduced(frame.equalised(), roll, reduction);
+            let params = DetectParams {
+                min_size: (chain.params.min_size / reduction).max(20),
+                ..chain.params
+            };
+            let faces = detect(&chain.cascades[0].1, &view.image, &params);
+            ms.detect += t.elapsed().as_secs_f64() * 1e3;
+            if faces.is_empty() {
+                continue;
+            }
+            if let Some(found) = self.search_boxes(frame, Some(&view), &faces, 0, ms) {
+                if best
+                    .as_ref()
+                    .is_none_or(|b| found.1.confidence > b.1.confidence)
+                {
+                    best = Some(found);
+                }
+            }
+        }
+        best
     }
 
     /// Re-detection around `shape` in a region turned upright by its roll.
