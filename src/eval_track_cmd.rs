@@ -132,11 +132,11 @@ pub fn eval_sequence(
     (measure_sequence(&ours, &truth, &STILL, CUT), median(ms))
 }
 
+/// An annotated photo and its 68 points.
+pub type AnnotatedPhoto = (PathBuf, Vec<[f64; 2]>);
+
 /// `n` photos of `faces68/val`, evenly spread over its manifest, with their points.
-pub fn val_photos(
-    data: &DataDirs,
-    n: usize,
-) -> Result<Vec<(PathBuf, Vec<[f64; 2]>)>, EvalTrackError> {
+pub fn val_photos(data: &DataDirs, n: usize) -> Result<Vec<AnnotatedPhoto>, EvalTrackError> {
     let manifest = data.find(
         "faces68/val.manifest.txt",
         "the faces68 data set in ../shared/data",

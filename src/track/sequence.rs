@@ -102,7 +102,7 @@ pub fn placements(variant: u64) -> Vec<Placement> {
     } else {
         1.0
     };
-    let sign = if variant % 2 == 0 { 1.0 } else { -1.0 };
+    let sign = if variant.is_multiple_of(2) { 1.0 } else { -1.0 };
     let cut = Placement {
         x: before.x + dir * 110.0,
         y: before.y - (before.y - HEIGHT as f64 / 2.0).signum() * 50.0,

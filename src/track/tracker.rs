@@ -263,10 +263,10 @@ impl<'a> Tracker<'a> {
         let model = &self.landmarker.model;
         let t = Instant::now();
         let mut best: Option<(Rect, AsmFit)> = None;
-        // The largest boxes first; at most three are searched.
+        // The largest boxes first; at most two are searched.
         let mut boxes = boxes.to_vec();
         boxes.sort_by_key(|r| -r.area());
-        for r in boxes.into_iter().take(3) {
+        for r in boxes.into_iter().take(2) {
             let mut start = model.start_from_box(rect_f64(r), cascade);
             let mut image_box = r;
             if let Some(v) = view {
@@ -300,10 +300,10 @@ impl<'a> Tracker<'a> {
 
     /// One whole-frame scan, in turn: upright (going through the chain's cascades in
     /// turn; the tracker's first frame runs the chain until a cascade finds a face), then
-    /// turned by every roll of [`TrackerSettings::scan_rolls`] on a copy reduced to at
-    /// most 320 pixels across (four turned scans of a quarter of the pixels cost about
-    /// one upright scan). So a rolled face is found on the second frame at the latest and
-    /// no frame pays for more than one scan's worth.
+    /// turned by two rolls of [`TrackerSettings::scan_rolls`] (the pairs in turn) on a
+    /// copy reduced to at most 320 pixels across. With the default rolls (±18°, ±34°) a
+    /// face rolled up to about ±40° is found within four frames, and no frame pays for
+    /// more than about one upright scan.
     fn scan(&mut self, frame: &mut FrameImages, ms: &mut StageTimes) -> Option<(Rect, AsmFit)> {
         let k = self.scan_slot;
         self.scan_slot = self.scan_slot.wrapping_add(1);
@@ -324,8 +324,12 @@ impl<'a> Tracker<'a> {
             return self.search_boxes(frame, None, &faces, cascade, ms);
         }
         let reduction = (eq.width().max(eq.height()) / 320).clamp(1, 4);
-        let mut best: Option<(Rect, AsmFit)> = None;
-        for &roll in &self.settings.scan_rolls {
+        // Two rolls a turned frame, the pairs in turn.
+        let rolls = &self.settings.scan_rolls;
+        let pairs = rolls.len().div_ceil(2);
+        let pair = (k / 2) % pairs.max(1);
+        let mut found: Vec<(UprightView, Rect)> = Vec::new();
+        for &roll in rolls.iter().skip(2 * pair).take(2) {
             let t = Instant::now();
             let view = UprightView::whole_reduced(frame.equalised(), roll, reduction);
             let params = DetectParams {
@@ -334,15 +338,19 @@ impl<'a> Tracker<'a> {
             };
             let faces = detect(&chain.cascades[0].1, &view.image, &params);
             ms.detect += t.elapsed().as_secs_f64() * 1e3;
-            if faces.is_empty() {
-                continue;
+            // The largest face of each view is the candidate it offers.
+            if let Some(r) = faces.into_iter().max_by_key(|r| r.area()) {
+                found.push((view, r));
             }
-            if let Some(found) = self.search_boxes(frame, Some(&view), &faces, 0, ms) {
+        }
+        let mut best: Option<(Rect, AsmFit)> = None;
+        for (view, r) in &found {
+            if let Some(f) = self.search_boxes(frame, Some(view), &[*r], 0, ms) {
                 if best
                     .as_ref()
-                    .is_none_or(|b| found.1.confidence > b.1.confidence)
+                    .is_none_or(|b| f.1.confidence > b.1.confidence)
                 {
-                    best = Some(found);
+                    best = Some(f);
                 }
             }
         }
