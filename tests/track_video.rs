@@ -175,14 +175,16 @@ fn a_still_face_stays_where_a_fresh_search_puts_it() {
         .step_by(10)
         .map(|i| lm.run_gray(&seq.frame(i)).faces[0].fit.points.clone())
         .collect();
-    let mean = |v: &[Vec<[f64; 2]>], i: usize| facemirror::asm::nme(&v[i], &seq.truth(0));
-    let early = (0..10).map(|i| mean(&tracked, i)).sum::<f64>() / 10.0;
-    let late = (110..120).map(|i| mean(&tracked, i)).sum::<f64>() / 10.0;
+    let error = |i: usize| facemirror::asm::nme(&tracked[i], &seq.truth(0));
+    // Means over 50 frames: the smoothed points' error wanders by ±0.003 over a few
+    // frames under the sensor noise; a walk away would show between the halves.
+    let early = (10..60).map(error).sum::<f64>() / 50.0;
+    let late = (70..120).map(error).sum::<f64>() / 50.0;
     let gap = (0..fresh.len())
         .map(|k| facemirror::asm::nme(&tracked[10 * k], &fresh[k]))
         .sum::<f64>()
         / fresh.len() as f64;
-    eprintln!("still face: error {early:.4} at the start, {late:.4} after 110 frames; {gap:.4} from a fresh search");
+    eprintln!("still face: error {early:.4} over frames 10-59, {late:.4} over 70-119; {gap:.4} from a fresh search");
     assert!(
         (late - early).abs() < 0.002,
         "a still face walked: {early:.4} -> {late:.4}"
