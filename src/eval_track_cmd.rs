@@ -88,6 +88,7 @@ pub fn settings(smooth: bool) -> TrackerSettings {
 }
 
 /// Tracks a video and measures it against its reference; also the median track ms.
+/// `on_frame` sees the tracker and each result as they come.
 pub fn eval_clip(
     video: &Path,
     reference: &Path,
@@ -95,6 +96,7 @@ pub fn eval_clip(
     fitter: &CandideFitter,
     model: &CandideModel,
     settings: &TrackerSettings,
+    mut on_frame: impl FnMut(&Tracker, &TrackResult),
 ) -> Result<(ClipReport, f64), EvalTrackError> {
     let reference = read_reference(reference)?;
     let mut source = open_input(video, 30.0)?;
@@ -105,6 +107,7 @@ pub fn eval_clip(
         let frame = frame?;
         let r = t.process(&to_gray(&frame.image), frame.index, frame.timestamp);
         ms.push(r.ms.total);
+        on_frame(&t, &r);
         ours.push(tracked_frame(model, &r));
     }
     Ok((measure_clip(&ours, &reference), median(ms)))
@@ -198,10 +201,18 @@ pub fn run(args: &EvalTrackArgs, data: &DataDirs) -> Result<(), EvalTrackError> 
             .collect::<Result<_, DataNotFound>>()?,
     };
     if !args.json {
-        println!("clip | frames | dlib agreement | mean error | tracked | jaw~mouth r | eyes r | brows r | jitter / dlib's | track ms");
+        println!("clip | {} | track ms", ClipReport::HEADER);
     }
     for (video, reference) in &clips {
-        let (c, ms) = eval_clip(video, reference, &landmarker, &fitter, &model, &settings)?;
+        let (c, ms) = eval_clip(
+            video,
+            reference,
+            &landmarker,
+            &fitter,
+            &model,
+            &settings,
+            |_, _| {},
+        )?;
         let name = video.file_stem().unwrap_or_default().to_string_lossy();
         if args.json {
             println!(
@@ -212,19 +223,7 @@ pub fn run(args: &EvalTrackArgs, data: &DataDirs) -> Result<(), EvalTrackError> 
                     "jitter": c.jitter, "reference_jitter": c.reference_jitter, "track_ms_median": ms})
             );
         } else {
-            println!(
-                "{name} | {} | {:.1} % | {:.4} | {:.1} % | {:.2} | {:.2} | {:.2} | {:.4} / {:.4} = {:.2} | {ms:.2}",
-                c.frames,
-                100.0 * c.agreement,
-                c.mean_error,
-                100.0 * c.tracked,
-                c.mouth_r,
-                c.eyes_r,
-                c.brows_r,
-                c.jitter,
-                c.reference_jitter,
-                c.jitter / c.reference_jitter
-            );
+            println!("{name} | {} | {ms:.2}", c.row());
         }
     }
     let n = if args.no_sequences { 0 } else { args.sequences };
@@ -232,7 +231,7 @@ pub fn run(args: &EvalTrackArgs, data: &DataDirs) -> Result<(), EvalTrackError> 
         return Ok(());
     }
     if !args.json {
-        println!("sequence | tracked | mean error | drift | still jitter | re-acquired after | off the face | track ms");
+        println!("sequence | {} | track ms", SequenceReport::HEADER);
     }
     for (k, (photo, truth)) in val_photos(data, n)?.into_iter().enumerate() {
         let gray =
@@ -253,15 +252,7 @@ pub fn run(args: &EvalTrackArgs, data: &DataDirs) -> Result<(), EvalTrackError> 
                     "track_ms_median": ms})
             );
         } else {
-            println!(
-                "{name} | {:.1} % | {:.4} | {:+.4} | {:.4} | {} frames | {:.1} % | {ms:.2}",
-                100.0 * s.tracked,
-                s.mean_error,
-                s.drift,
-                s.still_jitter,
-                s.reacquire,
-                100.0 * s.off_face
-            );
+            println!("{name} | {} | {ms:.2}", s.row());
         }
     }
     Ok(())

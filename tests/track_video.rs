@@ -8,57 +8,57 @@
 mod common;
 
 use facemirror::candide::CandideModel;
-use facemirror::capture::open_input;
 use facemirror::detect::to_gray;
-use facemirror::eval_track_cmd::{eval_sequence, settings, tracked_frame, val_photos};
+use facemirror::eval_track_cmd::{eval_clip, eval_sequence, settings, val_photos};
 use facemirror::fit::{CandideFitter, FitSettings};
 use facemirror::track::sequence::{placements, MovingSequence, Placement};
-use facemirror::track::{measure_clip, read_reference, ClipReport, FaceLandmarker, Tracker};
+use facemirror::track::{ClipReport, FaceLandmarker, SequenceReport, Tracker};
+use image::GrayImage;
 
 fn clip(model: &CandideModel, lm: &FaceLandmarker, name: &str) -> (ClipReport, f64) {
     let data = common::data();
     let video = data.find(&format!("video/{name}.mp4"), "").unwrap();
-    let reference = read_reference(
-        &data
-            .find(&format!("video/reference/{name}.dlib.jsonl"), "")
-            .unwrap(),
-    )
-    .unwrap();
+    let reference = data
+        .find(&format!("video/reference/{name}.dlib.jsonl"), "")
+        .unwrap();
     let fitter = CandideFitter::new(model, FitSettings::tracking(model));
-    let mut t = Tracker::new(lm, &fitter, model.neutral_params(), settings(true));
-    let mut source = open_input(&video, 30.0).unwrap();
-    let mut ours = Vec::new();
     // The tracked AUs against a fresh fit of the reported points (every 10th frame).
     let all: Vec<usize> = (0..model.sus.len()).collect();
     let mut worst = 0f64;
-    while let Some(frame) = source.next_frame() {
-        let frame = frame.unwrap();
-        let r = t.process(&to_gray(&frame.image), frame.index, frame.timestamp);
-        if r.success && frame.index % 10 == 0 {
-            let fresh = fitter
-                .fit_units(&r.points, &t.su, &all, None, None)
-                .unwrap();
-            for au in ["Jaw drop", "Eyes closed"] {
-                let i = model.au_index(au).unwrap();
-                worst = worst.max((fresh.params.au[i] - r.params.au[i]).abs() as f64);
+    let (c, _) = eval_clip(
+        &video,
+        &reference,
+        lm,
+        &fitter,
+        model,
+        &settings(true),
+        |t, r| {
+            if r.success && r.frame % 10 == 0 {
+                let fresh = fitter
+                    .fit_units(&r.points, &t.su, &all, None, None)
+                    .unwrap();
+                for au in ["Jaw drop", "Eyes closed"] {
+                    let i = model.au_index(au).unwrap();
+                    worst = worst.max((fresh.params.au[i] - r.params.au[i]).abs() as f64);
+                }
             }
-        }
-        ours.push(tracked_frame(model, &r));
-    }
-    let c = measure_clip(&ours, &reference);
+        },
+    )
+    .unwrap();
     eprintln!(
-        "{name}: {} frames, dlib agreement {:.1} %, mean error {:.4}, jaw~mouth r {:.2}, eyes r {:.2}, brows r {:.2}, jitter {:.4} vs dlib's {:.4} ({:.2}x), worst AU vs a fresh fit {worst:.3}",
-        c.frames,
-        100.0 * c.agreement,
-        c.mean_error,
-        c.mouth_r,
-        c.eyes_r,
-        c.brows_r,
-        c.jitter,
-        c.reference_jitter,
-        c.jitter / c.reference_jitter
+        "{name}: {}\n{}, worst AU against a fresh fit {worst:.3}",
+        ClipReport::HEADER,
+        c.row()
     );
     (c, worst)
+}
+
+/// Photo `k` of the six evenly spread val photos: its name, gray image and true points.
+fn val_photo(k: usize) -> (String, GrayImage, Vec<[f64; 2]>) {
+    let (photo, truth) = val_photos(&common::data(), 6).unwrap().swap_remove(k);
+    let gray = to_gray(&facemirror::imageio::load_rgb(&photo).unwrap());
+    let name = photo.file_stem().unwrap().to_string_lossy().into_owned();
+    (name, gray, truth)
 }
 
 #[test]
@@ -117,24 +117,12 @@ fn moving_sequences_are_tracked_through_roll_scale_light_and_a_cut() {
     let model = common::model();
     let lm = FaceLandmarker::new(None).unwrap();
     let fitter = CandideFitter::new(&model, FitSettings::tracking(&model));
-    let data = common::data();
-    let photos = val_photos(&data, 6).unwrap();
     // Three of the six evenly spread val photos (the others are for `eval-track`).
     for k in [1usize, 3, 5] {
-        let (photo, truth) = &photos[k];
-        let gray = to_gray(&facemirror::imageio::load_rgb(photo).unwrap());
-        let seq = MovingSequence::new(&gray, truth, 100.0, k as u64);
+        let (name, gray, truth) = val_photo(k);
+        let seq = MovingSequence::new(&gray, &truth, 100.0, k as u64);
         let (s, _) = eval_sequence(&seq, &lm, &fitter, &model, &settings(true));
-        let name = photo.file_stem().unwrap().to_string_lossy();
-        eprintln!(
-            "{name}: tracked {:.1} %, mean error {:.4}, drift {:+.4}, still jitter {:.4}, re-acquired after {} frames, off the face {:.1} %",
-            100.0 * s.tracked,
-            s.mean_error,
-            s.drift,
-            s.still_jitter,
-            s.reacquire,
-            100.0 * s.off_face
-        );
+        eprintln!("{name}: {}\n{}", SequenceReport::HEADER, s.row());
         assert!(s.tracked >= 0.97, "{name}: tracked {:.3}", s.tracked);
         assert!(
             s.mean_error <= 0.045,
@@ -161,11 +149,9 @@ fn a_still_face_stays_where_a_fresh_search_puts_it() {
     let model = common::model();
     let lm = FaceLandmarker::new(None).unwrap();
     let fitter = CandideFitter::new(&model, FitSettings::tracking(&model));
-    let data = common::data();
-    let (photo, truth) = &val_photos(&data, 6).unwrap()[3];
-    let gray = to_gray(&facemirror::imageio::load_rgb(photo).unwrap());
+    let (_, gray, truth) = val_photo(3);
     let still = vec![placements(3)[0]; 120];
-    let seq = MovingSequence::with_placements(&gray, truth, 100.0, 3, still);
+    let seq = MovingSequence::with_placements(&gray, &truth, 100.0, 3, still);
     let mut t = Tracker::new(&lm, &fitter, model.neutral_params(), settings(true));
     let tracked: Vec<Vec<[f64; 2]>> = (0..seq.len())
         .map(|i| t.process(&seq.frame(i), i as u64, i as f64 / 30.0).points)
@@ -200,15 +186,13 @@ fn faces_rolled_up_to_35_degrees_are_acquired() {
     let model = common::model();
     let lm = FaceLandmarker::new(None).unwrap();
     let fitter = CandideFitter::new(&model, FitSettings::tracking(&model));
-    let data = common::data();
-    let (photo, truth) = &val_photos(&data, 6).unwrap()[1];
-    let gray = to_gray(&facemirror::imageio::load_rgb(photo).unwrap());
+    let (_, gray, truth) = val_photo(1);
     for deg in [-35.0f64, -20.0, 20.0, 35.0] {
         let p = Placement {
             roll: deg.to_radians(),
             ..placements(1)[0]
         };
-        let seq = MovingSequence::with_placements(&gray, truth, 100.0, 1, vec![p; 8]);
+        let seq = MovingSequence::with_placements(&gray, &truth, 100.0, 1, vec![p; 8]);
         let mut t = Tracker::new(&lm, &fitter, model.neutral_params(), settings(true));
         let first = (0..seq.len()).find(|&i| {
             let r = t.process(&seq.frame(i), i as u64, i as f64 / 30.0);

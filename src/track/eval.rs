@@ -221,6 +221,47 @@ pub struct ClipReport {
     pub reference_jitter: f64,
 }
 
+impl ClipReport {
+    /// The columns of [`Self::row`].
+    pub const HEADER: &'static str = "frames | dlib agreement | mean error | tracked | jaw~mouth r | eyes r | brows r | jitter / dlib's";
+
+    /// One table row of the report.
+    pub fn row(&self) -> String {
+        format!(
+            "{} | {:.1} % | {:.4} | {:.1} % | {:.2} | {:.2} | {:.2} | {:.4} / {:.4} = {:.2}",
+            self.frames,
+            100.0 * self.agreement,
+            self.mean_error,
+            100.0 * self.tracked,
+            self.mouth_r,
+            self.eyes_r,
+            self.brows_r,
+            self.jitter,
+            self.reference_jitter,
+            self.jitter / self.reference_jitter
+        )
+    }
+}
+
+impl SequenceReport {
+    /// The columns of [`Self::row`].
+    pub const HEADER: &'static str =
+        "tracked | mean error | drift | still jitter | re-acquired after | off the face";
+
+    /// One table row of the report.
+    pub fn row(&self) -> String {
+        format!(
+            "{:.1} % | {:.4} | {:+.4} | {:.4} | {} frames | {:.1} %",
+            100.0 * self.tracked,
+            self.mean_error,
+            self.drift,
+            self.still_jitter,
+            self.reacquire,
+            100.0 * self.off_face
+        )
+    }
+}
+
 /// Measures `ours` (one per frame, in order) against `reference`.
 pub fn measure_clip(ours: &[TrackedFrame], reference: &[ReferenceFrame]) -> ClipReport {
     let n = ours.len().min(reference.len());
