@@ -1,8 +1,13 @@
 // The CANDIDE-3 head: blendshape deformation, pose, shading and wireframe.
 //
-// Deformation: p = base[v] + Σ_k weight_k · delta[unit_k · n + v] over the active units
-// (AUs and SUs with a non-zero weight), then the pose matrix. Normals are recomputed from
-// the deformed positions of each vertex's triangle fan, so lighting follows the shape.
+// Deformation runs once per vertex and frame, in the compute pass `cs_positions`:
+// p = base[v] + Σ_k weight_k · delta[unit_k · n + v] over the active units (AUs and SUs
+// with a non-zero weight). The draws read those positions, recompute each vertex's normal
+// from its triangle fan (so lighting follows the shape) and apply the pose matrix.
+//
+// No loop here runs inside another: lavapipe (Mesa 22.3) leaks about 200 KB on every
+// draw or dispatch of a shader with nested loops over storage buffers, which is what the
+// per-vertex deformation inside the fan walk used to be.
 
 struct Uniforms {
     view_proj: mat4x4<f32>,
@@ -31,6 +36,10 @@ struct ActiveUnit {
 @group(0) @binding(6) var face_texture: texture_2d<f32>;
 @group(0) @binding(7) var face_sampler: sampler;
 
+// Pass outputs: positions written by `cs_positions`, read by the draws and `cs_deform`.
+@group(1) @binding(0) var<storage, read_write> positions_out: array<vec4<f32>>;
+@group(1) @binding(1) var<storage, read> positions: array<vec4<f32>>;
+
 fn local_position(v: u32) -> vec3<f32> {
     let n = u.counts.x;
     var p = base[v].xyz;
@@ -45,7 +54,7 @@ fn local_normal(v: u32, p: vec3<f32>) -> vec3<f32> {
     var s = vec3<f32>(0.0);
     for (var i = fan_offsets[v]; i < fan_offsets[v + 1u]; i++) {
         let pair = fan_pairs[i];
-        s += cross(local_position(pair.x) - p, local_position(pair.y) - p);
+        s += cross(positions[pair.x].xyz - p, positions[pair.y].xyz - p);
     }
     let l = length(s);
     if l < 1e-12 {
@@ -59,8 +68,17 @@ struct Deformed {
     normal: vec3<f32>,
 };
 
+@compute @workgroup_size(64)
+fn cs_positions(@builtin(global_invocation_id) id: vec3<u32>) {
+    let v = id.x;
+    if v >= u.counts.x {
+        return;
+    }
+    positions_out[v] = vec4<f32>(local_position(v), 1.0);
+}
+
 fn deform(v: u32) -> Deformed {
-    let p = local_position(v);
+    let p = positions[v].xyz;
     let n = local_normal(v, p);
     var out: Deformed;
     out.world = (u.model * vec4<f32>(p, 1.0)).xyz;
@@ -140,7 +158,7 @@ struct DeformedOut {
     clip: vec4<f32>,
 };
 
-@group(1) @binding(0) var<storage, read_write> deformed: array<DeformedOut>;
+@group(1) @binding(2) var<storage, read_write> deformed: array<DeformedOut>;
 
 @compute @workgroup_size(64)
 fn cs_deform(@builtin(global_invocation_id) id: vec3<u32>) {

@@ -436,7 +436,7 @@ impl Live {
         let (x, y) = (x.clamp(0.0, tw), y.clamp(0.0, th));
         let (w, h) = (w.min(tw - x), h.min(th - y));
         renderer.update(
-            &gpu.queue,
+            gpu,
             &self.display_params(),
             &self.camera,
             w.max(1.0) / h.max(1.0),

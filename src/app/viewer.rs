@@ -273,7 +273,7 @@ impl Viewer {
         let sc = &st.screen;
         let aspect = sc.config.width as f32 / sc.config.height as f32;
         st.renderer.update(
-            &sc.gpu.queue,
+            &sc.gpu,
             &params,
             &self.camera,
             aspect,

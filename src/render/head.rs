@@ -1,7 +1,8 @@
 //! The head renderer: mesh buffers, the blendshape storage buffers, pipelines and draws.
 //!
 //! Per frame only the uniforms and the list of active unit weights are written; the mesh
-//! and the deltas stay on the GPU from creation on.
+//! and the deltas stay on the GPU from creation on. [`HeadRenderer::update`] also runs the
+//! deformation, once per vertex, in a compute pass; the draws read its positions.
 
 use bytemuck::{Pod, Zeroable};
 use glam::{Mat4, Vec3, Vec4};
@@ -154,9 +155,15 @@ impl FrameTargets {
 pub struct HeadRenderer {
     shaded: wgpu::RenderPipeline,
     wire: wgpu::RenderPipeline,
+    positions_pass: wgpu::ComputePipeline,
     compute: wgpu::ComputePipeline,
     layout0: wgpu::BindGroupLayout,
     bind_group: wgpu::BindGroup,
+    /// The deformed positions: written by `positions_pass` (`write_positions`), read by the
+    /// draws (`read_positions`) and the agreement test.
+    positions: wgpu::Buffer,
+    write_positions: wgpu::BindGroup,
+    read_positions: wgpu::BindGroup,
     uniforms: wgpu::Buffer,
     active: wgpu::Buffer,
     base: wgpu::Buffer,
@@ -324,33 +331,74 @@ impl HeadRenderer {
                 },
             ],
         });
-        let layout1 = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("deform output layout"),
-            entries: &[wgpu::BindGroupLayoutEntry {
-                binding: 0,
-                visibility: wgpu::ShaderStages::COMPUTE,
-                ty: wgpu::BindingType::Buffer {
-                    ty: wgpu::BufferBindingType::Storage { read_only: false },
-                    has_dynamic_offset: false,
-                    min_binding_size: None,
-                },
-                count: None,
-            }],
-        });
+        let pass_entry = |binding, read_only, visibility| wgpu::BindGroupLayoutEntry {
+            binding,
+            visibility,
+            ty: wgpu::BindingType::Buffer {
+                ty: wgpu::BufferBindingType::Storage { read_only },
+                has_dynamic_offset: false,
+                min_binding_size: None,
+            },
+            count: None,
+        };
+        let compute_only = wgpu::ShaderStages::COMPUTE;
+        let group1 = |label, entries: &[wgpu::BindGroupLayoutEntry]| {
+            device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+                label: Some(label),
+                entries,
+            })
+        };
+        let write_layout = group1("positions out", &[pass_entry(0, false, compute_only)]);
+        let read_layout = group1("positions in", &[pass_entry(1, true, all)]);
+        let test_layout = group1(
+            "deform test",
+            &[
+                pass_entry(1, true, compute_only),
+                pass_entry(2, false, compute_only),
+            ],
+        );
         let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some("head.wgsl"),
             source: wgpu::ShaderSource::Wgsl(SHADER.into()),
         });
-        let render_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-            label: Some("head pipeline layout"),
-            bind_group_layouts: &[Some(&layout0)],
-            immediate_size: 0,
+        let pipeline_layout = |label, group1: &wgpu::BindGroupLayout| {
+            device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+                label: Some(label),
+                bind_group_layouts: &[Some(&layout0), Some(group1)],
+                immediate_size: 0,
+            })
+        };
+        let render_layout = pipeline_layout("head pipeline layout", &read_layout);
+        let compute_pipeline = |label, layout: &wgpu::BindGroupLayout, entry_point| {
+            device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                label: Some(label),
+                layout: Some(&pipeline_layout(label, layout)),
+                module: &module,
+                entry_point: Some(entry_point),
+                compilation_options: Default::default(),
+                cache: None,
+            })
+        };
+        let positions_pass = compute_pipeline("positions", &write_layout, "cs_positions");
+        let compute = compute_pipeline("deform test", &test_layout, "cs_deform");
+        let positions = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("deformed positions"),
+            size: (basis.n_vertices().max(1) * 16) as u64,
+            usage: wgpu::BufferUsages::STORAGE,
+            mapped_at_creation: false,
         });
-        let compute_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-            label: Some("deform pipeline layout"),
-            bind_group_layouts: &[Some(&layout0), Some(&layout1)],
-            immediate_size: 0,
-        });
+        let positions_group = |layout, binding| {
+            device.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some("deformed positions"),
+                layout,
+                entries: &[wgpu::BindGroupEntry {
+                    binding,
+                    resource: positions.as_entire_binding(),
+                }],
+            })
+        };
+        let write_positions = positions_group(&write_layout, 0);
+        let read_positions = positions_group(&read_layout, 1);
         let attributes = wgpu::vertex_attr_array![0 => Float32x2, 1 => Float32x4];
         let vertex_layout = wgpu::VertexBufferLayout {
             array_stride: std::mem::size_of::<VertexAttrs>() as u64,
@@ -425,22 +473,18 @@ impl HeadRenderer {
             multiview_mask: None,
             cache: None,
         });
-        let compute = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-            label: Some("deform"),
-            layout: Some(&compute_layout),
-            module: &module,
-            entry_point: Some("cs_deform"),
-            compilation_options: Default::default(),
-            cache: None,
-        });
         let buffers = [&uniforms, &base, &deltas, &active, &fan_offsets, &fan_pairs];
         let bind_group = head_bind_group(device, &layout0, buffers, &texture_view, &sampler);
         HeadRenderer {
             shaded,
             wire,
+            positions_pass,
             compute,
             bind_group,
             layout0,
+            positions,
+            write_positions,
+            read_positions,
             uniforms,
             active,
             base,
@@ -488,12 +532,13 @@ impl HeadRenderer {
         self.rebuild_bind_group(&gpu.device);
     }
 
-    /// Writes this frame's uniforms and active unit weights. The 3-D view applies the
+    /// Writes this frame's uniforms and active unit weights and submits the deformation
+    /// pass; draws recorded after it see this frame's shape. The 3-D view applies the
     /// pose's rotation only: translation and scale place the face in a camera image,
     /// while the orbit camera frames the head itself.
     pub fn update(
         &self,
-        queue: &wgpu::Queue,
+        gpu: &Gpu,
         params: &Params,
         camera: &OrbitCamera,
         aspect: f32,
@@ -501,7 +546,7 @@ impl HeadRenderer {
     ) {
         let model = params.pose.rotation_only().matrix();
         self.write(
-            queue,
+            gpu,
             params,
             camera.view_proj(aspect),
             model,
@@ -514,7 +559,7 @@ impl HeadRenderer {
     #[allow(clippy::too_many_arguments)]
     fn write(
         &self,
-        queue: &wgpu::Queue,
+        gpu: &Gpu,
         params: &Params,
         view_proj: Mat4,
         model: Mat4,
@@ -543,15 +588,33 @@ impl HeadRenderer {
             counts: [self.n_vertices, active.len() as u32, wire_only as u32, 0],
             wire_colour: self.wire_colour.to_array(),
         };
-        queue.write_buffer(&self.uniforms, 0, bytemuck::bytes_of(&u));
+        gpu.queue
+            .write_buffer(&self.uniforms, 0, bytemuck::bytes_of(&u));
         if !active.is_empty() {
-            queue.write_buffer(&self.active, 0, bytemuck::cast_slice(&active));
+            gpu.queue
+                .write_buffer(&self.active, 0, bytemuck::cast_slice(&active));
         }
+        let mut encoder = gpu.device.create_command_encoder(&Default::default());
+        self.encode_positions(&mut encoder);
+        gpu.queue.submit([encoder.finish()]);
+    }
+
+    /// Records the deformation pass: every vertex's blended position, once.
+    fn encode_positions(&self, encoder: &mut wgpu::CommandEncoder) {
+        let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+            label: Some("deform positions"),
+            timestamp_writes: None,
+        });
+        pass.set_pipeline(&self.positions_pass);
+        pass.set_bind_group(0, &self.bind_group, &[]);
+        pass.set_bind_group(1, &self.write_positions, &[]);
+        pass.dispatch_workgroups(self.n_vertices.div_ceil(64), 1, 1);
     }
 
     /// Records the draws of the head into `pass`.
     pub fn draw(&self, pass: &mut wgpu::RenderPass<'_>, wireframe: Wireframe) {
         pass.set_bind_group(0, &self.bind_group, &[]);
+        pass.set_bind_group(1, &self.read_positions, &[]);
         if wireframe != Wireframe::Only {
             pass.set_pipeline(&self.shaded);
             pass.set_vertex_buffer(0, self.vertex_attrs.slice(..));
@@ -575,15 +638,7 @@ impl HeadRenderer {
         view_proj: Mat4,
         model: Mat4,
     ) -> Result<Vec<GpuVertex>, super::RenderError> {
-        self.write(
-            &gpu.queue,
-            params,
-            view_proj,
-            model,
-            Vec3::Z,
-            Vec3::Z,
-            false,
-        );
+        self.write(gpu, params, view_proj, model, Vec3::Z, Vec3::Z, false);
         let size = (self.n_vertices as usize * std::mem::size_of::<GpuVertex>()) as u64;
         let out = gpu.device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("deformed"),
@@ -600,10 +655,16 @@ impl HeadRenderer {
         let group1 = gpu.device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: None,
             layout: &self.compute.get_bind_group_layout(1),
-            entries: &[wgpu::BindGroupEntry {
-                binding: 0,
-                resource: out.as_entire_binding(),
-            }],
+            entries: &[
+                wgpu::BindGroupEntry {
+                    binding: 1,
+                    resource: self.positions.as_entire_binding(),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 2,
+                    resource: out.as_entire_binding(),
+                },
+            ],
         });
         let mut encoder = gpu.device.create_command_encoder(&Default::default());
         {

@@ -77,13 +77,8 @@ impl Snapshotter {
         read: bool,
     ) -> Result<Option<RgbaImage>, RenderError> {
         let wire_only = self.options.wireframe == Wireframe::Only;
-        self.renderer.update(
-            &gpu.queue,
-            params,
-            camera,
-            self.offscreen.aspect(),
-            wire_only,
-        );
+        self.renderer
+            .update(gpu, params, camera, self.offscreen.aspect(), wire_only);
         let mut encoder = gpu.device.create_command_encoder(&Default::default());
         {
             let mut pass = self.offscreen.targets.begin_pass(

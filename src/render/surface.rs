@@ -40,8 +40,16 @@ impl WindowSurface {
             color_space: wgpu::SurfaceColorSpace::Auto,
             width: size.width.max(1),
             height: size.height.max(1),
-            present_mode: wgpu::PresentMode::AutoVsync,
-            desired_maximum_frame_latency: 2,
+            present_mode: match std::env::var("FMX_PM").as_deref() {
+                Ok("imm") => wgpu::PresentMode::Immediate,
+                Ok("mail") => wgpu::PresentMode::Mailbox,
+                Ok("fifo") => wgpu::PresentMode::Fifo,
+                _ => wgpu::PresentMode::AutoVsync,
+            },
+            desired_maximum_frame_latency: std::env::var("FMX_LAT")
+                .ok()
+                .and_then(|v| v.parse().ok())
+                .unwrap_or(2),
             alpha_mode: caps
                 .alpha_modes
                 .first()
@@ -94,9 +102,15 @@ impl WindowSurface {
         }
     }
 
-    /// Hands a drawn frame to the window.
+    /// Hands a drawn frame to the window, then lets the device retire finished work.
+    /// Without the poll nothing submitted is ever reclaimed: wgpu frees command buffers,
+    /// staging memory and the driver's per-submission allocations only when a poll sees
+    /// their submission done, and a window loop that never waits on the GPU never polls
+    /// (lavapipe then grows by about 330 KB a frame).
     pub fn present(&self, frame: wgpu::SurfaceTexture) {
         self.window.pre_present_notify();
         self.gpu.queue.present(frame);
+        // A non-blocking poll: a failure here (a lost device) shows on the next frame.
+        let _ = self.gpu.device.poll(wgpu::PollType::Poll);
     }
 }

@@ -1,6 +1,8 @@
 //! Helpers shared by the integration tests: the real data, a seeded RNG, golden images.
 #![allow(dead_code)]
 
+pub mod xvfb;
+
 use std::path::{Path, PathBuf};
 
 use facemirror::candide::CandideModel;
