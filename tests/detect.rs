@@ -149,6 +149,14 @@ fn malformed_cascades_are_refused_with_a_reason() {
         "{}",
         format_error(&bad).1
     );
+    // A rectangle of weight 0 far outside the window (it once crashed the scan).
+    let bad = text.replacen("3 9 14 2 2.</_>", "3 900000 14 2 0.</_>", 1);
+    assert_ne!(bad, text);
+    assert!(
+        format_error(&bad).1.contains("outside the 20x20 window"),
+        "{}",
+        format_error(&bad).1
+    );
     // Wrong structure.
     let (line, m) =
         format_error("<?xml version=\"1.0\"?>\n<opencv_storage>\n<something/>\n</opencv_storage>");
@@ -182,6 +190,78 @@ proptest! {
         }
         if let Ok(c) = Cascade::parse(&text, Path::new("mangled.xml")) {
             let img = image::GrayImage::from_fn(64, 64, |x, y| image::Luma([((x * 7 + y * 13) % 256) as u8]));
+            let _ = detect(&c, &img, &DetectParams { min_size: 10, ..DetectParams::default() });
+        }
+    }
+}
+
+/// Byte ranges of the numbers of every Haar rectangle (`x y w h weight</_>`) in a cascade.
+fn rectangle_numbers(text: &str) -> Vec<std::ops::Range<usize>> {
+    let mut out = Vec::new();
+    let mut at = 0;
+    for line in text.split_inclusive('\n') {
+        let body = line.trim_end();
+        if let Some(nums) = body
+            .strip_suffix("</_>")
+            .or(body.strip_suffix("</_></rects></_>"))
+        {
+            let start = at + (line.len() - line.trim_start().len());
+            let tokens: Vec<&str> = nums.split_whitespace().collect();
+            if tokens.len() == 5 && tokens.iter().all(|t| t.parse::<f64>().is_ok()) {
+                let mut pos = start;
+                for t in tokens {
+                    let i = text[pos..].find(t).unwrap() + pos;
+                    out.push(i..i + t.len());
+                    pos = i + t.len();
+                }
+            }
+        }
+        at += line.len();
+    }
+    out
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 120, ..ProptestConfig::default() })]
+
+    /// Haar cascades (stumps, two-split trees, trees, tilted features) whose rectangle
+    /// numbers are changed to anything, weight 0 included, are refused or run safely:
+    /// detection with whatever loads reads only inside its integral images.
+    #[test]
+    fn mangled_haar_rectangles_load_safely_and_run(
+        which in 0usize..4,
+        edits in proptest::collection::vec((0usize..1_000_000, -2_000_000i64..2_000_000, 0usize..4), 1..6),
+    ) {
+        let name = ["alt", "alt2", "alt_tree", "/usr/share/opencv4/haarcascades/haarcascade_smile.xml"][which];
+        let mut text = cascade_text(name);
+        let spots = rectangle_numbers(&text);
+        prop_assert!(spots.len() > 100, "{} rectangle numbers in {name}", spots.len());
+        // Replace from the back so earlier ranges stay valid.
+        // Each edit sets one number of one rectangle: to a small or any integer, and for
+        // kind 0 also zeroes that rectangle's weight (the weight-0 rectangle far outside
+        // the window that once crashed the scan).
+        let mut chosen: Vec<(std::ops::Range<usize>, String)> = Vec::new();
+        for &(at, v, kind) in &edits {
+            // The weight-0 edits go to the first features, which every window evaluates.
+            let spot = if kind == 0 { at % 60 } else { at % spots.len() };
+            let value = match kind {
+                1 => (v % 40).to_string(),
+                2 => (v % 3).to_string(),
+                _ => v.to_string(),
+            };
+            chosen.push((spots[spot].clone(), value));
+            if kind == 0 {
+                let weight = spot - spot % 5 + 4;
+                chosen.push((spots[weight].clone(), "0.".to_string()));
+            }
+        }
+        chosen.sort_by_key(|(r, _)| std::cmp::Reverse(r.start));
+        chosen.dedup_by_key(|(r, _)| r.start);
+        for (r, value) in chosen {
+            text.replace_range(r, &value);
+        }
+        if let Ok(c) = Cascade::parse(&text, Path::new("mangled.xml")) {
+            let img = image::GrayImage::from_fn(96, 80, |x, y| image::Luma([((x * 7 + y * 13) % 256) as u8]));
             let _ = detect(&c, &img, &DetectParams { min_size: 10, ..DetectParams::default() });
         }
     }

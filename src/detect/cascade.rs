@@ -244,11 +244,9 @@ impl Cascade {
         let inside = |r: &WinRect| {
             r.w >= 0 && r.h >= 0 && r.x >= 0 && r.y >= 0 && r.x + r.w <= w && r.y + r.h <= h
         };
+        // Every rectangle, weight 0 or not: evaluation reads all of them.
         for (i, f) in self.haar_features.iter().enumerate() {
             for (r, wgt) in &f.rects {
-                if *wgt == 0.0 {
-                    continue;
-                }
                 let ok = if f.tilted {
                     // A rotated rectangle spans x - h .. x + w and y .. y + w + h.
                     r.w >= 0

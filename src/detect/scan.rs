@@ -190,6 +190,36 @@ struct Bound<'c> {
     compiled: Compiled,
     norm: [u32; 4],
     norm_area: f64,
+    /// The largest corner offset any feature (or the normalisation) reads from a window
+    /// origin, in the upright and (when a feature reads it) the tilted table.
+    reach: u32,
+    tilted_reach: Option<u32>,
+}
+
+impl HaarOpt {
+    /// The largest offset it reads.
+    fn reach(&self) -> u32 {
+        self.ofs.iter().flatten().copied().max().unwrap_or(0)
+    }
+}
+
+impl Compiled {
+    /// The largest offset read from the upright table (`tilted` false) or the tilted one;
+    /// `None` when no feature reads that table.
+    fn reach(&self, tilted: bool) -> Option<u32> {
+        let haar = |f: &HaarOpt| (f.tilted == tilted).then(|| f.reach());
+        match self {
+            Compiled::HaarStumps(v) => v.iter().filter_map(|s| haar(&s.f)).max(),
+            Compiled::HaarTrees2(v) => v
+                .iter()
+                .flat_map(|t| [haar(&t.root), haar(&t.child)])
+                .flatten()
+                .max(),
+            Compiled::HaarTrees(v) => v.iter().filter_map(|n| haar(&n.f)).max(),
+            Compiled::LbpStumps(v) if !tilted => v.iter().flat_map(|s| s.ofs).max(),
+            Compiled::LbpStumps(_) => None,
+        }
+    }
 }
 
 impl<'c> Bound<'c> {
@@ -208,12 +238,16 @@ impl<'c> Bound<'c> {
             } else {
                 corner_offsets
             };
+            // A rectangle of weight 0 adds nothing: it reads the window origin.
+            let ofs = |k: usize| {
+                if f.rects[k].1 == 0.0 {
+                    [0; 4]
+                } else {
+                    off(&f.rects[k].0, stride)
+                }
+            };
             HaarOpt {
-                ofs: [
-                    off(&f.rects[0].0, stride),
-                    off(&f.rects[1].0, stride),
-                    off(&f.rects[2].0, stride),
-                ],
+                ofs: [ofs(0), ofs(1), ofs(2)],
                 weight: [f.rects[0].1, f.rects[1].1, f.rects[2].1],
                 tilted: f.tilted,
             }
@@ -300,10 +334,13 @@ impl<'c> Bound<'c> {
                     .collect(),
             ),
         };
+        let norm = corner_offsets(&norm_rect, stride);
         Bound {
             cascade,
+            reach: compiled.reach(false).unwrap_or(0).max(norm[3]),
+            tilted_reach: compiled.reach(true),
             compiled,
-            norm: corner_offsets(&norm_rect, stride),
+            norm,
             norm_area: (norm_rect.w * norm_rect.h) as f64,
         }
     }
@@ -489,6 +526,23 @@ pub fn scan_level(cascade: &Cascade, gray: &GrayImage, level: &ScaleLevel) -> Ve
     let ys = (ii.height + 1).saturating_sub(oh);
     let step = level.step as usize;
     let mut out = Vec::new();
+    if xs == 0 || ys == 0 {
+        return out;
+    }
+    // What makes the unchecked reads in `at` sound, checked once per level: the last
+    // window origin plus the farthest offset any feature reads stays inside every table.
+    let last = (ys - 1) * ii.stride + (xs - 1);
+    let inside = |reach: u32, len: usize| last + (reach as usize) < len;
+    let tilted_ok = bound
+        .tilted_reach
+        .is_none_or(|reach| inside(reach, ii.tilted.len()));
+    if !(inside(bound.reach, ii.sum.len()) && inside(bound.reach, ii.sq_sum.len()) && tilted_ok) {
+        debug_assert!(
+            false,
+            "a validated cascade reads outside the integral image"
+        );
+        return out;
+    }
     for y in (0..ys).step_by(step) {
         let mut x = 0;
         while x < xs {
