@@ -3,7 +3,8 @@
 
 use std::path::{Path, PathBuf};
 
-use image::RgbImage;
+use image::metadata::Orientation;
+use image::{ImageDecoder, RgbImage};
 
 /// An image that could not be read.
 #[derive(Debug, thiserror::Error)]
@@ -13,35 +14,125 @@ pub struct ImageLoadError {
     pub message: String,
 }
 
-/// Decodes image bytes (JPEG, PNG) to 8-bit RGB.
-pub fn decode_rgb(bytes: &[u8]) -> Result<RgbImage, String> {
-    if bytes.starts_with(&[0xFF, 0xD8, 0xFF]) {
-        let img =
-            turbojpeg::decompress(bytes, turbojpeg::PixelFormat::RGB).map_err(|e| e.to_string())?;
-        if img.width == 0 || img.height == 0 {
-            return Err("the image is empty".into());
-        }
-        let mut data = Vec::with_capacity(img.width * img.height * 3);
-        for row in img.pixels.chunks_exact(img.pitch).take(img.height) {
-            data.extend_from_slice(&row[..img.width * 3]);
-        }
-        return RgbImage::from_raw(img.width as u32, img.height as u32, data)
-            .ok_or_else(|| "short image".to_string());
-    }
-    let img = image::load_from_memory(bytes).map_err(|e| e.to_string())?;
-    if img.width() == 0 || img.height() == 0 {
-        return Err("the image is empty".into());
-    }
-    Ok(img.to_rgb8())
+/// The most pixels an image may have before it is decoded (width × height read from its
+/// header): 100 megapixels, about 300 MB decoded. `FACEMIRROR_MAX_PIXELS` sets another.
+pub const DEFAULT_MAX_PIXELS: u64 = 100_000_000;
+
+/// The pixel budget in force: `FACEMIRROR_MAX_PIXELS` or [`DEFAULT_MAX_PIXELS`].
+pub fn max_pixels() -> u64 {
+    std::env::var("FACEMIRROR_MAX_PIXELS")
+        .ok()
+        .and_then(|v| v.trim().parse().ok())
+        .filter(|&n: &u64| n > 0)
+        .unwrap_or(DEFAULT_MAX_PIXELS)
 }
 
-/// Reads an image file as 8-bit RGB.
+fn check_budget(width: u64, height: u64, limit: u64) -> Result<(), String> {
+    if width == 0 || height == 0 {
+        return Err("the image is empty".into());
+    }
+    if width.saturating_mul(height) > limit {
+        return Err(format!(
+            "the image is {width}x{height}, more than the {limit}-pixel limit \
+             (FACEMIRROR_MAX_PIXELS sets another)"
+        ));
+    }
+    Ok(())
+}
+
+/// Decodes image bytes (JPEG, PNG) to 8-bit RGB, upright by its EXIF orientation as
+/// OpenCV's `imread` turns it; CMYK JPEGs are converted as `imread` converts them. An image
+/// whose header claims more than [`max_pixels`] is refused before anything is decoded.
+pub fn decode_rgb(bytes: &[u8]) -> Result<RgbImage, String> {
+    decode_rgb_within(bytes, max_pixels())
+}
+
+/// [`decode_rgb`] with an explicit pixel budget.
+pub fn decode_rgb_within(bytes: &[u8], max_pixels: u64) -> Result<RgbImage, String> {
+    let img = if bytes.starts_with(&[0xFF, 0xD8, 0xFF]) {
+        decode_jpeg(bytes, max_pixels)?
+    } else {
+        let mut reader = image::ImageReader::new(std::io::Cursor::new(bytes))
+            .with_guessed_format()
+            .map_err(|e| e.to_string())?;
+        reader.limits(limits_for(max_pixels));
+        let (w, h) = reader.into_dimensions().map_err(|e| e.to_string())?;
+        check_budget(w as u64, h as u64, max_pixels)?;
+        let mut reader = image::ImageReader::new(std::io::Cursor::new(bytes))
+            .with_guessed_format()
+            .map_err(|e| e.to_string())?;
+        reader.limits(limits_for(max_pixels));
+        let mut decoder = reader.into_decoder().map_err(|e| e.to_string())?;
+        let orientation = decoder.orientation().unwrap_or(Orientation::NoTransforms);
+        let mut img = image::DynamicImage::from_decoder(decoder).map_err(|e| e.to_string())?;
+        img.apply_orientation(orientation);
+        return Ok(img.to_rgb8());
+    };
+    Ok(img)
+}
+
+fn limits_for(max_pixels: u64) -> image::Limits {
+    let mut limits = image::Limits::default();
+    // 16-bit RGBA is 8 bytes a pixel, the most a decoder here allocates per pixel.
+    limits.max_alloc = Some(max_pixels.saturating_mul(8));
+    limits
+}
+
+/// libjpeg-turbo, as OpenCV decodes JPEGs (so detector input matches OpenCV's).
+fn decode_jpeg(bytes: &[u8], max_pixels: u64) -> Result<RgbImage, String> {
+    let header = turbojpeg::read_header(bytes).map_err(|e| e.to_string())?;
+    check_budget(header.width as u64, header.height as u64, max_pixels)?;
+    let cmyk = matches!(
+        header.colorspace,
+        turbojpeg::Colorspace::CMYK | turbojpeg::Colorspace::YCCK
+    );
+    let format = if cmyk {
+        turbojpeg::PixelFormat::CMYK
+    } else {
+        turbojpeg::PixelFormat::RGB
+    };
+    let img = turbojpeg::decompress(bytes, format).map_err(|e| e.to_string())?;
+    let channels = if cmyk { 4 } else { 3 };
+    let mut data = Vec::with_capacity(img.width * img.height * 3);
+    for row in img.pixels.chunks_exact(img.pitch).take(img.height) {
+        let row = &row[..img.width * channels];
+        if cmyk {
+            // Adobe's CMYK JPEGs store inverted inks, so each channel is ink × black / 255
+            // (what `imread` computes).
+            for p in row.chunks_exact(4) {
+                let k = p[3] as u32;
+                data.extend((0..3).map(|c| ((p[c] as u32 * k + 127) / 255) as u8));
+            }
+        } else {
+            data.extend_from_slice(row);
+        }
+    }
+    let img = RgbImage::from_raw(img.width as u32, img.height as u32, data)
+        .ok_or_else(|| "short image".to_string())?;
+    Ok(apply_exif_orientation(bytes, img))
+}
+
+/// Turns a JPEG's pixels upright by its EXIF orientation tag (none: as stored).
+fn apply_exif_orientation(bytes: &[u8], img: RgbImage) -> RgbImage {
+    let orientation = image::codecs::jpeg::JpegDecoder::new(std::io::Cursor::new(bytes))
+        .and_then(|mut d| d.orientation())
+        .unwrap_or(Orientation::NoTransforms);
+    if orientation == Orientation::NoTransforms {
+        return img;
+    }
+    let mut dynamic = image::DynamicImage::ImageRgb8(img);
+    dynamic.apply_orientation(orientation);
+    dynamic.into_rgb8()
+}
+
+/// Reads an image file as 8-bit RGB (see [`decode_rgb`]).
 pub fn load_rgb(path: &Path) -> Result<RgbImage, ImageLoadError> {
     let err = |message: String| ImageLoadError {
         path: path.to_path_buf(),
         message,
     };
-    let bytes = std::fs::read(path).map_err(|e| err(e.to_string()))?;
+    let bytes = crate::fileio::read_bytes(path, crate::fileio::MAX_BINARY_BYTES)
+        .map_err(|e| err(e.to_string()))?;
     decode_rgb(&bytes).map_err(err)
 }
 
@@ -62,4 +153,90 @@ pub fn is_image_path(path: &Path) -> bool {
         .and_then(|e| e.to_str())
         .map(|e| matches!(e.to_ascii_lowercase().as_str(), "jpg" | "jpeg" | "png"))
         .unwrap_or(false)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A `width`×`height` JPEG of `pixels` in `format` (RGB or CMYK).
+    fn jpeg(pixels: &[u8], width: usize, height: usize, format: turbojpeg::PixelFormat) -> Vec<u8> {
+        let image = turbojpeg::Image {
+            pixels,
+            width,
+            pitch: width * format.size(),
+            height,
+            format,
+        };
+        turbojpeg::compress(image, 95, turbojpeg::Subsamp::None)
+            .unwrap()
+            .to_vec()
+    }
+
+    /// `jpeg` with an EXIF block whose Orientation tag is `o`, right after the SOI marker.
+    fn with_orientation(jpeg: &[u8], o: u16) -> Vec<u8> {
+        let mut tiff = b"MM\0\x2a\0\0\0\x08".to_vec();
+        tiff.extend([0, 1, 0x01, 0x12, 0, 3, 0, 0, 0, 1]);
+        tiff.extend(o.to_be_bytes());
+        tiff.extend([0, 0, 0, 0, 0, 0]);
+        let mut app1 = b"Exif\0\0".to_vec();
+        app1.extend(tiff);
+        let mut out = jpeg[..2].to_vec();
+        out.extend([0xFF, 0xE1]);
+        out.extend(((app1.len() + 2) as u16).to_be_bytes());
+        out.extend(app1);
+        out.extend(&jpeg[2..]);
+        out
+    }
+
+    #[test]
+    fn an_oversized_header_is_refused_before_decoding() {
+        let small = jpeg(&[128; 16 * 8 * 3], 16, 8, turbojpeg::PixelFormat::RGB);
+        assert!(decode_rgb_within(&small, 128).is_ok());
+        let e = decode_rgb_within(&small, 127).unwrap_err();
+        assert!(e.contains("16x8, more than the 127-pixel limit"), "{e}");
+        let png = {
+            let mut b = Vec::new();
+            RgbImage::new(20, 10)
+                .write_to(&mut std::io::Cursor::new(&mut b), image::ImageFormat::Png)
+                .unwrap();
+            b
+        };
+        assert!(decode_rgb_within(&png, 200).is_ok());
+        assert!(decode_rgb_within(&png, 199).unwrap_err().contains("20x10"));
+    }
+
+    #[test]
+    fn cmyk_jpegs_are_read_as_imread_reads_them() {
+        // Adobe CMYK stores inverted inks: (255, 0, 0, 255) is no cyan, full magenta and
+        // yellow, no black: red. Black at half (K' = 128) halves every channel.
+        let pixels: Vec<u8> = [[255u8, 0, 0, 255], [255, 255, 255, 128]]
+            .iter()
+            .flat_map(|p| p.repeat(8 * 8))
+            .collect();
+        let bytes = jpeg(&pixels, 8, 16, turbojpeg::PixelFormat::CMYK);
+        let img = decode_rgb(&bytes).unwrap();
+        let red = img.get_pixel(4, 3).0;
+        let grey = img.get_pixel(4, 12).0;
+        assert!(red[0] > 240 && red[1] < 15 && red[2] < 15, "{red:?}");
+        assert!(grey.iter().all(|&c| (118..=138).contains(&c)), "{grey:?}");
+    }
+
+    #[test]
+    fn exif_orientation_turns_the_pixels_upright() {
+        // 32×16: left half white, right half black.
+        let pixels: Vec<u8> = (0..16 * 32)
+            .flat_map(|i| if i % 32 < 16 { [255u8; 3] } else { [0u8; 3] })
+            .collect();
+        let plain = jpeg(&pixels, 32, 16, turbojpeg::PixelFormat::RGB);
+        let as_stored = decode_rgb(&plain).unwrap();
+        assert_eq!(as_stored.dimensions(), (32, 16));
+        // Orientation 6: shown turned 90° clockwise, so the white half ends on top.
+        let turned = decode_rgb(&with_orientation(&plain, 6)).unwrap();
+        assert_eq!(turned.dimensions(), (16, 32));
+        assert!(turned.get_pixel(8, 4).0[0] > 200, "white on top");
+        assert!(turned.get_pixel(8, 28).0[0] < 50, "black below");
+        // Orientation 1 changes nothing.
+        assert_eq!(decode_rgb(&with_orientation(&plain, 1)).unwrap(), as_stored);
+    }
 }

@@ -9,6 +9,7 @@ pub mod data;
 pub mod detect;
 pub mod detect_cmd;
 pub mod eval_track_cmd;
+pub mod fileio;
 pub mod fit;
 pub mod fit_cmd;
 pub mod imageio;

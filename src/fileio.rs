@@ -1,0 +1,229 @@
+//! Files in and out: only regular files are read, within a size cap; files are written
+//! whole or not at all (to a temporary name, renamed into place); standard output whose
+//! failures are errors.
+//!
+//! A FIFO given where a file is expected would block the reader forever, and `/dev/zero`
+//! would be read until memory runs out, so readers check the file's kind and bound what
+//! they read. A write that fails half-way leaves the old file (or none), never a
+//! truncated one.
+
+use std::fs::File;
+use std::io::{self, Read, Write};
+use std::path::{Path, PathBuf};
+
+/// The most a text input (cascade XML, params JSON, OBJ, .pts, .wfm, CSV) may hold.
+pub const MAX_TEXT_BYTES: u64 = 256 << 20;
+/// The most an image or model file may hold.
+pub const MAX_BINARY_BYTES: u64 = 512 << 20;
+
+/// Checks that `path` is a regular file of at most `limit` bytes (following links).
+pub fn check_regular(path: &Path, limit: u64) -> io::Result<u64> {
+    let meta = std::fs::metadata(path)?;
+    if meta.is_dir() {
+        return Err(io::Error::other("it is a folder, not a file"));
+    }
+    if !meta.is_file() {
+        return Err(io::Error::other(
+            "it is not a regular file (a device, FIFO or socket)",
+        ));
+    }
+    if meta.len() > limit {
+        return Err(io::Error::other(format!(
+            "it is {} MB, more than the {} MB this reader takes",
+            meta.len() >> 20,
+            limit >> 20
+        )));
+    }
+    Ok(meta.len())
+}
+
+/// Reads a regular file of at most `limit` bytes.
+pub fn read_bytes(path: &Path, limit: u64) -> io::Result<Vec<u8>> {
+    let len = check_regular(path, limit)?;
+    let mut bytes = Vec::with_capacity(len as usize);
+    // `take` keeps the bound even if the file grows after the check.
+    File::open(path)?.take(limit + 1).read_to_end(&mut bytes)?;
+    if bytes.len() as u64 > limit {
+        return Err(io::Error::other("it grew past the size limit while read"));
+    }
+    Ok(bytes)
+}
+
+/// Reads a regular UTF-8 text file of at most `limit` bytes.
+pub fn read_text(path: &Path, limit: u64) -> io::Result<String> {
+    String::from_utf8(read_bytes(path, limit)?)
+        .map_err(|_| io::Error::new(io::ErrorKind::InvalidData, "it is not UTF-8 text"))
+}
+
+/// A file written under a temporary name beside its destination and renamed into place
+/// by [`AtomicFile::commit`]; dropped uncommitted, the temporary is removed.
+pub struct AtomicFile {
+    path: PathBuf,
+    temp: PathBuf,
+    file: Option<io::BufWriter<File>>,
+}
+
+impl AtomicFile {
+    pub fn create(path: &Path) -> io::Result<AtomicFile> {
+        let name = path
+            .file_name()
+            .ok_or_else(|| io::Error::other("the path names no file"))?;
+        let mut temp_name = std::ffi::OsString::from(".");
+        temp_name.push(name);
+        temp_name.push(format!(".{}.partial", std::process::id()));
+        let temp = path.with_file_name(temp_name);
+        let file = File::create(&temp)?;
+        Ok(AtomicFile {
+            path: path.to_path_buf(),
+            temp,
+            file: Some(io::BufWriter::new(file)),
+        })
+    }
+
+    /// Flushes, syncs and renames the file into place.
+    pub fn commit(mut self) -> io::Result<()> {
+        let file = self.file.take().expect("not yet committed");
+        let file = file.into_inner().map_err(|e| e.into_error())?;
+        file.sync_all()?;
+        drop(file);
+        std::fs::rename(&self.temp, &self.path)
+    }
+}
+
+impl Write for AtomicFile {
+    fn write(&mut self, buf: &[u8]) -> io::Result<usize> {
+        self.file.as_mut().expect("not yet committed").write(buf)
+    }
+    fn flush(&mut self) -> io::Result<()> {
+        self.file.as_mut().expect("not yet committed").flush()
+    }
+}
+
+impl Drop for AtomicFile {
+    fn drop(&mut self) {
+        if self.file.take().is_some() {
+            let _ = std::fs::remove_file(&self.temp);
+        }
+    }
+}
+
+/// Writes `bytes` to `path` whole or not at all.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> io::Result<()> {
+    let mut f = AtomicFile::create(path)?;
+    f.write_all(bytes)?;
+    f.commit()
+}
+
+/// The image format an output path asks for, by its extension (PNG or JPEG).
+pub fn image_format(path: &Path) -> io::Result<image::ImageFormat> {
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(|e| e.to_ascii_lowercase());
+    match ext.as_deref() {
+        Some("png") => Ok(image::ImageFormat::Png),
+        Some("jpg" | "jpeg") => Ok(image::ImageFormat::Jpeg),
+        _ => Err(io::Error::new(
+            io::ErrorKind::InvalidInput,
+            "the image format is chosen by the extension: use .png or .jpg",
+        )),
+    }
+}
+
+/// Encodes an image by its path's extension and writes it whole or not at all (JPEG
+/// drops the alpha channel).
+pub fn save_image(image: &image::RgbaImage, path: &Path) -> io::Result<()> {
+    let format = image_format(path)?;
+    let mut bytes = Vec::new();
+    let cursor = &mut io::Cursor::new(&mut bytes);
+    let encoded = match format {
+        image::ImageFormat::Jpeg => image::DynamicImage::ImageRgba8(image.clone())
+            .to_rgb8()
+            .write_to(cursor, format),
+        _ => image.write_to(cursor, format),
+    };
+    encoded.map_err(|e| io::Error::other(e.to_string()))?;
+    write_atomic(path, &bytes)
+}
+
+/// A write to standard output failed ([`is_closed_pipe`] tells a reader that went away).
+#[derive(Debug, thiserror::Error)]
+#[error("cannot write to standard output")]
+pub struct StdoutError(#[source] pub io::Error);
+
+/// Writes one line to standard output and flushes it (so a reader sees each result as
+/// it comes, and a failure shows at the line that failed).
+pub fn print_line(line: &str) -> Result<(), StdoutError> {
+    let mut out = io::stdout().lock();
+    out.write_all(line.as_bytes())
+        .and_then(|_| out.write_all(b"\n"))
+        .and_then(|_| out.flush())
+        .map_err(StdoutError)
+}
+
+/// True when `err` or one of its causes is a closed pipe: the reader of our output went
+/// away (`| head -1`), which ends a command quietly and successfully.
+pub fn is_closed_pipe(err: &(dyn std::error::Error + 'static)) -> bool {
+    let mut cur = Some(err);
+    while let Some(e) = cur {
+        if let Some(io) = e.downcast_ref::<io::Error>() {
+            if io.kind() == io::ErrorKind::BrokenPipe {
+                return true;
+            }
+        }
+        cur = e.source();
+    }
+    false
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn readers_refuse_what_is_not_a_regular_file_or_too_large() {
+        let dir = std::env::temp_dir().join(format!("fm-fileio-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let e = read_bytes(Path::new("/dev/zero"), 1 << 20).unwrap_err();
+        assert!(e.to_string().contains("not a regular file"), "{e}");
+        let e = read_bytes(&dir, 1 << 20).unwrap_err();
+        assert!(e.to_string().contains("folder"), "{e}");
+        let f = dir.join("big.txt");
+        std::fs::write(&f, vec![b'a'; 3 << 20]).unwrap();
+        let e = read_text(&f, 2 << 20).unwrap_err();
+        assert!(e.to_string().contains("more than the 2 MB"), "{e}");
+        assert_eq!(read_text(&f, 4 << 20).unwrap().len(), 3 << 20);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn an_uncommitted_file_leaves_nothing_and_a_committed_one_replaces_the_old() {
+        let dir = std::env::temp_dir().join(format!("fm-atomic-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("out.csv");
+        std::fs::write(&p, "old").unwrap();
+        {
+            let mut f = AtomicFile::create(&p).unwrap();
+            f.write_all(b"half").unwrap();
+        }
+        assert_eq!(std::fs::read_to_string(&p).unwrap(), "old");
+        assert_eq!(
+            std::fs::read_dir(&dir).unwrap().count(),
+            1,
+            "no temporary left"
+        );
+        write_atomic(&p, b"new").unwrap();
+        assert_eq!(std::fs::read_to_string(&p).unwrap(), "new");
+        let e = save_image(&image::RgbaImage::new(2, 2), &dir.join("x")).unwrap_err();
+        assert!(e.to_string().contains(".png or .jpg"), "{e}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn a_closed_pipe_is_told_from_other_write_errors() {
+        let pipe = StdoutError(io::Error::from(io::ErrorKind::BrokenPipe));
+        assert!(is_closed_pipe(&pipe));
+        let full = StdoutError(io::Error::from_raw_os_error(28));
+        assert!(!is_closed_pipe(&full));
+    }
+}
