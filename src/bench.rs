@@ -22,6 +22,8 @@ pub struct BenchArgs {
 #[derive(Debug, thiserror::Error)]
 pub enum BenchError {
     #[error(transparent)]
+    Stdout(#[from] crate::fileio::StdoutError),
+    #[error(transparent)]
     Scene(#[from] SceneError),
     #[error(transparent)]
     Render(#[from] RenderError),
@@ -61,11 +63,11 @@ pub fn run(data: &DataDirs, args: &BenchArgs) -> Result<(), BenchError> {
         };
         shots.push(Snapshotter::new(&gpu, &scene, options)?);
     }
-    println!("adapter: {}", gpu.describe());
-    println!(
+    crate::say!("adapter: {}", gpu.describe())?;
+    crate::say!(
         "frame {width}x{height}, {} frames each, interleaved, submit to completion",
         args.frames
-    );
+    )?;
     for s in &shots {
         for _ in 0..5 {
             s.frame(&gpu, &params, &camera, false)?;
@@ -85,14 +87,17 @@ pub fn run(data: &DataDirs, args: &BenchArgs) -> Result<(), BenchError> {
             times[i].push(t.elapsed().as_secs_f64() * 1e3);
         }
     }
-    println!(
+    crate::say!(
         "{:<16} {:>12} {:>13} {:>7}",
-        "variant", "head ms", "empty ms", "ratio"
-    );
+        "variant",
+        "head ms",
+        "empty ms",
+        "ratio"
+    )?;
     for (i, (name, _)) in variants.iter().enumerate() {
         let h = median(&mut times[i]);
         let e = median(&mut empties[i]);
-        println!("{name:<16} {h:>12.3} {e:>13.3} {:>7.2}", h / e);
+        crate::say!("{name:<16} {h:>12.3} {e:>13.3} {:>7.2}", h / e)?;
     }
     Ok(())
 }

@@ -1,6 +1,5 @@
 //! `facemirror detect`: face boxes for images and folders, one JSON object per image.
 
-use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -52,6 +51,8 @@ fn parse_scale(s: &str) -> Result<f64, String> {
 /// Why `detect` could not run at all (per-image failures are reported and skipped).
 #[derive(Debug, thiserror::Error)]
 pub enum DetectCmdError {
+    #[error(transparent)]
+    Stdout(#[from] crate::fileio::StdoutError),
     #[error(transparent)]
     Cascade(#[from] CascadeError),
     #[error("{path}: {message}")]
@@ -105,6 +106,7 @@ pub fn run(args: &DetectArgs) -> Result<(), DetectCmdError> {
             message: e.to_string(),
         })?;
     }
+    let names = DrawnNames::new(&files);
     let failed = for_each_image(&files, |f, rgb| {
         let gray = prepare(rgb);
         let t = Instant::now();
@@ -113,31 +115,28 @@ pub fn run(args: &DetectArgs) -> Result<(), DetectCmdError> {
         let boxes: Vec<[i32; 4]> = faces.iter().map(Rect::to_array).collect();
         let line = json!({"image": f.display().to_string(), "width": rgb.width(), "height": rgb.height(), "faces": boxes, "ms": (ms * 1000.0).round() / 1000.0});
         let drawn = match &args.draw {
-            Some(d) => draw_boxes(rgb, &faces, &d.join(drawn_name(f))),
+            Some(d) => draw_boxes(rgb, &faces, &d.join(names.get(f))),
             None => Ok(()),
         };
         (line.to_string(), drawn)
     });
-    match failed {
-        Some(failed) if failed > 0 => Err(DetectCmdError::SomeFailed {
+    match failed? {
+        0 => Ok(()),
+        failed => Err(DetectCmdError::SomeFailed {
             failed,
             total: files.len(),
         }),
-        _ => Ok(()),
     }
 }
 
 /// Runs `per_image` on every readable image of `files` and prints the line it returns;
 /// an unreadable image, or a drawing `per_image` could not write, is reported on stderr
-/// and counted. Returns the count, or `None` when standard output closed (a closed pipe:
-/// nothing more to say).
+/// and counted. Returns the count; a failed write to standard output ends the loop.
 pub fn for_each_image<E: std::fmt::Display>(
     files: &[PathBuf],
     mut per_image: impl FnMut(&Path, &image::RgbImage) -> (String, Result<(), E>),
-) -> Option<usize> {
+) -> Result<usize, crate::fileio::StdoutError> {
     let mut failed = 0;
-    let stdout = std::io::stdout();
-    let mut out = stdout.lock();
     for f in files {
         let rgb = match load_rgb(f) {
             Ok(i) => i,
@@ -148,24 +147,64 @@ pub fn for_each_image<E: std::fmt::Display>(
             }
         };
         let (line, drawn) = per_image(f, &rgb);
-        if writeln!(out, "{line}").is_err() {
-            return None;
-        }
+        crate::fileio::print_line(&line)?;
         if let Err(e) = drawn {
             eprintln!("facemirror: {e}");
             failed += 1;
         }
     }
-    Some(failed)
+    Ok(failed)
 }
 
-/// The file name a drawing of image `f` gets: its stem as a PNG.
-pub fn drawn_name(f: &Path) -> String {
-    let stem = f
-        .file_stem()
-        .map(|s| s.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "image".into());
-    format!("{stem}.png")
+/// The file names drawings of `files` get: each one's stem as a PNG, and where two
+/// stems meet (`a/x.jpg`, `b/x.jpg`) the folder names too (`a_x.png`, `b_x.png`), then a
+/// number, so that no drawing overwrites another.
+pub struct DrawnNames(std::collections::HashMap<PathBuf, String>);
+
+impl DrawnNames {
+    pub fn new(files: &[PathBuf]) -> DrawnNames {
+        let stem = |f: &Path, parents: usize| {
+            let mut parts: Vec<String> = f
+                .parent()
+                .into_iter()
+                .flat_map(|p| p.components().rev().take(parents))
+                .map(|c| c.as_os_str().to_string_lossy().into_owned())
+                .filter(|c| c != "/" && c != "." && c != "..")
+                .collect();
+            parts.reverse();
+            parts.push(
+                f.file_stem()
+                    .map(|s| s.to_string_lossy().into_owned())
+                    .unwrap_or_else(|| "image".into()),
+            );
+            parts.join("_")
+        };
+        let count = |names: &[String], n: &String| names.iter().filter(|m| *m == n).count();
+        let plain: Vec<String> = files.iter().map(|f| stem(f, 0)).collect();
+        let with_dirs: Vec<String> = files.iter().map(|f| stem(f, 8)).collect();
+        let mut taken = std::collections::HashSet::new();
+        let mut names = std::collections::HashMap::new();
+        for (i, f) in files.iter().enumerate() {
+            let base = if count(&plain, &plain[i]) == 1 {
+                plain[i].clone()
+            } else {
+                with_dirs[i].clone()
+            };
+            let mut name = format!("{base}.png");
+            let mut k = 2;
+            while !taken.insert(name.clone()) {
+                name = format!("{base}-{k}.png");
+                k += 1;
+            }
+            names.insert(f.clone(), name);
+        }
+        DrawnNames(names)
+    }
+
+    /// The drawing's file name for `f` (one of the files given to [`DrawnNames::new`]).
+    pub fn get(&self, f: &Path) -> String {
+        self.0.get(f).cloned().unwrap_or_else(|| "image.png".into())
+    }
 }
 
 /// Writes `rgb` with each box outlined (3 px, green).
@@ -185,7 +224,7 @@ pub fn draw_boxes(rgb: &image::RgbImage, faces: &[Rect], out: &Path) -> Result<(
             }
         }
     }
-    img.save(out).map_err(|e| DetectCmdError::Input {
+    crate::fileio::save_image(&img.into(), out).map_err(|e| DetectCmdError::Input {
         path: out.to_path_buf(),
         message: format!("cannot write the drawing: {e}"),
     })

@@ -47,6 +47,8 @@ pub struct EvalTrackArgs {
 #[derive(Debug, thiserror::Error)]
 pub enum EvalTrackError {
     #[error(transparent)]
+    Stdout(#[from] crate::fileio::StdoutError),
+    #[error(transparent)]
     Capture(#[from] CaptureError),
     #[error(transparent)]
     Landmarker(#[from] crate::track::LandmarkerError),
@@ -144,9 +146,11 @@ pub fn val_photos(data: &DataDirs, n: usize) -> Result<Vec<AnnotatedPhoto>, Eval
         "faces68/val.manifest.txt",
         "the faces68 data set in ../shared/data",
     )?;
-    let text = std::fs::read_to_string(&manifest).map_err(|e| EvalTrackError::Photo {
-        path: manifest.clone(),
-        message: e.to_string(),
+    let text = crate::fileio::read_text(&manifest, crate::fileio::MAX_TEXT_BYTES).map_err(|e| {
+        EvalTrackError::Photo {
+            path: manifest.clone(),
+            message: e.to_string(),
+        }
     })?;
     let names: Vec<&str> = text.lines().filter(|l| !l.trim().is_empty()).collect();
     let dir = manifest.with_file_name("val");
@@ -201,7 +205,7 @@ pub fn run(args: &EvalTrackArgs, data: &DataDirs) -> Result<(), EvalTrackError> 
             .collect::<Result<_, DataNotFound>>()?,
     };
     if !args.json {
-        println!("clip | {} | track ms", ClipReport::HEADER);
+        crate::say!("clip | {} | track ms", ClipReport::HEADER)?;
     }
     for (video, reference) in &clips {
         let (c, ms) = eval_clip(
@@ -215,15 +219,15 @@ pub fn run(args: &EvalTrackArgs, data: &DataDirs) -> Result<(), EvalTrackError> 
         )?;
         let name = video.file_stem().unwrap_or_default().to_string_lossy();
         if args.json {
-            println!(
+            crate::say!(
                 "{}",
                 json!({"clip": name, "frames": c.frames, "reference_frames": c.reference_frames,
                     "agreement": c.agreement, "mean_error": c.mean_error, "tracked": c.tracked,
                     "mouth_r": c.mouth_r, "eyes_r": c.eyes_r, "brows_r": c.brows_r,
                     "jitter": c.jitter, "reference_jitter": c.reference_jitter, "track_ms_median": ms})
-            );
+            )?;
         } else {
-            println!("{name} | {} | {ms:.2}", c.row());
+            crate::say!("{name} | {} | {ms:.2}", c.row())?;
         }
     }
     let n = if args.no_sequences { 0 } else { args.sequences };
@@ -231,7 +235,7 @@ pub fn run(args: &EvalTrackArgs, data: &DataDirs) -> Result<(), EvalTrackError> 
         return Ok(());
     }
     if !args.json {
-        println!("sequence | {} | track ms", SequenceReport::HEADER);
+        crate::say!("sequence | {} | track ms", SequenceReport::HEADER)?;
     }
     for (k, (photo, truth)) in val_photos(data, n)?.into_iter().enumerate() {
         let gray =
@@ -245,14 +249,14 @@ pub fn run(args: &EvalTrackArgs, data: &DataDirs) -> Result<(), EvalTrackError> 
         let (s, ms) = eval_sequence(&seq, &landmarker, &fitter, &model, &settings);
         let name = photo.file_stem().unwrap_or_default().to_string_lossy();
         if args.json {
-            println!(
+            crate::say!(
                 "{}",
                 json!({"sequence": name, "tracked": s.tracked, "mean_error": s.mean_error,
                     "drift": s.drift, "still_jitter": s.still_jitter, "reacquire": s.reacquire, "off_face": s.off_face,
                     "track_ms_median": ms})
-            );
+            )?;
         } else {
-            println!("{name} | {} | {ms:.2}", s.row());
+            crate::say!("{name} | {} | {ms:.2}", s.row())?;
         }
     }
     Ok(())

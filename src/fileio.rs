@@ -64,7 +64,14 @@ pub struct AtomicFile {
 }
 
 impl AtomicFile {
+    /// Starts the file; a `path` that is a device or FIFO is refused (see [`write_atomic`]
+    /// for writing one).
     pub fn create(path: &Path) -> io::Result<AtomicFile> {
+        if is_special(path) {
+            return Err(io::Error::other(
+                "it is a device or FIFO, not a file that can be replaced",
+            ));
+        }
         let name = path
             .file_name()
             .ok_or_else(|| io::Error::other("the path names no file"))?;
@@ -107,11 +114,23 @@ impl Drop for AtomicFile {
     }
 }
 
-/// Writes `bytes` to `path` whole or not at all.
+/// Writes `bytes` to `path` whole or not at all. A destination that exists and is not a
+/// regular file (a device such as `/dev/stdout`, a FIFO) is written in place: renaming over
+/// it would replace the device.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> io::Result<()> {
+    if is_special(path) {
+        let mut f = File::options().write(true).open(path)?;
+        f.write_all(bytes)?;
+        return f.flush();
+    }
     let mut f = AtomicFile::create(path)?;
     f.write_all(bytes)?;
     f.commit()
+}
+
+/// True when `path` exists and is not a regular file (nor a folder).
+pub fn is_special(path: &Path) -> bool {
+    std::fs::metadata(path).is_ok_and(|m| !m.is_file() && !m.is_dir())
 }
 
 /// The image format an output path asks for, by its extension (PNG or JPEG).
@@ -132,14 +151,14 @@ pub fn image_format(path: &Path) -> io::Result<image::ImageFormat> {
 
 /// Encodes an image by its path's extension and writes it whole or not at all (JPEG
 /// drops the alpha channel).
-pub fn save_image(image: &image::RgbaImage, path: &Path) -> io::Result<()> {
+pub fn save_image(image: &image::DynamicImage, path: &Path) -> io::Result<()> {
     let format = image_format(path)?;
     let mut bytes = Vec::new();
     let cursor = &mut io::Cursor::new(&mut bytes);
     let encoded = match format {
-        image::ImageFormat::Jpeg => image::DynamicImage::ImageRgba8(image.clone())
-            .to_rgb8()
-            .write_to(cursor, format),
+        image::ImageFormat::Jpeg => {
+            image::DynamicImage::ImageRgb8(image.to_rgb8()).write_to(cursor, format)
+        }
         _ => image.write_to(cursor, format),
     };
     encoded.map_err(|e| io::Error::other(e.to_string()))?;
@@ -150,6 +169,15 @@ pub fn save_image(image: &image::RgbaImage, path: &Path) -> io::Result<()> {
 #[derive(Debug, thiserror::Error)]
 #[error("cannot write to standard output")]
 pub struct StdoutError(#[source] pub io::Error);
+
+/// `println!` that reports a failed write instead of panicking: expands to a
+/// `Result<(), StdoutError>` (see [`print_line`]).
+#[macro_export]
+macro_rules! say {
+    ($($arg:tt)*) => {
+        $crate::fileio::print_line(&format!($($arg)*))
+    };
+}
 
 /// Writes one line to standard output and flushes it (so a reader sees each result as
 /// it comes, and a failure shows at the line that failed).
@@ -214,7 +242,8 @@ mod tests {
         );
         write_atomic(&p, b"new").unwrap();
         assert_eq!(std::fs::read_to_string(&p).unwrap(), "new");
-        let e = save_image(&image::RgbaImage::new(2, 2), &dir.join("x")).unwrap_err();
+        let img = image::DynamicImage::ImageRgba8(image::RgbaImage::new(2, 2));
+        let e = save_image(&img, &dir.join("x")).unwrap_err();
         assert!(e.to_string().contains(".png or .jpg"), "{e}");
         let _ = std::fs::remove_dir_all(&dir);
     }

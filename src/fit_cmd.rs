@@ -34,6 +34,8 @@ pub struct FitArgs {
 #[derive(Debug, thiserror::Error)]
 pub enum FitCmdError {
     #[error(transparent)]
+    Stdout(#[from] crate::fileio::StdoutError),
+    #[error(transparent)]
     Data(#[from] DataNotFound),
     #[error(transparent)]
     Wfm(#[from] WfmError),
@@ -61,10 +63,12 @@ pub struct InputFace {
 
 /// Reads every face of a landmarks JSON-lines file.
 pub fn read_landmarks(path: &Path) -> Result<Vec<InputFace>, FitCmdError> {
-    let file = std::fs::File::open(path).map_err(|e| FitCmdError::File {
-        path: path.to_path_buf(),
-        message: format!("cannot read: {e}"),
-    })?;
+    let file = crate::fileio::check_regular(path, crate::fileio::MAX_TEXT_BYTES)
+        .and_then(|_| std::fs::File::open(path))
+        .map_err(|e| FitCmdError::File {
+            path: path.to_path_buf(),
+            message: format!("cannot read: {e}"),
+        })?;
     let mut out = Vec::new();
     for (i, line) in std::io::BufReader::new(file).lines().enumerate() {
         let bad = |message: String| FitCmdError::Line {
@@ -240,7 +244,7 @@ fn draw_mesh(
         .file_stem()
         .map_or("face".into(), |s| s.to_string_lossy().into_owned());
     let out = dir.join(format!("{stem}.png"));
-    img.save(&out).map_err(|e| FitCmdError::File {
+    crate::fileio::save_image(&img.into(), &out).map_err(|e| FitCmdError::File {
         path: out.clone(),
         message: format!("cannot write the drawing: {e}"),
     })

@@ -10,7 +10,7 @@ use crate::asm::{
     bounds, nme, read_pts, AsmModel, AsmSettings, FaceBox, ModelFileError, PtsError, TrainSample,
 };
 use crate::detect::{equalize_hist, to_gray, CascadeError, DetectorChain, Rect, DEFAULT_CHAIN};
-use crate::detect_cmd::{drawn_name, expand_inputs, for_each_image, DetectCmdError};
+use crate::detect_cmd::{expand_inputs, for_each_image, DetectCmdError, DrawnNames};
 use crate::imageio::{load_rgb, ImageLoadError};
 use crate::track::{rect_f64, FaceLandmarker, ImageLandmarks, LandmarkerError};
 
@@ -72,6 +72,8 @@ pub struct TrainArgs {
 #[derive(Debug, thiserror::Error)]
 pub enum LandmarksCmdError {
     #[error(transparent)]
+    Stdout(#[from] crate::fileio::StdoutError),
+    #[error(transparent)]
     Landmarker(#[from] LandmarkerError),
     #[error(transparent)]
     Model(#[from] ModelFileError),
@@ -112,6 +114,7 @@ pub fn run_landmarks(args: &LandmarksArgs) -> Result<(), LandmarksCmdError> {
     let lm = FaceLandmarker::new(args.model.as_deref())?;
     let files = expand_inputs(&args.inputs)?;
     make_dir(&args.draw)?;
+    let names = DrawnNames::new(&files);
     let failed = for_each_image(&files, |f, rgb| {
         let res = lm.run_rgb(rgb);
         let faces: Vec<serde_json::Value> = res
@@ -133,17 +136,17 @@ pub fn run_landmarks(args: &LandmarksArgs) -> Result<(), LandmarksCmdError> {
             "ms": round3(res.detect_ms + res.landmarks_ms),
         });
         let drawn = match &args.draw {
-            Some(d) => draw(rgb, &res, None, &d.join(drawn_name(f))),
+            Some(d) => draw(rgb, &res, None, &d.join(names.get(f))),
             None => Ok(()),
         };
         (line.to_string(), drawn)
     });
-    match failed {
-        Some(failed) if failed > 0 => Err(LandmarksCmdError::SomeFailed {
+    match failed? {
+        0 => Ok(()),
+        failed => Err(LandmarksCmdError::SomeFailed {
             failed,
             total: files.len(),
         }),
-        _ => Ok(()),
     }
 }
 
@@ -177,9 +180,7 @@ fn draw(
         }
     }
     let boxes: Vec<Rect> = res.faces.iter().map(|f| f.face_box).collect();
-    let tmp = out.with_extension("tmp.png");
-    crate::detect_cmd::draw_boxes(&img, &boxes, &tmp).map_err(|e| path_err(out, e))?;
-    std::fs::rename(&tmp, out).map_err(|e| path_err(out, e))
+    crate::detect_cmd::draw_boxes(&img, &boxes, out).map_err(|e| path_err(out, e))
 }
 
 /// Images with a `.pts` file beside them, sorted.
@@ -271,6 +272,7 @@ pub fn evaluate(
     draw_dir: Option<&Path>,
 ) -> Result<EvalSummary, LandmarksCmdError> {
     let files = annotated(dir)?;
+    let names = DrawnNames::new(&files);
     let mut errors = Vec::new();
     let mut ms = Vec::new();
     for f in &files {
@@ -291,7 +293,7 @@ pub fn evaluate(
                 faces: hit.map(|i| vec![res.faces[i].clone()]).unwrap_or_default(),
                 ..res
             };
-            draw(&rgb, &mine, Some(&truth), &d.join(drawn_name(f)))?;
+            draw(&rgb, &mine, Some(&truth), &d.join(names.get(f)))?;
         }
     }
     Ok(EvalSummary::new(&errors, &ms))
@@ -317,7 +319,7 @@ pub fn run_eval(args: &EvalArgs, data: &crate::data::DataDirs) -> Result<(), Lan
     make_dir(&args.draw)?;
     let s = evaluate(&lm, &dir, args.draw.as_deref())?;
     if args.json {
-        println!(
+        crate::say!(
             "{}",
             json!({
                 "data": dir.display().to_string(),
@@ -332,24 +334,26 @@ pub fn run_eval(args: &EvalArgs, data: &crate::data::DataDirs) -> Result<(), Lan
                 "median_detect_ms": s.median_detect_ms,
                 "median_landmarks_ms": s.median_landmarks_ms,
             })
-        );
+        )?;
     } else {
-        println!("{} ({} faces)", dir.display(), s.faces);
-        println!("  NME = mean point error / outer-eye-corner distance (points 37, 46)");
-        println!("  mean NME (detected faces)   {:.4}", s.mean);
-        println!("  median NME                  {:.4}", s.median);
-        println!("  failures (NME > 0.08)       {:.1} %", s.fail_008 * 100.0);
-        println!("  failures (NME > 0.10)       {:.1} %", s.fail_010 * 100.0);
-        println!("  AUC @ 0.08                  {:.3}", s.auc_008);
-        println!(
+        crate::say!("{} ({} faces)", dir.display(), s.faces)?;
+        crate::say!("  NME = mean point error / outer-eye-corner distance (points 37, 46)")?;
+        crate::say!("  mean NME (detected faces)   {:.4}", s.mean)?;
+        crate::say!("  median NME                  {:.4}", s.median)?;
+        crate::say!("  failures (NME > 0.08)       {:.1} %", s.fail_008 * 100.0)?;
+        crate::say!("  failures (NME > 0.10)       {:.1} %", s.fail_010 * 100.0)?;
+        crate::say!("  AUC @ 0.08                  {:.3}", s.auc_008)?;
+        crate::say!(
             "  detection failures          {} ({:.1} %)",
             s.detection_failures,
             100.0 * s.detection_failures as f64 / s.faces.max(1) as f64
-        );
-        println!(
+        )?;
+        crate::say!(
             "  median ms per face          {:.2} (detect {:.2} + landmarks {:.2})",
-            s.median_ms, s.median_detect_ms, s.median_landmarks_ms
-        );
+            s.median_ms,
+            s.median_detect_ms,
+            s.median_landmarks_ms
+        )?;
     }
     Ok(())
 }

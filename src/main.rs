@@ -102,11 +102,29 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
+        // The reader of our output went away (`| head -1`): nothing more to say.
+        Err(e) if e.chain().any(facemirror::fileio::is_closed_pipe) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("facemirror: error: {e:#}");
+            eprintln!("facemirror: error: {}", one_line(&e));
             ExitCode::FAILURE
         }
     }
+}
+
+/// The error and its causes on one line, each said once: a message that already quotes
+/// its cause (as many of the libraries' do) is not followed by it again.
+fn one_line(e: &anyhow::Error) -> String {
+    let mut line = String::new();
+    for cause in e.chain() {
+        let text = cause.to_string();
+        if !line.contains(&text) {
+            if !line.is_empty() {
+                line.push_str(": ");
+            }
+            line.push_str(&text);
+        }
+    }
+    line.replace('\n', " ")
 }
 
 fn run(cli: Cli) -> Result<()> {
@@ -128,7 +146,7 @@ fn run(cli: Cli) -> Result<()> {
                 bail!("no cameras found (no /dev/video* device)");
             }
             for c in cameras {
-                println!("{}\t{}\t{}", c.index, c.name, c.description);
+                facemirror::say!("{}\t{}\t{}", c.index, c.name, c.description)?;
             }
         }
         Command::View(args) => facemirror::app::run_viewer(&data, &args)?,
@@ -143,12 +161,12 @@ fn run(cli: Cli) -> Result<()> {
                 &args.out,
                 args.texture.as_deref(),
             )?;
-            println!(
+            facemirror::say!(
                 "wrote {} ({} vertices, {} triangles)",
                 args.out.display(),
                 scene.head.n_vertices(),
                 scene.head.triangles.len()
-            );
+            )?;
         }
         Command::Bench(args) => facemirror::bench::run(&data, &args)?,
         Command::Detect(args) => facemirror::detect_cmd::run(&args)?,
@@ -204,15 +222,14 @@ fn render(data: &DataDirs, args: &RenderArgs) -> Result<()> {
         ..Default::default()
     };
     let image = render_image(&gpu, &scene, &params, &camera, options)?;
-    image
-        .save(&args.out)
-        .with_context(|| format!("{}: cannot write the PNG", args.out.display()))?;
-    println!(
+    facemirror::fileio::save_image(&image.into(), &args.out)
+        .with_context(|| format!("{}: cannot write the image", args.out.display()))?;
+    facemirror::say!(
         "wrote {} ({}x{}, {})",
         args.out.display(),
         args.size.0,
         args.size.1,
         gpu.describe()
-    );
+    )?;
     Ok(())
 }

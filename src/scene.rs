@@ -68,17 +68,33 @@ impl HeadScene {
     }
 }
 
+/// The largest texture side read.
+pub const MAX_TEXTURE_SIDE: u32 = 8192;
+
 /// Reads an image file as RGBA, with the file named in the error.
 pub fn load_texture(path: &Path) -> Result<RgbaImage, SceneError> {
     let err = |message: String| SceneError::Texture {
         path: path.to_path_buf(),
         message,
     };
-    let reader = image::ImageReader::open(path)
-        .map_err(|e| err(e.to_string()))?
-        .with_guessed_format()
+    let bytes = crate::fileio::read_bytes(path, crate::fileio::MAX_BINARY_BYTES)
         .map_err(|e| err(e.to_string()))?;
-    let img = reader.decode().map_err(|e| err(e.to_string()))?;
+    let reader = || {
+        image::ImageReader::new(std::io::Cursor::new(&bytes[..]))
+            .with_guessed_format()
+            .map_err(|e| err(e.to_string()))
+    };
+    // The texture is sampled on a head a few hundred pixels tall: a side over 8192 px
+    // only costs memory and time (a 12000² PNG took 3 GB), so it is refused unread.
+    let (w, h) = reader()?
+        .into_dimensions()
+        .map_err(|e| err(e.to_string()))?;
+    if w > MAX_TEXTURE_SIDE || h > MAX_TEXTURE_SIDE {
+        return Err(err(format!(
+            "the texture is {w}x{h}; textures up to {MAX_TEXTURE_SIDE} pixels on a side are taken"
+        )));
+    }
+    let img = reader()?.decode().map_err(|e| err(e.to_string()))?;
     if img.width() == 0 || img.height() == 0 {
         return Err(err("the image is empty".into()));
     }

@@ -55,6 +55,8 @@ pub struct TrackArgs {
 #[derive(Debug, thiserror::Error)]
 pub enum TrackCmdError {
     #[error(transparent)]
+    Stdout(#[from] crate::fileio::StdoutError),
+    #[error(transparent)]
     Capture(#[from] CaptureError),
     #[error(transparent)]
     Landmarker(#[from] crate::track::LandmarkerError),
@@ -222,9 +224,11 @@ pub fn run(args: &TrackArgs, data: &DataDirs) -> Result<(), TrackCmdError> {
                     },
                 )?;
                 let path = dir.join(format!("head_{:06}.png", frame.index));
-                img.save(&path).map_err(|e| TrackCmdError::Output {
-                    path: path.clone(),
-                    message: e.to_string(),
+                crate::fileio::save_image(&img.into(), &path).map_err(|e| {
+                    TrackCmdError::Output {
+                        path: path.clone(),
+                        message: e.to_string(),
+                    }
                 })?;
             }
         }

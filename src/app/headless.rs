@@ -75,7 +75,7 @@ pub fn fallback(
     let verts = CandideFitter::project_vertices(&basis, p);
     crate::fit_cmd::draw_overlay(&mut drawn, &model.faces, &verts, &[], &face.fit.points);
     let overlay = PathBuf::from("facemirror-fit.png");
-    save(&drawn, &overlay)?;
+    save(drawn.into(), &overlay)?;
 
     let gpu = Gpu::headless()?;
     let camera = OrbitCamera {
@@ -85,7 +85,7 @@ pub fn fallback(
     };
     let head = render_image(&gpu, scene, p, &camera, SnapshotOptions::default())?;
     let head_path = PathBuf::from("facemirror-head.png");
-    save(&head, &head_path)?;
+    save(head.into(), &head_path)?;
 
     let r = p.pose.rotation;
     let mut units: Vec<(&str, f32)> = model
@@ -97,7 +97,7 @@ pub fn fallback(
         .collect();
     units.sort_by(|a, b| b.1.abs().total_cmp(&a.1.abs()));
     let units: Vec<String> = units.iter().map(|(n, v)| format!("{n} {v:+.2}")).collect();
-    println!(
+    crate::say!(
         "face at {:?} (confidence {:.2}): pitch {:+.0}°, yaw {:+.0}°, roll {:+.0}°; {}",
         face.face_box.to_array(),
         face.fit.confidence,
@@ -109,28 +109,22 @@ pub fn fallback(
         } else {
             units.join(", ")
         }
-    );
-    println!(
+    )?;
+    crate::say!(
         "wrote {} (landmarks and mesh) and {} (the head, {})",
         overlay.display(),
         head_path.display(),
         gpu.describe()
-    );
-    println!(
+    )?;
+    crate::say!(
         "For the live mirror run facemirror on a desktop with a webcam; for files: \
          facemirror track --input VIDEO|DIR --out params.csv"
-    );
+    )?;
     Ok(())
 }
 
-fn save<P: image::PixelWithColorType>(
-    img: &image::ImageBuffer<P, Vec<P::Subpixel>>,
-    path: &Path,
-) -> Result<(), LiveError>
-where
-    [P::Subpixel]: image::EncodableLayout,
-{
-    img.save(path).map_err(|e| LiveError::Screenshot {
+fn save(img: image::DynamicImage, path: &Path) -> Result<(), LiveError> {
+    crate::fileio::save_image(&img, path).map_err(|e| LiveError::Screenshot {
         path: path.to_path_buf(),
         message: e.to_string(),
     })

@@ -77,6 +77,8 @@ pub struct LiveArgs {
 #[derive(Debug, thiserror::Error)]
 pub enum LiveError {
     #[error(transparent)]
+    Stdout(#[from] crate::fileio::StdoutError),
+    #[error(transparent)]
     Scene(#[from] SceneError),
     #[error(transparent)]
     Landmarker(#[from] LandmarkerError),
@@ -246,7 +248,7 @@ impl Live {
     }
 
     fn say(&mut self, text: String) {
-        println!("{text}");
+        let _ = crate::say!("{text}");
         self.message = Some((text, Instant::now()));
     }
 
@@ -543,7 +545,7 @@ impl Live {
             buffers.push(encoder.finish());
             sc.gpu.queue.submit(buffers);
             let image = off.read_image(&sc.gpu)?;
-            image.save(path).map_err(|e| LiveError::Screenshot {
+            crate::fileio::save_image(&image.into(), path).map_err(|e| LiveError::Screenshot {
                 path: path.to_path_buf(),
                 message: e.to_string(),
             })
@@ -634,7 +636,9 @@ impl Live {
         if let Some(path) = self.screenshot_on_exit.take() {
             if let Some((jobs, _)) = self.build_ui() {
                 match self.screenshot(&jobs, &path) {
-                    Ok(()) => println!("saved {}", path.display()),
+                    Ok(()) => {
+                        let _ = crate::say!("saved {}", path.display());
+                    }
                     Err(e) => self.error = Some(e),
                 }
             }

@@ -41,6 +41,8 @@ pub struct ViewArgs {
 #[derive(Debug, thiserror::Error)]
 pub enum ViewerError {
     #[error(transparent)]
+    Stdout(#[from] crate::fileio::StdoutError),
+    #[error(transparent)]
     Scene(#[from] SceneError),
     #[error(transparent)]
     Params(#[from] ParamsError),
@@ -135,12 +137,12 @@ fn headless_fallback(scene: &HeadScene, fixed: Option<Params>) -> Result<(), Vie
     let image = render_image(&gpu, scene, &params, &camera, SnapshotOptions::default())?;
     let path = PathBuf::from("facemirror-head.png");
     save_png(&image, &path)?;
-    println!("wrote {} ({})", path.display(), gpu.describe());
+    crate::say!("wrote {} ({})", path.display(), gpu.describe())?;
     Ok(())
 }
 
 fn save_png(image: &image::RgbaImage, path: &Path) -> Result<(), ViewerError> {
-    image.save(path).map_err(|e| ViewerError::Screenshot {
+    crate::fileio::save_image(&image.clone().into(), path).map_err(|e| ViewerError::Screenshot {
         path: path.to_path_buf(),
         message: e.to_string(),
     })
@@ -326,7 +328,7 @@ impl Viewer {
             .map_or(0, |d| d.as_millis());
         let path = PathBuf::from(format!("facemirror-{stamp}.png"));
         save_png(&image, &path)?;
-        println!("saved {}", path.display());
+        crate::say!("saved {}", path.display())?;
         Ok(())
     }
 

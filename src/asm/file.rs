@@ -28,6 +28,11 @@ pub enum ModelFileError {
         path: PathBuf,
         source: std::io::Error,
     },
+    #[error("{path}: cannot write the landmark model: {source}")]
+    Write {
+        path: PathBuf,
+        source: std::io::Error,
+    },
     #[error("{path}: not a facemirror landmark model (wrong magic bytes)")]
     Foreign { path: PathBuf },
     #[error("{path}: landmark model version {found}, this build reads version {MODEL_VERSION}")]
@@ -334,18 +339,23 @@ impl AsmModel {
 
     /// Loads a model file.
     pub fn load(path: &Path) -> Result<AsmModel, ModelFileError> {
-        let bytes = std::fs::read(path).map_err(|source| ModelFileError::Io {
-            path: path.to_path_buf(),
-            source,
-        })?;
+        let bytes =
+            crate::fileio::read_bytes(path, crate::fileio::MAX_BINARY_BYTES).map_err(|source| {
+                ModelFileError::Io {
+                    path: path.to_path_buf(),
+                    source,
+                }
+            })?;
         AsmModel::from_bytes(&bytes, path)
     }
 
     /// Writes the model file.
     pub fn save(&self, path: &Path) -> Result<(), ModelFileError> {
-        std::fs::write(path, self.to_bytes()).map_err(|source| ModelFileError::Io {
-            path: path.to_path_buf(),
-            source,
+        crate::fileio::write_atomic(path, &self.to_bytes()).map_err(|source| {
+            ModelFileError::Write {
+                path: path.to_path_buf(),
+                source,
+            }
         })
     }
 }

@@ -110,9 +110,11 @@ pub fn parse_pts(text: &str, path: &Path) -> Result<Vec<[f64; 2]>, PtsError> {
 
 /// Reads a `.pts` file.
 pub fn read_pts(path: &Path) -> Result<Vec<[f64; 2]>, PtsError> {
-    let text = std::fs::read_to_string(path).map_err(|source| PtsError::Io {
-        path: path.to_path_buf(),
-        source,
+    let text = crate::fileio::read_text(path, crate::fileio::MAX_TEXT_BYTES).map_err(|source| {
+        PtsError::Io {
+            path: path.to_path_buf(),
+            source,
+        }
     })?;
     parse_pts(&text, path)
 }
@@ -129,8 +131,10 @@ pub fn format_pts(points: &[[f64; 2]]) -> String {
 
 /// Writes a `.pts` file.
 pub fn write_pts(path: &Path, points: &[[f64; 2]]) -> Result<(), PtsError> {
-    std::fs::write(path, format_pts(points)).map_err(|source| PtsError::Io {
-        path: path.to_path_buf(),
-        source,
+    crate::fileio::write_atomic(path, format_pts(points).as_bytes()).map_err(|source| {
+        PtsError::Io {
+            path: path.to_path_buf(),
+            source,
+        }
     })
 }

@@ -58,7 +58,7 @@ pub fn export_obj(
         let _ = writeln!(s, "f {a}/{a}/{a} {b}/{b}/{b} {c}/{c}/{c}");
     }
     let write = |path: &Path, text: &str| {
-        std::fs::write(path, text).map_err(|source| ObjError::Write {
+        crate::fileio::write_atomic(path, text.as_bytes()).map_err(|source| ObjError::Write {
             path: path.to_path_buf(),
             source,
         })
@@ -81,6 +81,13 @@ pub fn import_neutral_obj(model: &CandideModel, path: &Path) -> Result<CandideMo
         single_index: false,
         ..Default::default()
     };
+    // tobj opens the path itself: refuse a device or FIFO (tobj aborted on /dev/zero).
+    crate::fileio::check_regular(path, crate::fileio::MAX_TEXT_BYTES).map_err(|e| {
+        ObjError::Read {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        }
+    })?;
     let (models, _) = tobj::load_obj(path, &options).map_err(|e| ObjError::Read {
         path: path.to_path_buf(),
         message: e.to_string(),

@@ -252,10 +252,13 @@ impl Params {
 
     /// Reads the first params object of a JSON or JSON-lines file.
     pub fn load_json(model: &CandideModel, path: &Path) -> Result<Params, ParamsError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ParamsError::Io {
-            path: path.to_path_buf(),
-            source,
-        })?;
+        let text =
+            crate::fileio::read_text(path, crate::fileio::MAX_TEXT_BYTES).map_err(|source| {
+                ParamsError::Io {
+                    path: path.to_path_buf(),
+                    source,
+                }
+            })?;
         let mut stream = serde_json::Deserializer::from_str(&text).into_iter::<Value>();
         match stream.next() {
             Some(Ok(v)) => Params::from_json(model, &v, path),

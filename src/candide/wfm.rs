@@ -220,9 +220,11 @@ impl<'a> Cursor<'a> {
 
 /// Reads a `.wfm` file from disk.
 pub fn read_wfm(path: &Path) -> Result<CandideModel, WfmError> {
-    let text = std::fs::read_to_string(path).map_err(|source| WfmError::Io {
-        path: path.to_path_buf(),
-        source,
+    let text = crate::fileio::read_text(path, crate::fileio::MAX_TEXT_BYTES).map_err(|source| {
+        WfmError::Io {
+            path: path.to_path_buf(),
+            source,
+        }
     })?;
     parse_wfm(&text, path)
 }

@@ -13,6 +13,12 @@
 
 use std::path::{Path, PathBuf};
 
+/// The largest cascade file read: OpenCV's largest (`frontalface_alt_tree`) is 2.6 MB.
+pub const MAX_CASCADE_BYTES: u64 = 32 << 20;
+/// XML nodes a cascade may have (`frontalface_alt_tree` has about 0.25 million), so that a
+/// file of deeply nested tags is refused without building a tree of tens of millions.
+pub const MAX_CASCADE_NODES: u32 = 1_000_000;
+
 /// Why a cascade file could not be used.
 #[derive(Debug, thiserror::Error)]
 pub enum CascadeError {
@@ -145,19 +151,28 @@ impl Cascade {
     /// Loads a cascade by name or path (see [`Cascade::locate`]).
     pub fn load(name_or_path: &str) -> Result<Cascade, CascadeError> {
         let path = Self::locate(name_or_path)?;
-        let text = std::fs::read_to_string(&path).map_err(|source| CascadeError::Io {
-            path: path.clone(),
-            source,
+        let text = crate::fileio::read_text(&path, MAX_CASCADE_BYTES).map_err(|source| {
+            CascadeError::Io {
+                path: path.clone(),
+                source,
+            }
         })?;
         Self::parse(&text, &path)
     }
 
     /// Parses cascade XML in either layout; `path` is used in errors.
     pub fn parse(text: &str, path: &Path) -> Result<Cascade, CascadeError> {
-        let doc = roxmltree::Document::parse(text).map_err(|e| CascadeError::Format {
-            path: path.to_path_buf(),
-            line: e.pos().row,
-            message: format!("not well-formed XML: {e}"),
+        let options = roxmltree::ParsingOptions {
+            allow_dtd: false,
+            nodes_limit: MAX_CASCADE_NODES,
+            ..Default::default()
+        };
+        let doc = roxmltree::Document::parse_with_options(text, options).map_err(|e| {
+            CascadeError::Format {
+                path: path.to_path_buf(),
+                line: e.pos().row,
+                message: format!("not well-formed XML: {e}"),
+            }
         })?;
         let p = Parser { doc: &doc, path };
         let root = doc.root_element();

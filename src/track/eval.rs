@@ -45,9 +45,11 @@ pub type ReferenceFrame = Option<Vec<[f64; 2]>>;
 /// (the format of `video/reference/*.dlib.jsonl`), the first face of each frame, indexed
 /// by frame number.
 pub fn read_reference(path: &Path) -> Result<Vec<ReferenceFrame>, ReferenceError> {
-    let text = std::fs::read_to_string(path).map_err(|source| ReferenceError::Io {
-        path: path.to_path_buf(),
-        source,
+    let text = crate::fileio::read_text(path, crate::fileio::MAX_TEXT_BYTES).map_err(|source| {
+        ReferenceError::Io {
+            path: path.to_path_buf(),
+            source,
+        }
     })?;
     parse_reference(&text).map_err(|(line, message)| ReferenceError::Line {
         path: path.to_path_buf(),
