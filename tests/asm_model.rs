@@ -206,6 +206,46 @@ proptest! {
     }
 }
 
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(64))]
+    /// Any 8 bytes of a model overwritten with an absurd number (negative, huge, NaN) and
+    /// resealed: the model is refused, or it loads and searches a real face to finite
+    /// points, with no confidence when the search ran off.
+    #[test]
+    fn mangled_numbers_are_refused_or_search_safely(
+        at in 0usize..4000,
+        which in 0usize..6,
+        far in 0usize..2_000_000,
+    ) {
+        let bytes = small_model().to_bytes();
+        let mut body = bytes[..bytes.len() - 8].to_vec();
+        let value = [-3.0f64, f64::NAN, 1e300, -1e-300, 0.0, f64::INFINITY][which];
+        // Half the edits land in the header and settings, half anywhere.
+        let pos = if far % 2 == 0 { 12 + at % 600 } else { far % (body.len() - 8) };
+        body[pos..pos + 8].copy_from_slice(&value.to_le_bytes());
+        if let Ok(m) = AsmModel::from_bytes(&reseal(body), Path::new("m.bin")) {
+            let photo = faces("val")[3].clone();
+            let gray = facemirror::detect::to_gray(&facemirror::imageio::load_rgb(&photo).unwrap());
+            let (w, h) = (gray.width() as f64, gray.height() as f64);
+            let fit = m.search_box(&gray, [w * 0.3, h * 0.3, w * 0.4, h * 0.4], 0);
+            prop_assert!(fit.points.iter().flatten().all(|v| v.is_finite()), "{:?}", &fit.points[..3]);
+            prop_assert!((0.0..=1.0).contains(&fit.confidence));
+        }
+    }
+}
+
+#[test]
+fn a_model_naming_a_file_as_its_cascade_is_refused() {
+    let mut m = small_model().clone();
+    m.cascades[0].name = "/etc/passwd".into();
+    let e = AsmModel::from_bytes(&m.to_bytes(), Path::new("m.bin")).unwrap_err();
+    assert!(e.to_string().contains("never names a file"), "{e}");
+    let mut m = small_model().clone();
+    m.settings.shape_limit = -1.0;
+    let e = AsmModel::from_bytes(&m.to_bytes(), Path::new("m.bin")).unwrap_err();
+    assert!(e.to_string().contains("shape limit -1"), "{e}");
+}
+
 #[test]
 fn the_committed_model_keeps_its_accuracy_on_val() {
     let lm = FaceLandmarker::new(None).expect("assets/asm68.bin is committed");

@@ -260,7 +260,7 @@ impl AsmModel {
         let mean = DVector::from_vec(r.f64s(2 * n, "the shape model")?);
         let variances = r.f64s(modes, "the shape model")?;
         let mode_m = DMatrix::from_vec(2 * n, modes, r.f64s(2 * n * modes, "the shape model")?);
-        let reference = r
+        let reference: Vec<[f64; 2]> = r
             .f64s(2 * n, "the reference shape")?
             .chunks_exact(2)
             .map(|c| [c[0], c[1]])
@@ -315,8 +315,31 @@ impl AsmModel {
         if r.at != body.len() {
             return Err(r.invalid(format!("{} bytes after the last stage", body.len() - r.at)));
         }
-        if variances.iter().any(|&v| v <= 0.0) || steps.iter().any(|&s| s <= 0.0) {
-            return Err(r.invalid("a non-positive variance or step".into()));
+        if variances.iter().any(|&v| !(v > 0.0 && v.is_finite()))
+            || steps.iter().any(|&s| !(s > 0.0 && s <= 64.0))
+        {
+            return Err(r.invalid("a variance or step that is not positive and finite".into()));
+        }
+        check_ranges(&settings, &cascades).map_err(|what| r.invalid(what))?;
+        let all_finite = mean
+            .iter()
+            .chain(mode_m.iter())
+            .chain(basis.iter())
+            .all(|v| v.is_finite())
+            && reference.iter().flatten().all(|v| v.is_finite())
+            && ag.iter().all(|v| v.is_finite())
+            && point_means.iter().flatten().all(|v| v.is_finite())
+            && st.iter().all(|s| {
+                let u = &s.update;
+                s.step.is_finite()
+                    && u.x_mean
+                        .iter()
+                        .chain(&u.y_mean)
+                        .chain(&u.weights)
+                        .all(|v| v.is_finite())
+            });
+        if !all_finite {
+            return Err(r.invalid("a value that is not finite".into()));
         }
         Ok(AsmModel {
             settings,
@@ -358,6 +381,44 @@ impl AsmModel {
             }
         })
     }
+}
+
+/// Every setting and box map within the range training can produce: a model file that
+/// says otherwise would make search clamp with reversed bounds or place shapes nowhere.
+/// Cascades are named, never given as paths: a model must not make us open a file.
+fn check_ranges(s: &AsmSettings, cascades: &[CascadeMap]) -> Result<(), String> {
+    let within = |v: f64, lo: f64, hi: f64| v.is_finite() && (lo..=hi).contains(&v);
+    if !within(s.face_width, 10.0, 1000.0) {
+        return Err(format!("face width {}", s.face_width));
+    }
+    if !within(s.shape_limit, 0.1, 10.0) {
+        return Err(format!(
+            "shape limit {} (0.1 to 10 standard deviations)",
+            s.shape_limit
+        ));
+    }
+    if !within(s.variance_share, 0.0, 1.0) || !within(s.ridge, 0.0, 1e6) {
+        return Err(format!(
+            "variance share {} or ridge {}",
+            s.variance_share, s.ridge
+        ));
+    }
+    for c in cascades {
+        if !crate::detect::NAMED_CASCADES
+            .iter()
+            .any(|(n, _)| *n == c.name)
+        {
+            return Err(format!(
+                "cascade `{}` is not one of the named cascades (a model never names a file)",
+                c.name.escape_debug()
+            ));
+        }
+        let m = c.map;
+        if !(within(m.cx, -2.0, 3.0) && within(m.cy, -2.0, 3.0) && within(m.scale, 1e-6, 1.0)) {
+            return Err(format!("the box map of cascade `{}`", c.name));
+        }
+    }
+    Ok(())
 }
 
 /// Where the committed model is looked for when no path is given:

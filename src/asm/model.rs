@@ -563,6 +563,15 @@ impl AsmModel {
             Some(f) => self.agreement_of(&f),
             None => self.point_agreement(pyr, &shape),
         };
+        if !shape.iter().flatten().all(|v| v.is_finite()) {
+            // A search that ran off to infinity (absurd model numbers): no points to trust.
+            return AsmFit {
+                quality: vec![0.0; start.len()],
+                points: start.to_vec(),
+                confidence: 0.0,
+                stages: 0,
+            };
+        }
         let span = (self.agreement_good - self.agreement_bad).max(1e-6);
         let quality: Vec<f64> = agreement
             .iter()
