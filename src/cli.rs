@@ -22,7 +22,45 @@ pub fn parse_size(s: &str) -> Result<(u32, u32), String> {
     if w == 0 || h == 0 {
         return Err(format!("`{s}`: width and height must be at least 1"));
     }
+    if w > MAX_IMAGE_SIDE || h > MAX_IMAGE_SIDE {
+        return Err(format!(
+            "`{s}`: width and height must be at most {MAX_IMAGE_SIDE} (the largest texture \
+             every Vulkan adapter can draw into)"
+        ));
+    }
     Ok((w, h))
+}
+
+/// The largest side of a rendered image: wgpu's default `max_texture_dimension_2d`, which
+/// every adapter offers.
+pub const MAX_IMAGE_SIDE: u32 = 8192;
+
+/// Parses a frame rate: a finite number of frames per second in (0, 1000].
+pub fn parse_fps(s: &str) -> Result<f64, String> {
+    let v: f64 = s
+        .trim()
+        .parse()
+        .map_err(|_| format!("`{s}`: not a number of frames per second"))?;
+    if !(v.is_finite() && v > 0.0 && v <= 1000.0) {
+        return Err(format!(
+            "`{s}`: the frame rate must be above 0 and at most 1000"
+        ));
+    }
+    Ok(v)
+}
+
+/// Parses a duration in seconds: finite, from 0 to a year.
+pub fn parse_seconds(s: &str) -> Result<f64, String> {
+    let v: f64 = s
+        .trim()
+        .parse()
+        .map_err(|_| format!("`{s}`: not a number of seconds"))?;
+    if !(v.is_finite() && (0.0..=3.2e7).contains(&v)) {
+        return Err(format!(
+            "`{s}`: seconds must be from 0 to 32000000 (a year)"
+        ));
+    }
+    Ok(v)
 }
 
 /// Parses a multisample count: 1 (off) or 4.

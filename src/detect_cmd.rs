@@ -61,6 +61,8 @@ pub enum DetectCmdError {
     SomeFailed { failed: usize, total: usize },
     #[error("cannot start {0} threads: {1}")]
     Threads(u32, String),
+    #[error("--max-size {max} is below --min-size {min}: no face could be found")]
+    Sizes { min: u32, max: u32 },
 }
 
 /// Expands folders into their image files, sorted; files are kept as given.
@@ -87,6 +89,12 @@ pub fn expand_inputs(inputs: &[PathBuf]) -> Result<Vec<PathBuf>, DetectCmdError>
 }
 
 pub fn run(args: &DetectArgs) -> Result<(), DetectCmdError> {
+    if let Some(max) = args.max_size.filter(|&m| m < args.min_size) {
+        return Err(DetectCmdError::Sizes {
+            min: args.min_size,
+            max,
+        });
+    }
     let cascade = Cascade::load(&args.cascade)?;
     let files = expand_inputs(&args.inputs)?;
     let params = DetectParams {

@@ -21,33 +21,48 @@ struct Cli {
     command: Option<Command>,
 }
 
+// Every subcommand lets "-1" reach its value parser, which then names the valid range
+// (clap would otherwise call it an unexpected argument).
 #[derive(Subcommand)]
 enum Command {
     /// The live mirror: webcam → tracker → 3-D head, in a window (the default).
+    #[command(allow_negative_numbers = true)]
     Live(facemirror::app::LiveArgs),
     /// List the cameras.
+    #[command(allow_negative_numbers = true)]
     Cameras,
     /// Open the demo viewer: the head plays each AU in turn, or shows a params file.
+    #[command(allow_negative_numbers = true)]
     View(facemirror::app::ViewArgs),
     /// Render the head to a PNG without any window or display server.
+    #[command(allow_negative_numbers = true)]
     Render(RenderArgs),
     /// Write the deformed head as an OBJ with texture coordinates, normals and a .mtl.
+    #[command(allow_negative_numbers = true)]
     ExportObj(ExportArgs),
     /// Detect faces with an OpenCV cascade; one JSON object per image.
+    #[command(allow_negative_numbers = true)]
     Detect(facemirror::detect_cmd::DetectArgs),
     /// Find faces and place 68 landmarks on each; one JSON object per image.
+    #[command(allow_negative_numbers = true)]
     Landmarks(facemirror::landmarks_cmd::LandmarksArgs),
     /// Landmark accuracy on annotated images (default: faces68/val).
+    #[command(allow_negative_numbers = true)]
     Eval(facemirror::landmarks_cmd::EvalArgs),
     /// Fit CANDIDE-3 (pose, AUs, SUs) to the faces of a `landmarks` JSON-lines file.
+    #[command(allow_negative_numbers = true)]
     Fit(facemirror::fit_cmd::FitArgs),
     /// Track a face through a video or a folder of frames: per-frame parameters as CSV or JSON.
+    #[command(allow_negative_numbers = true)]
     Track(facemirror::track_cmd::TrackArgs),
     /// Measure the tracker over time: real clips against dlib's points, moving sequences against the truth.
+    #[command(allow_negative_numbers = true)]
     EvalTrack(facemirror::eval_track_cmd::EvalTrackArgs),
     /// Train the landmark model (default: on faces68/train, into assets/asm68.bin).
+    #[command(allow_negative_numbers = true)]
     TrainAsm(facemirror::landmarks_cmd::TrainArgs),
     /// Time one head frame (with and without MSAA) against an empty frame.
+    #[command(allow_negative_numbers = true)]
     Bench(facemirror::bench::BenchArgs),
 }
 

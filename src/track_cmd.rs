@@ -38,7 +38,7 @@ pub struct TrackArgs {
     #[arg(long, value_name = "N", default_value_t = 0)]
     pub calibrate: usize,
     /// Frame rate of a folder's frames (for timestamps and smoothing; a video has its own).
-    #[arg(long, default_value_t = 30.0)]
+    #[arg(long, default_value_t = 30.0, value_parser = crate::cli::parse_fps)]
     pub fps: f64,
     /// No One-Euro smoothing of the landmarks (the parameters are fitted to them).
     #[arg(long)]

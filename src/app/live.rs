@@ -49,7 +49,7 @@ pub struct LiveArgs {
     #[arg(long, value_name = "VIDEO|DIR")]
     pub input: Option<PathBuf>,
     /// Frame rate of an image folder given as --input.
-    #[arg(long, default_value_t = 30.0)]
+    #[arg(long, default_value_t = 30.0, value_parser = crate::cli::parse_fps)]
     pub fps: f64,
     /// Landmark model (default: assets/asm68.bin).
     #[arg(long, value_name = "FILE")]
@@ -66,7 +66,7 @@ pub struct LiveArgs {
     #[arg(long, value_name = "N")]
     pub exit_after: Option<u64>,
     /// Quit after this many seconds (for tests and demos).
-    #[arg(long, value_name = "SECONDS")]
+    #[arg(long, value_name = "SECONDS", value_parser = crate::cli::parse_seconds)]
     pub exit_after_seconds: Option<f64>,
     /// Save a screenshot of the window to FILE when quitting.
     #[arg(long, value_name = "FILE.png")]

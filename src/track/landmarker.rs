@@ -48,6 +48,11 @@ pub fn load_model(path: Option<&std::path::Path>) -> Result<AsmModel, Landmarker
     if let Some(p) = path {
         return Ok(AsmModel::load(p)?);
     }
+    // A model named in the environment is as explicit as `--model`: a missing one is an
+    // error, not a silent fallback to another model.
+    if let Some(p) = std::env::var_os("FACEMIRROR_ASM") {
+        return Ok(AsmModel::load(std::path::Path::new(&p))?);
+    }
     let candidates = default_model_paths();
     match candidates.iter().find(|p| p.is_file()) {
         Some(p) => Ok(AsmModel::load(p)?),
