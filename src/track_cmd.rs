@@ -68,6 +68,15 @@ pub enum TrackCmdError {
     Output { path: PathBuf, message: String },
     #[error("{failed} of {total} frames could not be read")]
     SomeFailed { failed: usize, total: usize },
+    #[error("{path}: the video ended after {got} of the {expected} frames its header announces ({lacking} missing; the rows for the frames read are written)")]
+    ShortVideo {
+        path: PathBuf,
+        got: usize,
+        expected: usize,
+        lacking: usize,
+    },
+    #[error("stopped by a signal after {frames} frames; the rows of those frames are written")]
+    Interrupted { frames: usize },
 }
 
 fn column_name(prefix: &str, name: &str) -> String {
@@ -149,6 +158,12 @@ pub fn json_row(model: &CandideModel, r: &TrackResult) -> serde_json::Value {
 /// `facemirror track`.
 pub fn run(args: &TrackArgs, data: &DataDirs) -> Result<(), TrackCmdError> {
     let mut source = open_input(&args.input, args.fps)?;
+    // Only a video announces its length; a folder holds what it holds.
+    let announced = if args.input.is_dir() {
+        None
+    } else {
+        source.len_hint()
+    };
     let scene = HeadScene::load(data, None, None)?;
     let model = &scene.model;
     let landmarker = FaceLandmarker::new(args.model.as_deref())?;
@@ -164,12 +179,15 @@ pub fn run(args: &TrackArgs, data: &DataDirs) -> Result<(), TrackCmdError> {
         path: out_path.clone(),
         message: format!("cannot write: {e}"),
     };
-    let mut out: Box<dyn Write> = match &args.out {
-        Some(p) => Box::new(std::io::BufWriter::new(
-            std::fs::File::create(p).map_err(out_err)?,
-        )),
-        None => Box::new(std::io::BufWriter::new(std::io::stdout())),
+    let mut out = match &args.out {
+        Some(p) => RowSink::File(crate::fileio::AtomicFile::create(p).map_err(out_err)?),
+        None => RowSink::Stdout(std::io::BufWriter::new(std::io::stdout())),
     };
+    // SIGINT and SIGTERM end the loop between frames, so the file gets whole rows.
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(signal, stop.clone()).map_err(out_err)?;
+    }
     let gpu = match &args.screenshots {
         Some(d) => {
             std::fs::create_dir_all(d).map_err(|e| TrackCmdError::Output {
@@ -181,7 +199,7 @@ pub fn run(args: &TrackArgs, data: &DataDirs) -> Result<(), TrackCmdError> {
         None => None,
     };
     if !args.json {
-        writeln!(out, "{}", csv_header(model)).map_err(out_err)?;
+        out.row(&csv_header(model), &out_err)?;
     }
     let bar = if args.quiet {
         indicatif::ProgressBar::hidden()
@@ -189,7 +207,12 @@ pub fn run(args: &TrackArgs, data: &DataDirs) -> Result<(), TrackCmdError> {
         indicatif::ProgressBar::new(source.len_hint().unwrap_or(0) as u64)
     };
     let (mut failed, mut total) = (0, 0);
+    let mut interrupted = false;
     while let Some(frame) = source.next_frame() {
+        if stop.load(std::sync::atomic::Ordering::Relaxed) {
+            interrupted = true;
+            break;
+        }
         total += 1;
         bar.inc(1);
         let frame = match frame {
@@ -206,10 +229,7 @@ pub fn run(args: &TrackArgs, data: &DataDirs) -> Result<(), TrackCmdError> {
         } else {
             csv_row(&result)
         };
-        if writeln!(out, "{line}").is_err() && args.out.is_none() {
-            // The reader went away (a closed pipe).
-            return Ok(());
-        }
+        out.row(&line, &out_err)?;
         if let (Some(gpu), Some(dir)) = (&gpu, &args.screenshots) {
             if frame.index.is_multiple_of(args.every) {
                 let img = render_image(
@@ -234,9 +254,56 @@ pub fn run(args: &TrackArgs, data: &DataDirs) -> Result<(), TrackCmdError> {
         }
     }
     bar.finish_and_clear();
-    out.flush().map_err(out_err)?;
+    out.finish(&out_err)?;
+    if interrupted || stop.load(std::sync::atomic::Ordering::Relaxed) {
+        return Err(TrackCmdError::Interrupted { frames: total });
+    }
     if failed > 0 {
         return Err(TrackCmdError::SomeFailed { failed, total });
     }
+    if let Some(expected) = announced {
+        let lacking = expected.saturating_sub(total);
+        // Containers round their frame count; a frame or two short is not a cut.
+        if lacking > 2 && lacking * 100 > expected {
+            return Err(TrackCmdError::ShortVideo {
+                path: args.input.clone(),
+                got: total,
+                expected,
+                lacking,
+            });
+        }
+    }
     Ok(())
+}
+
+/// Where the rows go: a file written whole (renamed into place at the end) or standard
+/// output, whose failures are [`crate::fileio::StdoutError`]s (a closed pipe ends quietly).
+enum RowSink {
+    File(crate::fileio::AtomicFile),
+    Stdout(std::io::BufWriter<std::io::Stdout>),
+}
+
+impl RowSink {
+    fn row(
+        &mut self,
+        line: &str,
+        file_err: &dyn Fn(std::io::Error) -> TrackCmdError,
+    ) -> Result<(), TrackCmdError> {
+        match self {
+            RowSink::File(f) => writeln!(f, "{line}").map_err(file_err),
+            RowSink::Stdout(s) => {
+                writeln!(s, "{line}").map_err(|e| crate::fileio::StdoutError(e).into())
+            }
+        }
+    }
+
+    fn finish(
+        self,
+        file_err: &dyn Fn(std::io::Error) -> TrackCmdError,
+    ) -> Result<(), TrackCmdError> {
+        match self {
+            RowSink::File(f) => f.commit().map_err(file_err),
+            RowSink::Stdout(mut s) => s.flush().map_err(|e| crate::fileio::StdoutError(e).into()),
+        }
+    }
 }
