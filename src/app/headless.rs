@@ -20,6 +20,7 @@ pub fn fallback(
     scene: &HeadScene,
     landmarker: &FaceLandmarker,
     args: &LiveArgs,
+    why: &str,
 ) -> Result<(), LiveError> {
     let cameras = list_cameras();
     let camera_note = if cameras.is_empty() {
@@ -49,7 +50,7 @@ pub fn fallback(
         }
     };
     eprintln!(
-        "facemirror: no display (neither DISPLAY nor WAYLAND_DISPLAY is set), so no live window; \
+        "facemirror: {why}, so no live window; \
          {camera_note}. Showing the tracker on {name} instead."
     );
     let found = landmarker.run_rgb(&frame);

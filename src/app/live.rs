@@ -81,6 +81,8 @@ pub enum LiveError {
     #[error(transparent)]
     Scene(#[from] SceneError),
     #[error(transparent)]
+    Input(#[from] crate::capture::CaptureError),
+    #[error(transparent)]
     Landmarker(#[from] LandmarkerError),
     #[error(transparent)]
     Render(#[from] RenderError),
@@ -90,6 +92,8 @@ pub enum LiveError {
     Screenshot { path: PathBuf, message: String },
     #[error("{0}")]
     Headless(String),
+    #[error("{0}")]
+    Tracker(String),
 }
 
 /// Opens the live window. Without a display it says so and shows what the tracker does
@@ -101,15 +105,14 @@ pub fn run_live(data: &DataDirs, args: &LiveArgs) -> Result<(), LiveError> {
         args.look.texture.as_deref(),
     )?;
     let landmarker = FaceLandmarker::new(args.model.as_deref())?;
-    let no_display =
-        std::env::var_os("DISPLAY").is_none() && std::env::var_os("WAYLAND_DISPLAY").is_none();
-    let event_loop = if no_display {
-        None
-    } else {
-        EventLoop::<()>::with_user_event().build().ok()
-    };
-    let Some(event_loop) = event_loop else {
-        return super::headless::fallback(data, &scene, &landmarker, args);
+    if let Some(path) = &args.input {
+        // A file that cannot be read will not become readable: say so now rather than
+        // open a window that waits for it (a camera, unplugged, is retried instead).
+        crate::capture::open_input(path, args.fps)?;
+    }
+    let event_loop = match super::open_event_loop(|| EventLoop::<()>::with_user_event().build()) {
+        Ok(l) => l,
+        Err(why) => return super::headless::fallback(data, &scene, &landmarker, args, &why),
     };
     let source = match &args.input {
         Some(path) => SourceChoice::File {
@@ -185,9 +188,10 @@ pub fn run_live(data: &DataDirs, args: &LiveArgs) -> Result<(), LiveError> {
         .run_app(&mut app)
         .map_err(|e| LiveError::Window(e.to_string()))?;
     app.pipeline.stop();
-    match app.error {
-        Some(e) => Err(e),
-        None => Ok(()),
+    match (app.error, app.pipeline.failure()) {
+        (Some(e), _) => Err(e),
+        (None, Some(why)) => Err(LiveError::Tracker(why)),
+        (None, None) => Ok(()),
     }
 }
 

@@ -12,3 +12,25 @@ pub use panel::{PanelAction, PanelState};
 pub use pipeline::{CaptureStatus, LiveResult, Pipeline, SourceChoice, TrackerCommand, Waker};
 pub use slot::{Slot, Taken};
 pub use viewer::{run_viewer, ViewArgs};
+
+/// An event loop on the display, or why there is none: no display named, or one named
+/// that does not answer (said as such, not as "not set").
+fn open_event_loop<T: 'static>(
+    build: impl FnOnce() -> Result<winit::event_loop::EventLoop<T>, winit::error::EventLoopError>,
+) -> Result<winit::event_loop::EventLoop<T>, String> {
+    let display = std::env::var("DISPLAY").ok().filter(|d| !d.is_empty());
+    let wayland = std::env::var("WAYLAND_DISPLAY")
+        .ok()
+        .filter(|d| !d.is_empty());
+    if display.is_none() && wayland.is_none() {
+        return Err("no display (neither DISPLAY nor WAYLAND_DISPLAY is set)".into());
+    }
+    build().map_err(|e| {
+        let named = match (display, wayland) {
+            (Some(d), _) => format!("DISPLAY={d}"),
+            (None, Some(w)) => format!("WAYLAND_DISPLAY={w}"),
+            (None, None) => unreachable!("checked above"),
+        };
+        format!("{named} is set, but no display server answers there ({e})")
+    })
+}

@@ -148,6 +148,17 @@ pub struct Pipeline {
     commands: SyncSender<TrackerCommand>,
     waker: Waker,
     started: Instant,
+    /// Why tracking stopped, when a thread panicked or could not start.
+    failure: Arc<std::sync::Mutex<Option<String>>>,
+}
+
+/// The text of a panic's payload.
+fn panic_text(payload: &(dyn std::any::Any + Send)) -> String {
+    payload
+        .downcast_ref::<&str>()
+        .map(|s| s.to_string())
+        .or_else(|| payload.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "a panic without a message".into())
 }
 
 const RETRY: Duration = Duration::from_secs(2);
@@ -164,27 +175,61 @@ impl Pipeline {
         let frames = Arc::new(Slot::new());
         let results = Arc::new(Slot::new());
         let (commands, receiver) = sync_channel(8);
+        let failure = Arc::new(std::sync::Mutex::new(None));
+        let status = Arc::new(Slot::new());
         let tracker = {
             let (frames, results, waker) = (frames.clone(), results.clone(), waker.clone());
-            std::thread::Builder::new()
+            let (thread_failure, thread_status) = (failure.clone(), status.clone());
+            let spawned = std::thread::Builder::new()
                 .name("tracker".into())
                 .spawn(move || {
-                    tracker_loop(
-                        &landmarker,
-                        &model,
-                        settings,
-                        &frames,
-                        &results,
-                        &receiver,
-                        &waker,
-                    )
-                })
-                .ok()
+                    let run = std::panic::AssertUnwindSafe(|| {
+                        tracker_loop(
+                            &landmarker,
+                            &model,
+                            settings,
+                            &frames,
+                            &results,
+                            &receiver,
+                            &waker,
+                        )
+                    });
+                    // A failing tracker is seen: on stderr, over the head, and in the exit
+                    // status (see `Pipeline::failure`), never a window stuck on "no frames".
+                    if let Err(payload) = std::panic::catch_unwind(run) {
+                        let text = format!("tracking stopped: {}", panic_text(&*payload));
+                        eprintln!("facemirror: {text}");
+                        thread_status.put(CaptureStatus {
+                            text: text.clone(),
+                            running: false,
+                        });
+                        if let Ok(mut f) = thread_failure.lock() {
+                            *f = Some(text);
+                        }
+                        waker.wake();
+                    }
+                });
+            match spawned {
+                Ok(t) => Some(t),
+                Err(e) => {
+                    let text = format!("tracking stopped: cannot start the tracker thread: {e}");
+                    eprintln!("facemirror: {text}");
+                    status.put(CaptureStatus {
+                        text: text.clone(),
+                        running: false,
+                    });
+                    if let Ok(mut f) = failure.lock() {
+                        *f = Some(text);
+                    }
+                    None
+                }
+            }
         };
         let mut p = Pipeline {
             frames,
             results,
-            status: Arc::new(Slot::new()),
+            status,
+            failure,
             capture_stop: Arc::new(Slot::new()),
             capture_done: Arc::new(Slot::new()),
             capture: None,
@@ -221,13 +266,32 @@ impl Pipeline {
         let (frames, status, waker) =
             (self.frames.clone(), self.status.clone(), self.waker.clone());
         let started = self.started;
-        self.capture = std::thread::Builder::new()
+        let spawned = std::thread::Builder::new()
             .name("capture".into())
             .spawn(move || {
                 capture_loop(source, started, &frames, &status, &stop, &waker);
                 done.close();
-            })
-            .ok();
+            });
+        self.capture = match spawned {
+            Ok(t) => Some(t),
+            Err(e) => {
+                let text = format!("no camera images: cannot start the capture thread: {e}");
+                eprintln!("facemirror: {text}");
+                if let Ok(mut f) = self.failure.lock() {
+                    *f = Some(text.clone());
+                }
+                self.status.put(CaptureStatus {
+                    text,
+                    running: false,
+                });
+                None
+            }
+        };
+    }
+
+    /// Why tracking stopped, if a thread failed.
+    pub fn failure(&self) -> Option<String> {
+        self.failure.lock().ok().and_then(|f| f.clone())
     }
 
     /// The newest result, if one came since the last call.

@@ -72,15 +72,9 @@ pub fn run_viewer(data: &DataDirs, args: &ViewArgs) -> Result<(), ViewerError> {
         } else {
             None
         };
-    let no_display =
-        std::env::var_os("DISPLAY").is_none() && std::env::var_os("WAYLAND_DISPLAY").is_none();
-    let event_loop = if no_display {
-        None
-    } else {
-        EventLoop::new().ok()
-    };
-    let Some(event_loop) = event_loop else {
-        return headless_fallback(&scene, fixed);
+    let event_loop = match super::open_event_loop(EventLoop::new) {
+        Ok(l) => l,
+        Err(why) => return headless_fallback(&scene, fixed, &why),
     };
     let demo = args.demo || fixed.is_none();
     let mut app = Viewer {
@@ -112,9 +106,13 @@ pub fn run_viewer(data: &DataDirs, args: &ViewArgs) -> Result<(), ViewerError> {
     }
 }
 
-fn headless_fallback(scene: &HeadScene, fixed: Option<Params>) -> Result<(), ViewerError> {
+fn headless_fallback(
+    scene: &HeadScene,
+    fixed: Option<Params>,
+    why: &str,
+) -> Result<(), ViewerError> {
     eprintln!(
-        "facemirror: no display (neither DISPLAY nor WAYLAND_DISPLAY is set), so no viewer window; \
+        "facemirror: {why}, so no viewer window; \
          rendering one headless image instead (see `facemirror render --help` for more)"
     );
     let mut params = fixed.unwrap_or_else(|| scene.model.neutral_params());
