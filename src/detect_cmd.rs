@@ -187,17 +187,21 @@ impl DrawnNames {
             );
             parts.join("_")
         };
-        let count = |names: &[String], n: &String| names.iter().filter(|m| *m == n).count();
         let plain: Vec<String> = files.iter().map(|f| stem(f, 0)).collect();
-        let with_dirs: Vec<String> = files.iter().map(|f| stem(f, 8)).collect();
         let mut taken = std::collections::HashSet::new();
         let mut names = std::collections::HashMap::new();
         for (i, f) in files.iter().enumerate() {
-            let base = if count(&plain, &plain[i]) == 1 {
-                plain[i].clone()
-            } else {
-                with_dirs[i].clone()
-            };
+            // The fewest folder names that tell this file from the others of its stem.
+            let rivals: Vec<&PathBuf> = (0..files.len())
+                .filter(|&j| plain[j] == plain[i])
+                .map(|j| &files[j])
+                .collect();
+            let base = (0..=8)
+                .find(|&depth| {
+                    let mine = stem(f, depth);
+                    rivals.iter().filter(|g| stem(g, depth) == mine).count() == 1
+                })
+                .map_or_else(|| stem(f, 8), |depth| stem(f, depth));
             let mut name = format!("{base}.png");
             let mut k = 2;
             while !taken.insert(name.clone()) {

@@ -638,3 +638,219 @@ fn a_camera_that_does_not_exist_is_named() {
         "{lines:?}"
     );
 }
+
+/// A scratch folder of this test binary's own.
+fn scratch(name: &str) -> std::path::PathBuf {
+    let d = common::output_dir().join("hostile").join(name);
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+#[test]
+fn devices_and_fifos_are_refused_where_files_are_expected() {
+    let d = scratch("fifo");
+    let fifo = d.join("in.xml");
+    let made = Command::new("mkfifo").arg(&fifo).status().unwrap();
+    assert!(made.success());
+    let photo = common::data().find("photos/codait_bryan.jpg", "").unwrap();
+    let photo = photo.to_str().unwrap();
+    let f = fifo.to_str().unwrap();
+    // Each would block forever on the FIFO or read /dev/zero without end.
+    assert_fails_with(&["detect", "--cascade", f, photo], "not a regular file");
+    assert_fails_with(
+        &["detect", "--cascade", "/dev/zero", photo],
+        "not a regular file",
+    );
+    let out = facemirror(&["detect", f]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("in.xml: cannot read the image: it is not a regular file"),
+        "{err}"
+    );
+    assert_fails_with(
+        &["render", "--mesh", "/dev/zero", "--out", "x.png"],
+        "not a regular file",
+    );
+    assert_fails_with(&["track", "--input", f, "--quiet"], "not a regular file");
+    assert_fails_with(
+        &["landmarks", "--model", "/dev/zero", photo],
+        "not a regular file",
+    );
+}
+
+#[test]
+fn a_jpeg_claiming_a_huge_size_is_refused_from_its_header() {
+    let d = scratch("huge");
+    let photo = common::data().find("photos/codait_bryan.jpg", "").unwrap();
+    let mut bytes = std::fs::read(photo).unwrap();
+    // The SOF marker's height and width fields: 65500 × 65500 (12.9 GB decoded).
+    let sof = bytes
+        .windows(2)
+        .position(|w| w[0] == 0xFF && (w[1] == 0xC0 || w[1] == 0xC2))
+        .unwrap();
+    bytes[sof + 5..sof + 9].copy_from_slice(&[0xFF, 0xDC, 0xFF, 0xDC]);
+    bytes.truncate(sof + 400);
+    let p = d.join("huge.jpg");
+    std::fs::write(&p, bytes).unwrap();
+    let out = facemirror(&["detect", p.to_str().unwrap()]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("65500x65500, more than the"), "{err}");
+}
+
+#[test]
+fn failed_writes_are_errors_and_a_closed_pipe_is_quiet() {
+    let photo = common::data().find("photos/codait_bryan.jpg", "").unwrap();
+    let full = std::fs::File::options()
+        .write(true)
+        .open("/dev/full")
+        .unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_facemirror"))
+        .args(["detect", photo.to_str().unwrap()])
+        .stdout(full)
+        .output()
+        .unwrap();
+    assert!(!out.status.success(), "a full stdout is an error");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("cannot write to standard output"), "{err}");
+    assert_eq!(
+        err.matches("No space left").count(),
+        1,
+        "the cause said once: {err}"
+    );
+    // A reader that goes away after the first line: status 0, nothing on stderr.
+    let dir = photo.parent().unwrap();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_facemirror"))
+        .args(["detect", dir.to_str().unwrap()])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut first = [0u8; 1];
+    use std::io::Read;
+    child.stdout.take().unwrap().read_exact(&mut first).unwrap();
+    let out = child.wait_with_output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        out.stderr.is_empty(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    // An output file that cannot be written leaves nothing behind.
+    let d = scratch("nowrite");
+    let o = d.join("x");
+    assert_fails_with(
+        &["render", "--size", "32x32", "--out", o.to_str().unwrap()],
+        ".png or .jpg",
+    );
+    assert_fails_with(
+        &["export-obj", "--out", "/dev/full"],
+        "No space left on device",
+    );
+    assert_eq!(std::fs::read_dir(&d).unwrap().count(), 0, "no file left");
+}
+
+#[test]
+fn drawings_of_images_with_the_same_name_do_not_overwrite_each_other() {
+    let d = scratch("draw");
+    let photo = common::data().find("photos/codait_bryan.jpg", "").unwrap();
+    for sub in ["a", "b"] {
+        std::fs::create_dir_all(d.join(sub)).unwrap();
+        std::fs::copy(&photo, d.join(sub).join("x.jpg")).unwrap();
+    }
+    let out_dir = d.join("drawn");
+    let out = facemirror(&[
+        "detect",
+        "--draw",
+        out_dir.to_str().unwrap(),
+        d.join("a/x.jpg").to_str().unwrap(),
+        d.join("b/x.jpg").to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let mut names: Vec<String> = std::fs::read_dir(&out_dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    assert_eq!(names, ["a_x.png", "b_x.png"]);
+}
+
+#[test]
+fn a_video_cut_short_is_tracked_to_its_end_and_said_to_lack_frames() {
+    let d = scratch("short");
+    let clip = common::data()
+        .find("video/moving_capture5.mp4", "")
+        .unwrap();
+    let whole = d.join("whole.mp4");
+    let ok = Command::new("ffmpeg")
+        .args(["-v", "error", "-y", "-i"])
+        .arg(&clip)
+        .args([
+            "-frames:v",
+            "60",
+            "-c:v",
+            "mpeg4",
+            "-q:v",
+            "5",
+            "-movflags",
+            "+faststart",
+        ])
+        .arg(&whole)
+        .status()
+        .unwrap();
+    assert!(ok.success());
+    let bytes = std::fs::read(&whole).unwrap();
+    let cut = d.join("cut.mp4");
+    std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
+    let csv = d.join("cut.csv");
+    let out = facemirror(&[
+        "track",
+        "--input",
+        cut.to_str().unwrap(),
+        "--out",
+        csv.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("of the 60 frames its header announces"),
+        "{err}"
+    );
+    let rows = std::fs::read_to_string(&csv).unwrap().lines().count() - 1;
+    assert!((10..55).contains(&rows), "{rows} rows of the frames read");
+    // The whole clip: every frame, exit 0.
+    let out = facemirror(&["track", "--input", whole.to_str().unwrap(), "--quiet"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(String::from_utf8_lossy(&out.stdout).lines().count(), 61);
+}
+
+#[test]
+fn arguments_out_of_range_name_their_range() {
+    assert_fails_with(&["track", "--input", "x", "--fps", "0"], "above 0");
+    assert_fails_with(&["track", "--input", "x", "--fps", "NaN"], "above 0");
+    assert_fails_with(&["live", "--exit-after-seconds", "NaN"], "seconds must be");
+    assert_fails_with(
+        &["render", "--out", "a.png", "--size", "9000x100"],
+        "at most 8192",
+    );
+    assert_fails_with(
+        &["detect", "--min-size", "50", "--max-size", "20", "x.jpg"],
+        "below --min-size",
+    );
+    assert_fails_with(&["track", "--input", "x", "--every", "-1"], "'-1'");
+}

@@ -252,7 +252,10 @@ impl Live {
     }
 
     fn say(&mut self, text: String) {
-        let _ = crate::say!("{text}");
+        // The window goes on when standard output fails; the exit status reports it.
+        if let Err(e) = crate::say!("{text}") {
+            self.error.get_or_insert(e.into());
+        }
         self.message = Some((text, Instant::now()));
     }
 
@@ -641,7 +644,9 @@ impl Live {
             if let Some((jobs, _)) = self.build_ui() {
                 match self.screenshot(&jobs, &path) {
                     Ok(()) => {
-                        let _ = crate::say!("saved {}", path.display());
+                        if let Err(e) = crate::say!("saved {}", path.display()) {
+                            self.error.get_or_insert(e.into());
+                        }
                     }
                     Err(e) => self.error = Some(e),
                 }

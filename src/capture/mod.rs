@@ -54,10 +54,12 @@ pub fn open_input(path: &Path, fps: f64) -> Result<Box<dyn FrameSource + Send>, 
         Ok(Box::new(ImageFolder::open(path, fps)?))
     } else {
         // ffmpeg would wait forever on a FIFO and read a device without end.
-        crate::fileio::check_regular(path, u64::MAX).map_err(|e| CaptureError::Source {
-            path: path.to_path_buf(),
-            message: e.to_string(),
-        })?;
+        if path.exists() {
+            crate::fileio::check_regular(path, u64::MAX).map_err(|e| CaptureError::Source {
+                path: path.to_path_buf(),
+                message: e.to_string(),
+            })?;
+        }
         Ok(Box::new(VideoFile::open(path)?))
     }
 }
