@@ -118,7 +118,7 @@ fn main() -> ExitCode {
     match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
         // The reader of our output went away (`| head -1`): nothing more to say.
-        Err(e) if e.chain().any(facemirror::fileio::is_closed_pipe) => ExitCode::SUCCESS,
+        Err(e) if facemirror::fileio::is_closed_pipe(&*e) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("facemirror: error: {}", one_line(&e));
             ExitCode::FAILURE

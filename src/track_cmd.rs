@@ -207,10 +207,8 @@ pub fn run(args: &TrackArgs, data: &DataDirs) -> Result<(), TrackCmdError> {
         indicatif::ProgressBar::new(source.len_hint().unwrap_or(0) as u64)
     };
     let (mut failed, mut total) = (0, 0);
-    let mut interrupted = false;
     while let Some(frame) = source.next_frame() {
         if stop.load(std::sync::atomic::Ordering::Relaxed) {
-            interrupted = true;
             break;
         }
         total += 1;
@@ -255,7 +253,7 @@ pub fn run(args: &TrackArgs, data: &DataDirs) -> Result<(), TrackCmdError> {
     }
     bar.finish_and_clear();
     out.finish(&out_err)?;
-    if interrupted || stop.load(std::sync::atomic::Ordering::Relaxed) {
+    if stop.load(std::sync::atomic::Ordering::Relaxed) {
         return Err(TrackCmdError::Interrupted { frames: total });
     }
     if failed > 0 {

@@ -152,6 +152,23 @@ pub struct Pipeline {
     failure: Arc<std::sync::Mutex<Option<String>>>,
 }
 
+/// Says why tracking stopped: on stderr, over the head (the status slot) and, for the
+/// exit status, in `failure`.
+fn report_failure(
+    status: &Slot<CaptureStatus>,
+    failure: &std::sync::Mutex<Option<String>>,
+    text: String,
+) {
+    eprintln!("facemirror: {text}");
+    status.put(CaptureStatus {
+        text: text.clone(),
+        running: false,
+    });
+    if let Ok(mut f) = failure.lock() {
+        *f = Some(text);
+    }
+}
+
 /// The text of a panic's payload.
 fn panic_text(payload: &(dyn std::any::Any + Send)) -> String {
     payload
@@ -198,14 +215,7 @@ impl Pipeline {
                     // status (see `Pipeline::failure`), never a window stuck on "no frames".
                     if let Err(payload) = std::panic::catch_unwind(run) {
                         let text = format!("tracking stopped: {}", panic_text(&*payload));
-                        eprintln!("facemirror: {text}");
-                        thread_status.put(CaptureStatus {
-                            text: text.clone(),
-                            running: false,
-                        });
-                        if let Ok(mut f) = thread_failure.lock() {
-                            *f = Some(text);
-                        }
+                        report_failure(&thread_status, &thread_failure, text);
                         waker.wake();
                     }
                 });
@@ -213,14 +223,7 @@ impl Pipeline {
                 Ok(t) => Some(t),
                 Err(e) => {
                     let text = format!("tracking stopped: cannot start the tracker thread: {e}");
-                    eprintln!("facemirror: {text}");
-                    status.put(CaptureStatus {
-                        text: text.clone(),
-                        running: false,
-                    });
-                    if let Ok(mut f) = failure.lock() {
-                        *f = Some(text);
-                    }
+                    report_failure(&status, &failure, text);
                     None
                 }
             }
@@ -276,14 +279,7 @@ impl Pipeline {
             Ok(t) => Some(t),
             Err(e) => {
                 let text = format!("no camera images: cannot start the capture thread: {e}");
-                eprintln!("facemirror: {text}");
-                if let Ok(mut f) = self.failure.lock() {
-                    *f = Some(text.clone());
-                }
-                self.status.put(CaptureStatus {
-                    text,
-                    running: false,
-                });
+                report_failure(&self.status, &self.failure, text);
                 None
             }
         };
