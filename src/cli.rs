@@ -63,6 +63,18 @@ pub fn parse_seconds(s: &str) -> Result<f64, String> {
     Ok(v)
 }
 
+/// Parses an angle in degrees, −360 to 360.
+pub fn parse_degrees(s: &str) -> Result<f64, String> {
+    let v: f64 = s
+        .trim()
+        .parse()
+        .map_err(|_| format!("`{s}`: not a number of degrees"))?;
+    if !(v.is_finite() && (-360.0..=360.0).contains(&v)) {
+        return Err(format!("`{s}`: degrees must be from -360 to 360"));
+    }
+    Ok(v)
+}
+
 /// Parses a multisample count: 1 (off) or 4.
 pub fn parse_msaa(s: &str) -> Result<u32, String> {
     match s.trim() {

@@ -155,6 +155,54 @@ pub fn is_image_path(path: &Path) -> bool {
         .unwrap_or(false)
 }
 
+/// An image turned by `degrees` about its centre (positive: clockwise on screen, since y
+/// points down) onto a canvas just large enough to hold all of it, the border repeated
+/// outside; and the map from an original pixel position to its place in the result.
+///
+/// A pixel `q` of the result shows the original at `c + R(−φ)(q − m)`, with `c` and `m`
+/// the two centres and `R(φ)` the rotation by `φ` in image axes.
+///
+/// ```
+/// let img = image::RgbImage::from_pixel(4, 2, image::Rgb([9, 9, 9]));
+/// let (out, to_out) = facemirror::imageio::rotate_rgb(&img, 90.0);
+/// assert_eq!((out.width(), out.height()), (2, 4));
+/// let p = to_out([3.0, 0.0]);
+/// assert!((p[0] - 1.0).abs() < 1e-9 && (p[1] - 3.0).abs() < 1e-9);
+/// ```
+pub fn rotate_rgb(img: &RgbImage, degrees: f64) -> (RgbImage, impl Fn([f64; 2]) -> [f64; 2]) {
+    let (sin, cos) = degrees.to_radians().sin_cos();
+    let (w, h) = (img.width() as f64, img.height() as f64);
+    let ow = (w * cos.abs() + h * sin.abs()).round().max(1.0);
+    let oh = (w * sin.abs() + h * cos.abs()).round().max(1.0);
+    let c = [(w - 1.0) / 2.0, (h - 1.0) / 2.0];
+    let m = [(ow - 1.0) / 2.0, (oh - 1.0) / 2.0];
+    let mut out = RgbImage::new(ow as u32, oh as u32);
+    if img.width() > 0 && img.height() > 0 {
+        for (qx, qy, px) in out.enumerate_pixels_mut() {
+            let (u, v) = (qx as f64 - m[0], qy as f64 - m[1]);
+            let x = (c[0] + cos * u + sin * v).clamp(0.0, w - 1.0);
+            let y = (c[1] - sin * u + cos * v).clamp(0.0, h - 1.0);
+            let (x0, y0) = (x as u32, y as u32);
+            let (x1, y1) = (
+                (x0 + 1).min(img.width() - 1),
+                (y0 + 1).min(img.height() - 1),
+            );
+            let (fx, fy) = (x - x0 as f64, y - y0 as f64);
+            for ch in 0..3 {
+                let at = |x: u32, y: u32| img.get_pixel(x, y)[ch] as f64;
+                let top = at(x0, y0) + (at(x1, y0) - at(x0, y0)) * fx;
+                let bottom = at(x0, y1) + (at(x1, y1) - at(x0, y1)) * fx;
+                px[ch] = (top + (bottom - top) * fy).round() as u8;
+            }
+        }
+    }
+    let to_out = move |p: [f64; 2]| {
+        let (dx, dy) = (p[0] - c[0], p[1] - c[1]);
+        [m[0] + cos * dx - sin * dy, m[1] + sin * dx + cos * dy]
+    };
+    (out, to_out)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

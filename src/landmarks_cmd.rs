@@ -8,11 +8,12 @@ use serde_json::json;
 
 use crate::asm::{
     bounds, nme, read_pts, AsmModel, AsmSettings, FaceBox, ModelFileError, PtsError, TrainSample,
+    TreeSettings,
 };
 use crate::detect::{equalize_hist, to_gray, CascadeError, DetectorChain, Rect, DEFAULT_CHAIN};
 use crate::detect_cmd::{expand_inputs, for_each_image, DetectCmdError, DrawnNames};
 use crate::imageio::{load_rgb, ImageLoadError};
-use crate::track::{rect_f64, FaceLandmarker, ImageLandmarks, LandmarkerError};
+use crate::track::{rect_f64, FaceLandmarker, FaceLandmarks, ImageLandmarks, LandmarkerError};
 
 #[derive(Debug, Clone, clap::Args)]
 pub struct LandmarksArgs {
@@ -44,6 +45,9 @@ pub struct EvalArgs {
     /// Also write each image with its found (green) and true (red) points.
     #[arg(long, value_name = "DIR")]
     pub draw: Option<PathBuf>,
+    /// Turn every photo (and its points) by this many degrees first, clockwise on screen.
+    #[arg(long, value_name = "DEG", default_value_t = 0.0, value_parser = crate::cli::parse_degrees)]
+    pub rotate: f64,
 }
 
 #[derive(Debug, Clone, clap::Args)]
@@ -63,6 +67,31 @@ pub struct TrainArgs {
     /// Ridge strength.
     #[arg(long, default_value_t = AsmSettings::default().ridge)]
     pub ridge: f64,
+    /// Share of shape variance the PCA shape model keeps.
+    #[arg(long, default_value_t = AsmSettings::default().variance_share)]
+    pub variance_share: f64,
+    /// Keep the ridge stages of this model and train only its regression trees.
+    #[arg(long, value_name = "MODEL")]
+    pub base: Option<PathBuf>,
+    /// Regression-tree levels after the ridge stages (0, the default: none; they do not
+    /// yet beat the ridge stages on faces68/val, see the README).
+    #[arg(long, default_value_t = 0)]
+    pub tree_levels: usize,
+    /// Trees per level.
+    #[arg(long, default_value_t = TreeSettings::default().trees)]
+    pub trees: usize,
+    /// Starting shapes per face for the trees.
+    #[arg(long, default_value_t = TreeSettings::default().starts_per_face)]
+    pub tree_starts: usize,
+    /// Copies of each face the trees learn from (turned, scaled and relit at random).
+    #[arg(long, default_value_t = TreeSettings::default().warps)]
+    pub warps: usize,
+    /// Ridge stages run before the trees.
+    #[arg(long, default_value_t = TreeSettings::default().ridge_stages)]
+    pub ridge_stages: usize,
+    /// Share of each leaf's mean residual a tree applies.
+    #[arg(long, default_value_t = TreeSettings::default().shrinkage)]
+    pub shrinkage: f64,
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
@@ -196,6 +225,25 @@ fn annotated(dir: &Path) -> Result<Vec<PathBuf>, LandmarksCmdError> {
     Ok(out)
 }
 
+/// The found face whose points best match the true points: the bounding boxes of the two
+/// overlap with IoU > 0.3. The points, not the detector's box, decide, since a box from a
+/// small or turned detection can be far from the face's outline while its points are right.
+pub fn matching_fit(faces: &[FaceLandmarks], truth: &[[f64; 2]]) -> Option<usize> {
+    let outlines: Vec<Rect> = faces
+        .iter()
+        .map(|f| {
+            let (lo, hi) = bounds(&f.fit.points);
+            Rect {
+                x: lo[0] as i32,
+                y: lo[1] as i32,
+                w: (hi[0] - lo[0]) as i32,
+                h: (hi[1] - lo[1]) as i32,
+            }
+        })
+        .collect();
+    matching_face(&outlines, truth)
+}
+
 /// The face box that best matches the true points' bounding box (IoU > 0.3).
 pub fn matching_face(faces: &[Rect], truth: &[[f64; 2]]) -> Option<usize> {
     let (lo, hi) = bounds(truth);
@@ -270,17 +318,22 @@ pub fn evaluate(
     lm: &FaceLandmarker,
     dir: &Path,
     draw_dir: Option<&Path>,
+    rotate: f64,
 ) -> Result<EvalSummary, LandmarksCmdError> {
     let files = annotated(dir)?;
     let names = DrawnNames::new(&files);
     let mut errors = Vec::new();
     let mut ms = Vec::new();
     for f in &files {
-        let truth = read_pts(&f.with_extension("pts"))?;
-        let rgb = load_rgb(f)?;
+        let mut truth = read_pts(&f.with_extension("pts"))?;
+        let mut rgb = load_rgb(f)?;
+        if rotate != 0.0 {
+            let (turned, to_turned) = crate::imageio::rotate_rgb(&rgb, rotate);
+            truth = truth.into_iter().map(&to_turned).collect();
+            rgb = turned;
+        }
         let res = lm.run_rgb(&rgb);
-        let boxes: Vec<Rect> = res.faces.iter().map(|f| f.face_box).collect();
-        let hit = matching_face(&boxes, &truth);
+        let hit = matching_fit(&res.faces, &truth);
         errors.push(hit.map(|i| nme(&res.faces[i].fit.points, &truth)));
         if hit.is_some() {
             ms.push((
@@ -317,12 +370,13 @@ pub fn run_eval(args: &EvalArgs, data: &crate::data::DataDirs) -> Result<(), Lan
         None => default_faces_dir(data, "val")?,
     };
     make_dir(&args.draw)?;
-    let s = evaluate(&lm, &dir, args.draw.as_deref())?;
+    let s = evaluate(&lm, &dir, args.draw.as_deref(), args.rotate)?;
     if args.json {
         crate::say!(
             "{}",
             json!({
                 "data": dir.display().to_string(),
+                "rotate_degrees": args.rotate,
                 "faces": s.faces,
                 "nme_mean": s.mean,
                 "nme_median": s.median,
@@ -337,6 +391,9 @@ pub fn run_eval(args: &EvalArgs, data: &crate::data::DataDirs) -> Result<(), Lan
         )?;
     } else {
         crate::say!("{} ({} faces)", dir.display(), s.faces)?;
+        if args.rotate != 0.0 {
+            crate::say!("  every photo turned by {}°", args.rotate)?;
+        }
         crate::say!("  NME = mean point error / outer-eye-corner distance (points 37, 46)")?;
         crate::say!("  mean NME (detected faces)   {:.4}", s.mean)?;
         crate::say!("  median NME                  {:.4}", s.median)?;
@@ -416,17 +473,44 @@ pub fn run_train(args: &TrainArgs, data: &crate::data::DataDirs) -> Result<(), L
     let load_bar = bar(files.len(), "detecting");
     let samples = load_training_faces(&files, &chain, || load_bar.inc(1))?;
     load_bar.finish();
-    let settings = AsmSettings {
-        starts_per_face: args.starts.max(1),
-        ridge: args.ridge,
-        ..AsmSettings::default()
+    let mut model = match &args.base {
+        Some(base) => AsmModel::load(base)?,
+        None => {
+            let settings = AsmSettings {
+                starts_per_face: args.starts.max(1),
+                ridge: args.ridge,
+                variance_share: args.variance_share.clamp(0.5, 1.0),
+                max_modes: 136,
+                ..AsmSettings::default()
+            };
+            let train_bar = bar(1, "ridge stages");
+            let model = AsmModel::train(&samples, &DEFAULT_CHAIN, settings, |done, total| {
+                train_bar.set_length(total as u64);
+                train_bar.set_position(done as u64);
+            });
+            train_bar.finish();
+            model
+        }
     };
-    let train_bar = bar(1, "training");
-    let model = AsmModel::train(&samples, &DEFAULT_CHAIN, settings, |done, total| {
-        train_bar.set_length(total as u64);
-        train_bar.set_position(done as u64);
-    });
-    train_bar.finish();
+    if args.tree_levels > 0 && args.trees > 0 {
+        let trees = TreeSettings {
+            levels: args.tree_levels,
+            trees: args.trees,
+            starts_per_face: args.tree_starts.max(1),
+            shrinkage: args.shrinkage,
+            ridge_stages: args.ridge_stages,
+            warps: args.warps.max(1),
+            ..TreeSettings::default()
+        };
+        let tree_bar = bar(1, "trees");
+        model.train_refiner(&samples, trees, |done, total| {
+            tree_bar.set_length(total as u64);
+            tree_bar.set_position(done as u64);
+        });
+        tree_bar.finish();
+    } else {
+        model.refiner = None;
+    }
     if let Some(parent) = args.out.parent().filter(|p| !p.as_os_str().is_empty()) {
         std::fs::create_dir_all(parent).map_err(|e| path_err(parent, e))?;
     }

@@ -6,7 +6,7 @@ mod common;
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
-use facemirror::asm::{nme, AsmModel, AsmSettings, ModelFileError, Similarity};
+use facemirror::asm::{nme, AsmModel, AsmSettings, ModelFileError, Similarity, TreeSettings};
 use facemirror::detect::{DetectorChain, DEFAULT_CHAIN};
 use facemirror::landmarks_cmd::{evaluate, load_training_faces};
 use facemirror::track::FaceLandmarker;
@@ -250,18 +250,89 @@ fn a_model_naming_a_file_as_its_cascade_is_refused() {
 fn the_committed_model_keeps_its_accuracy_on_val() {
     let lm = FaceLandmarker::new(None).expect("assets/asm68.bin is committed");
     let dir = faces("val")[0].parent().unwrap().to_path_buf();
-    let s = evaluate(&lm, &dir, None).unwrap();
+    let s = evaluate(&lm, &dir, None, 0.0).unwrap();
     assert_eq!(s.faces, 200);
-    // Measured: mean 0.0452, 9.0 % failures, 11 faces not found (the README's table);
-    // the bounds sit just above, the failure bound at the floor.
+    // Measured: mean 0.0433, 8.5 % failures, 8 faces not found (the README's table);
+    // the bounds sit just above.
     assert!(s.mean <= MEAN_BOUND, "mean NME {:.4}", s.mean);
     assert!(s.fail_008 <= FAIL_BOUND, "failure rate {:.3}", s.fail_008);
     assert!(
-        s.detection_failures <= 12,
+        s.detection_failures <= 9,
         "{} faces not found",
         s.detection_failures
     );
 }
 
-const MEAN_BOUND: f64 = 0.047;
-const FAIL_BOUND: f64 = 0.10;
+const MEAN_BOUND: f64 = 0.045;
+const FAIL_BOUND: f64 = 0.095;
+
+/// The small model with two tree levels trained on 60 of its training faces.
+fn small_model_with_trees() -> &'static (AsmModel, Vec<facemirror::asm::TrainSample>) {
+    static MODEL: OnceLock<(AsmModel, Vec<facemirror::asm::TrainSample>)> = OnceLock::new();
+    MODEL.get_or_init(|| {
+        let chain = DetectorChain::standard().unwrap();
+        let samples = load_training_faces(&faces("train")[..60], &chain, || {}).unwrap();
+        let mut m = small_model().clone();
+        let settings = TreeSettings {
+            levels: 2,
+            trees: 40,
+            warps: 1,
+            starts_per_face: 2,
+            ridge_stages: 3,
+            ..TreeSettings::default()
+        };
+        m.train_refiner(&samples, settings, |_, _| {});
+        (m, samples)
+    })
+}
+
+#[test]
+fn tree_levels_lower_the_error_on_the_faces_they_learned_from() {
+    let (with, samples) = small_model_with_trees();
+    let without = small_model();
+    let (mut e_with, mut e_without) = (0.0, 0.0);
+    for s in samples {
+        let Some(b) = s.face_box else { continue };
+        let pyr = facemirror::asm::ImagePyramid::new(&s.gray);
+        let start = without.start_from_box(b.rect, b.cascade);
+        e_without += nme(&without.search(&pyr, &start, 0).points, &s.points);
+        e_with += nme(&with.search(&pyr, &start, 0).points, &s.points);
+    }
+    assert!(
+        e_with < 0.9 * e_without,
+        "with trees {e_with:.3}, without {e_without:.3} (sums over the faces)"
+    );
+}
+
+#[test]
+fn a_model_with_trees_round_trips_and_refuses_a_split_outside_its_pool() {
+    let (m, _) = small_model_with_trees();
+    let back = AsmModel::from_bytes(&m.to_bytes(), Path::new("m.bin")).unwrap();
+    assert_eq!(&back, m);
+    let mut bad = m.clone();
+    let r = bad.refiner.as_mut().unwrap();
+    r.levels[1].trees[7].splits[3].u = r.settings.pool as u16 + 2;
+    let e = AsmModel::from_bytes(&bad.to_bytes(), Path::new("m.bin")).unwrap_err();
+    assert!(e.to_string().contains("outside its pool"), "{e}");
+    let mut bad = m.clone();
+    bad.refiner.as_mut().unwrap().levels[0].anchors[5] = 68;
+    let e = AsmModel::from_bytes(&bad.to_bytes(), Path::new("m.bin")).unwrap_err();
+    assert!(e.to_string().contains("tied to no landmark"), "{e}");
+}
+
+#[test]
+fn tree_training_is_deterministic() {
+    let chain = DetectorChain::standard().unwrap();
+    let samples = load_training_faces(&faces("train")[230..250], &chain, || {}).unwrap();
+    let settings = TreeSettings {
+        levels: 1,
+        trees: 6,
+        warps: 2,
+        starts_per_face: 2,
+        ..TreeSettings::default()
+    };
+    let (mut a, mut b) = (small_model().clone(), small_model().clone());
+    a.train_refiner(&samples, settings.clone(), |_, _| {});
+    b.train_refiner(&samples, settings, |_, _| {});
+    assert_eq!(a.to_bytes(), b.to_bytes());
+}

@@ -9,6 +9,7 @@ mod pca;
 mod procrustes;
 mod pts;
 mod ridge;
+mod trees;
 
 pub use descriptor::{describe, FloatImage, ImagePyramid, DESCRIPTOR_LEN};
 pub use file::{default_model_paths, ModelFileError, MODEL_VERSION};
@@ -20,3 +21,4 @@ pub use procrustes::{
 };
 pub use pts::{format_pts, parse_pts, read_pts, write_pts, PtsError};
 pub use ridge::Ridge;
+pub use trees::{Split, Tree, TreeLevel, TreeRefiner, TreeSettings};

@@ -19,6 +19,7 @@ use super::landmarks::mirror_shape;
 use super::pca::{to_points, to_vector, ShapeModel};
 use super::procrustes::{align, align_weighted, generalised_procrustes, Similarity};
 use super::ridge::Ridge;
+use super::trees::{RefineSample, TreeRefiner, TreeSettings};
 
 /// Training settings, stored in the model file.
 #[derive(Debug, Clone, PartialEq)]
@@ -128,6 +129,8 @@ pub struct AsmModel {
     /// Training faces used, and how many had a detector box.
     pub trained_faces: u32,
     pub trained_boxes: u32,
+    /// Regression-tree levels run after the ridge stages, if trained.
+    pub refiner: Option<TreeRefiner>,
 }
 
 /// Result of a search.
@@ -197,6 +200,50 @@ impl Draws {
     fn below(&mut self, n: usize) -> usize {
         (self.next() % n.max(1) as u64) as usize
     }
+    /// Uniform in `[lo, hi)`.
+    fn within(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * ((self.next() >> 11) as f64 / (1u64 << 53) as f64)
+    }
+}
+
+/// Each training face, then `copies − 1` copies of it turned (±25°) and scaled (±15 %)
+/// about the face's centre and relit (gain 0.7–1.3, offset ±20 grey levels) at random: new
+/// pixels for the same face, so that what is learned is less tied to the photos. Copies
+/// have no detector box (their starts are drawn).
+fn warped_copies(samples: &[TrainSample], copies: usize, draws: &mut Draws) -> Vec<TrainSample> {
+    let mut out = Vec::with_capacity(samples.len() * copies.max(1));
+    for s in samples {
+        out.push(TrainSample {
+            gray: s.gray.clone(),
+            points: s.points.clone(),
+            face_box: s.face_box,
+        });
+        for _ in 1..copies.max(1) {
+            let angle = draws.within(-25.0, 25.0).to_radians();
+            let scale = draws.within(0.85, 1.15);
+            let (gain, offset) = (draws.within(0.7, 1.3), draws.within(-20.0, 20.0));
+            let c = super::procrustes::centroid(&s.points);
+            // Output pixel q shows the photo at c + R(θ)(q − c)/s.
+            let (a, b) = (angle.cos() / scale, angle.sin() / scale);
+            let to_src = Similarity {
+                a,
+                b,
+                t: [c[0] - (a * c[0] - b * c[1]), c[1] - (b * c[0] + a * c[1])],
+            };
+            let src = super::descriptor::FloatImage::from_gray(&s.gray);
+            let gray = image::GrayImage::from_fn(s.gray.width(), s.gray.height(), |x, y| {
+                let p = to_src.apply([x as f64, y as f64]);
+                let v = src.sample(p[0], p[1]) as f64 * gain + offset;
+                image::Luma([v.round().clamp(0.0, 255.0) as u8])
+            });
+            out.push(TrainSample {
+                gray,
+                points: to_src.inverse().apply_all(&s.points),
+                face_box: None,
+            });
+        }
+    }
+    out
 }
 
 /// A training face as searched: image (possibly mirrored), truth, starting shapes.
@@ -277,60 +324,17 @@ impl AsmModel {
                 faces: fits.len() as u32,
             });
         }
-        let start_of = |b: &FaceBox| start_in(&maps, b);
-        let mut residuals = Vec::new();
-        for s in samples {
-            if let Some(b) = &s.face_box {
-                let truth = align(&reference, &s.points);
-                residuals.push(compose(&truth.inverse(), &start_of(b)));
-            }
-        }
-        if residuals.is_empty() {
-            residuals.push(Similarity {
-                a: 1.05,
-                b: 0.03,
-                t: [3.0, 4.0],
-            });
-        }
-
+        let residuals = start_residuals(samples, &maps, &reference);
         let mut draws = Draws(settings.seed);
-        let mut variants = Vec::new();
-        for s in samples {
-            let w = s.gray.width() as f64;
-            for mirrored in [false, true] {
-                if mirrored && !settings.mirror {
-                    continue;
-                }
-                let truth = if mirrored {
-                    mirror_shape(&s.points, w)
-                } else {
-                    s.points.clone()
-                };
-                let at_truth = align(&reference, &truth);
-                let mut starts = Vec::new();
-                if let Some(mut b) = s.face_box {
-                    if mirrored {
-                        b.rect[0] = w - b.rect[0] - b.rect[2];
-                    }
-                    starts.push(start_of(&b).apply_all(&reference));
-                }
-                while starts.len() < settings.starts_per_face.max(1) {
-                    let mut res = residuals[draws.below(residuals.len())];
-                    if mirrored {
-                        // A mirrored face's start error is the mirror of a real one's.
-                        res.b = -res.b;
-                        res.t[0] = -res.t[0];
-                    }
-                    starts.push(compose(&at_truth, &res).apply_all(&reference));
-                }
-                variants.push(Variant {
-                    sample: s,
-                    mirrored,
-                    truth,
-                    shapes: starts,
-                });
-            }
-        }
+        let mut variants = make_variants(
+            samples,
+            settings.mirror,
+            &maps,
+            &reference,
+            &residuals,
+            settings.starts_per_face,
+            &mut draws,
+        );
 
         let n_points = reference.len();
         let features = n_points * DESCRIPTOR_LEN;
@@ -353,6 +357,7 @@ impl AsmModel {
             agreement_bad: 0.0,
             trained_faces: samples.len() as u32,
             trained_boxes: maps.iter().map(|m| m.faces).sum(),
+            refiner: None,
         };
         for &step in &settings.steps {
             // Features and targets of every start, in a fixed order.
@@ -434,6 +439,73 @@ impl AsmModel {
         model.agreement_good = median(ag.iter().map(|a| a.0).collect(), 1.0);
         model.agreement_bad = median(ag.iter().map(|a| a.1).collect(), 0.0);
         model
+    }
+
+    /// Trains the regression-tree levels that refine the ridge stages' result (replacing
+    /// any the model has), on the same faces: each start (drawn as in [`Self::train`]) is
+    /// searched by the ridge stages, and the trees learn what is left. Deterministic;
+    /// `progress(done, total)` counts trees.
+    pub fn train_refiner(
+        &mut self,
+        samples: &[TrainSample],
+        settings: TreeSettings,
+        progress: impl Fn(usize, usize) + Sync,
+    ) {
+        let mut shapes: Vec<Vec<[f64; 2]>> = Vec::new();
+        for s in samples {
+            shapes.push(s.points.clone());
+            if self.settings.mirror {
+                shapes.push(mirror_shape(&s.points, s.gray.width() as f64));
+            }
+        }
+        let (_, aligned) = generalised_procrustes(&shapes, 1e-9, 50);
+        let fine = ShapeModel::fit(&aligned, settings.variance_share, 2 * self.reference.len());
+        let basis = update_basis(&self.reference, &fine.modes);
+        let residuals = start_residuals(samples, &self.cascades, &self.reference);
+        let mut draws = Draws(settings.seed);
+        let copies = warped_copies(samples, settings.warps, &mut draws);
+        let variants = make_variants(
+            &copies,
+            self.settings.mirror,
+            &self.cascades,
+            &self.reference,
+            &residuals,
+            settings.starts_per_face,
+            &mut draws,
+        );
+        self.refiner = None;
+        let searched: Vec<Vec<Vec<[f64; 2]>>> = variants
+            .par_iter()
+            .map(|v| {
+                let pyr = ImagePyramid::new(&v.gray());
+                v.shapes
+                    .iter()
+                    .map(|s| self.run_ridge(&pyr, s, 0, settings.ridge_stages).0)
+                    .collect()
+            })
+            .collect();
+        let mut train: Vec<RefineSample> = variants
+            .iter()
+            .zip(searched)
+            .enumerate()
+            .flat_map(|(i, (v, shapes))| {
+                shapes.into_iter().map(move |shape| RefineSample {
+                    image: i,
+                    truth: &v.truth,
+                    shape,
+                })
+            })
+            .collect();
+        let refiner = TreeRefiner::train(
+            &mut train,
+            variants.len(),
+            |i| ImagePyramid::new(&variants[i].gray()),
+            &self.reference,
+            basis,
+            settings,
+            progress,
+        );
+        self.refiner = Some(refiner);
     }
 
     /// Similarity from the reference frame to the image for `shape`, and the descriptors
@@ -546,23 +618,46 @@ impl AsmModel {
         self.search(&pyr, shape, first)
     }
 
+    /// Runs ridge stages `first..end` from `start`; also hands back the descriptors the
+    /// last of them read if it ran at the last step.
+    fn run_ridge(
+        &self,
+        pyr: &ImagePyramid,
+        start: &[[f64; 2]],
+        first: usize,
+        end: usize,
+    ) -> (Vec<[f64; 2]>, Option<Vec<f32>>) {
+        let mut shape = start.to_vec();
+        let last_step = *self.settings.steps.last().unwrap_or(&1.0);
+        let mut last_feats = None;
+        let end = end.min(self.stages.len());
+        for stage in &self.stages[first.min(end)..end] {
+            let (next, feats) = self.apply_stage_with_features(pyr, stage, &shape);
+            last_feats = (stage.step == last_step).then_some(feats);
+            shape = next;
+        }
+        (shape, last_feats)
+    }
+
     /// Runs the stages from `first` on, starting at `start`. Confidence is read from the
     /// descriptors the last stage sampled when it runs at the last step (they lie within
     /// its final move, a fraction of a pixel, of the result), which saves a descriptor
     /// pass per search.
     pub fn search(&self, pyr: &ImagePyramid, start: &[[f64; 2]], first: usize) -> AsmFit {
-        let mut shape = start.to_vec();
-        let last_step = *self.settings.steps.last().unwrap_or(&1.0);
-        let mut last_feats = None;
-        for stage in &self.stages[first.min(self.stages.len())..] {
-            let (next, feats) = self.apply_stage_with_features(pyr, stage, &shape);
-            last_feats = (stage.step == last_step).then_some(feats);
-            shape = next;
+        let end = self
+            .refiner
+            .as_ref()
+            .map_or(self.stages.len(), |r| r.settings.ridge_stages);
+        let (mut shape, mut last_feats) = self.run_ridge(pyr, start, first, end);
+        if let Some(r) = &self.refiner {
+            shape = r.refine(pyr, &self.reference, &shape);
+            last_feats = None;
         }
         let agreement = match last_feats {
             Some(f) => self.agreement_of(&f),
             None => self.point_agreement(pyr, &shape),
         };
+
         if !shape.iter().flatten().all(|v| v.is_finite()) {
             // A search that ran off to infinity (absurd model numbers): no points to trust.
             return AsmFit {
@@ -585,6 +680,81 @@ impl AsmModel {
             stages: self.stages.len() - first.min(self.stages.len()),
         }
     }
+}
+
+/// How far each training face's detector start is from its truth: `truth⁻¹ ∘ start`, a
+/// similarity of the reference frame. Drawn from to make more starts.
+fn start_residuals(
+    samples: &[TrainSample],
+    maps: &[CascadeMap],
+    reference: &[[f64; 2]],
+) -> Vec<Similarity> {
+    let mut residuals = Vec::new();
+    for s in samples {
+        if let Some(b) = &s.face_box {
+            let truth = align(reference, &s.points);
+            residuals.push(compose(&truth.inverse(), &start_in(maps, b)));
+        }
+    }
+    if residuals.is_empty() {
+        residuals.push(Similarity {
+            a: 1.05,
+            b: 0.03,
+            t: [3.0, 4.0],
+        });
+    }
+    residuals
+}
+
+/// Every training face (and its mirror image) with `starts` starting shapes: the
+/// detector's, then truths moved by drawn start residuals.
+fn make_variants<'a>(
+    samples: &'a [TrainSample],
+    mirror: bool,
+    maps: &[CascadeMap],
+    reference: &[[f64; 2]],
+    residuals: &[Similarity],
+    starts: usize,
+    draws: &mut Draws,
+) -> Vec<Variant<'a>> {
+    let mut variants = Vec::new();
+    for s in samples {
+        let w = s.gray.width() as f64;
+        for mirrored in [false, true] {
+            if mirrored && !mirror {
+                continue;
+            }
+            let truth = if mirrored {
+                mirror_shape(&s.points, w)
+            } else {
+                s.points.clone()
+            };
+            let at_truth = align(reference, &truth);
+            let mut shapes = Vec::new();
+            if let Some(mut b) = s.face_box {
+                if mirrored {
+                    b.rect[0] = w - b.rect[0] - b.rect[2];
+                }
+                shapes.push(start_in(maps, &b).apply_all(reference));
+            }
+            while shapes.len() < starts.max(1) {
+                let mut res = residuals[draws.below(residuals.len())];
+                if mirrored {
+                    // A mirrored face's start error is the mirror of a real one's.
+                    res.b = -res.b;
+                    res.t[0] = -res.t[0];
+                }
+                shapes.push(compose(&at_truth, &res).apply_all(reference));
+            }
+            variants.push(Variant {
+                sample: s,
+                mirrored,
+                truth,
+                shapes,
+            });
+        }
+    }
+    variants
 }
 
 /// The similarity placing the reference shape in a box, by its cascade's map (the first

@@ -6,8 +6,11 @@ use std::time::Instant;
 
 use image::{GrayImage, RgbImage};
 
-use crate::asm::{default_model_paths, AsmFit, AsmModel, ImagePyramid, ModelFileError};
-use crate::detect::{equalize_hist, to_gray, CascadeError, DetectorChain, Rect};
+use crate::asm::{bounds, default_model_paths, AsmFit, AsmModel, ImagePyramid, ModelFileError};
+use crate::detect::{
+    detect, equalize_hist, to_gray, Cascade, CascadeError, DetectParams, DetectorChain, Rect,
+    UprightView,
+};
 
 /// Why a landmarker could not be made.
 #[derive(Debug, thiserror::Error)]
@@ -82,29 +85,107 @@ impl FaceLandmarker {
     }
 
     /// [`Self::run_rgb`] for a grayscale image.
+    ///
+    /// The cascades of the chain are tried in turn, and a box counts as a face only when
+    /// the landmark search from it is confident ([`ACCEPT_CONFIDENCE`]): a cascade that
+    /// finds only false boxes (a 57-pixel box on an eye of a 230-pixel face) no longer hides
+    /// the face from the next one. When no cascade finds a face, the image is searched
+    /// turned by each of [`ROLLS`] (the cascades see faces within about ±12° of upright),
+    /// then with the first cascade at its most lenient grouping. When all of it finds only
+    /// weak fits, the most confident is given (with its confidence) rather than nothing.
     pub fn run_gray(&self, gray: &GrayImage) -> ImageLandmarks {
+        let mut times = [0.0f64; 2];
+        let mut timed = |which: usize, t: Instant| times[which] += t.elapsed().as_secs_f64() * 1e3;
         let t = Instant::now();
-        let found = self.chain.detect_first(&equalize_hist(gray));
-        let detect_ms = t.elapsed().as_secs_f64() * 1e3;
-        let t = Instant::now();
-        let mut faces = Vec::new();
-        if let Some(d) = found {
-            let pyr = ImagePyramid::new(gray);
-            for r in d.faces {
-                let start = self.model.start_from_box(rect_f64(r), d.cascade);
-                faces.push(FaceLandmarks {
-                    face_box: r,
-                    cascade: d.cascade,
-                    fit: self.model.search(&pyr, &start, 0),
-                });
+        let eq = equalize_hist(gray);
+        let pyr = ImagePyramid::new(gray);
+        timed(0, t);
+        let mut faces: Vec<FaceLandmarks> = Vec::new();
+        let mut weak: Option<FaceLandmarks> = None;
+        let mut consider = |f: FaceLandmarks, faces: &mut Vec<FaceLandmarks>| {
+            let (lo, hi) = bounds(&f.fit.points);
+            let repeat = faces.iter().any(|g| {
+                let (glo, ghi) = bounds(&g.fit.points);
+                overlap([lo, hi], [glo, ghi]) > 0.3
+            });
+            if f.fit.confidence >= ACCEPT_CONFIDENCE && !repeat {
+                faces.push(f);
+            } else if !repeat
+                && weak
+                    .as_ref()
+                    .is_none_or(|w| f.fit.confidence > w.fit.confidence)
+            {
+                weak = Some(f);
             }
+        };
+        let first = &self.chain.cascades[0].1;
+        let lenient = DetectParams {
+            min_neighbors: 1,
+            ..self.chain.params
+        };
+        // Upright with each cascade; turned views; the first cascade, lenient.
+        let mut passes: Vec<(usize, &Cascade, DetectParams, f64)> = self
+            .chain
+            .cascades
+            .iter()
+            .enumerate()
+            .map(|(i, (_, c))| (i, c, self.chain.params, 0.0))
+            .collect();
+        passes.extend(ROLLS.iter().map(|&r| (0, first, self.chain.params, r)));
+        passes.push((0, first, lenient, 0.0));
+        for (cascade, c, params, roll) in passes {
+            let t = Instant::now();
+            let view = (roll != 0.0).then(|| UprightView::whole(&eq, roll.to_radians()));
+            let boxes = detect(c, view.as_ref().map_or(&eq, |v| &v.image), &params);
+            timed(0, t);
+            let t = Instant::now();
+            for r in boxes {
+                let mut start = self.model.start_from_box(rect_f64(r), cascade);
+                let mut face_box = r;
+                if let Some(v) = &view {
+                    start = start.iter().map(|&p| v.to_image(p)).collect();
+                    face_box = v.box_to_image(r);
+                }
+                let fit = self.model.search(&pyr, &start, 0);
+                consider(
+                    FaceLandmarks {
+                        face_box,
+                        cascade,
+                        fit,
+                    },
+                    &mut faces,
+                );
+            }
+            timed(1, t);
+            if !faces.is_empty() {
+                break;
+            }
+        }
+        if faces.is_empty() {
+            faces.extend(weak);
         }
         ImageLandmarks {
             faces,
-            detect_ms,
-            landmarks_ms: t.elapsed().as_secs_f64() * 1e3,
+            detect_ms: times[0],
+            landmarks_ms: times[1],
         }
     }
+}
+
+/// A face whose landmark confidence is at least this is taken as found (on faces68/val the
+/// fits from false boxes stay below 0.64, and 95 % of the good fits are above 0.7).
+pub const ACCEPT_CONFIDENCE: f64 = 0.5;
+
+/// Rolls, degrees, at which an image where no upright face was found is searched again.
+pub const ROLLS: [f64; 4] = [18.0, -18.0, 34.0, -34.0];
+
+/// Intersection over union of two boxes given by corners.
+fn overlap(a: [[f64; 2]; 2], b: [[f64; 2]; 2]) -> f64 {
+    let w = (a[1][0].min(b[1][0]) - a[0][0].max(b[0][0])).max(0.0);
+    let h = (a[1][1].min(b[1][1]) - a[0][1].max(b[0][1])).max(0.0);
+    let area = |r: [[f64; 2]; 2]| (r[1][0] - r[0][0]) * (r[1][1] - r[0][1]);
+    let i = w * h;
+    i / (area(a) + area(b) - i).max(1e-9)
 }
 
 /// A box as `[x, y, w, h]` in `f64`.

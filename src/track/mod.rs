@@ -14,6 +14,7 @@ pub use eval::{
 };
 pub use landmarker::{
     load_model, rect_f64, FaceLandmarker, FaceLandmarks, ImageLandmarks, LandmarkerError,
+    ACCEPT_CONFIDENCE, ROLLS,
 };
 pub use one_euro::{OneEuroFilter, OneEuroSettings};
 pub use tracker::{
