@@ -252,19 +252,19 @@ fn the_committed_model_keeps_its_accuracy_on_val() {
     let dir = faces("val")[0].parent().unwrap().to_path_buf();
     let s = evaluate(&lm, &dir, None, 0.0).unwrap();
     assert_eq!(s.faces, 200);
-    // Measured: mean 0.0433, 8.5 % failures, 8 faces not found (the README's table);
+    // Measured: mean 0.0440, 7.5 % failures, 5 faces not found (the README's table);
     // the bounds sit just above.
     assert!(s.mean <= MEAN_BOUND, "mean NME {:.4}", s.mean);
     assert!(s.fail_008 <= FAIL_BOUND, "failure rate {:.3}", s.fail_008);
     assert!(
-        s.detection_failures <= 9,
+        s.detection_failures <= 6,
         "{} faces not found",
         s.detection_failures
     );
 }
 
 const MEAN_BOUND: f64 = 0.045;
-const FAIL_BOUND: f64 = 0.095;
+const FAIL_BOUND: f64 = 0.085;
 
 /// The small model with two tree levels trained on 60 of its training faces.
 fn small_model_with_trees() -> &'static (AsmModel, Vec<facemirror::asm::TrainSample>) {

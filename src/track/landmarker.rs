@@ -44,6 +44,10 @@ pub struct ImageLandmarks {
 pub struct FaceLandmarker {
     pub chain: DetectorChain,
     pub model: AsmModel,
+    /// Tried last in photos where the chain finds no face: OpenCV's LBP cascade, which
+    /// finds some faces the Haar cascades miss (its boxes start from the first cascade's
+    /// map; the search's confidence decides whether they are faces).
+    pub fallback: Option<Cascade>,
 }
 
 /// Loads the model at `path`, or the first of [`default_model_paths`] that exists.
@@ -76,7 +80,12 @@ impl FaceLandmarker {
         let model = load_model(model)?;
         let names: Vec<&str> = model.cascades.iter().map(|c| c.name.as_str()).collect();
         let chain = DetectorChain::load(&names, Default::default())?;
-        Ok(FaceLandmarker { chain, model })
+        let fallback = Some(Cascade::load("lbp")?);
+        Ok(FaceLandmarker {
+            chain,
+            model,
+            fallback,
+        })
     }
 
     /// Detects faces and places landmarks on each.
@@ -133,6 +142,9 @@ impl FaceLandmarker {
             .collect();
         passes.extend(ROLLS.iter().map(|&r| (0, first, self.chain.params, r)));
         passes.push((0, first, lenient, 0.0));
+        if let Some(c) = &self.fallback {
+            passes.push((0, c, self.chain.params, 0.0));
+        }
         for (cascade, c, params, roll) in passes {
             let t = Instant::now();
             let view = (roll != 0.0).then(|| UprightView::whole(&eq, roll.to_radians()));
