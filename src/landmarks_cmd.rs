@@ -7,13 +7,15 @@ use rayon::prelude::*;
 use serde_json::json;
 
 use crate::asm::{
-    bounds, nme, read_pts, AsmModel, AsmSettings, FaceBox, ModelFileError, PtsError, TrainSample,
+    nme, read_pts, AsmModel, AsmSettings, FaceBox, ModelFileError, PtsError, TrainSample,
     TreeSettings,
 };
 use crate::detect::{equalize_hist, to_gray, CascadeError, DetectorChain, Rect, DEFAULT_CHAIN};
 use crate::detect_cmd::{expand_inputs, for_each_image, DetectCmdError, DrawnNames};
 use crate::imageio::{load_rgb, ImageLoadError};
-use crate::track::{rect_f64, FaceLandmarker, FaceLandmarks, ImageLandmarks, LandmarkerError};
+use crate::track::{
+    outline, rect_f64, FaceLandmarker, FaceLandmarks, ImageLandmarks, LandmarkerError,
+};
 
 #[derive(Debug, Clone, clap::Args)]
 pub struct LandmarksArgs {
@@ -229,30 +231,13 @@ fn annotated(dir: &Path) -> Result<Vec<PathBuf>, LandmarksCmdError> {
 /// overlap with IoU > 0.3. The points, not the detector's box, decide, since a box from a
 /// small or turned detection can be far from the face's outline while its points are right.
 pub fn matching_fit(faces: &[FaceLandmarks], truth: &[[f64; 2]]) -> Option<usize> {
-    let outlines: Vec<Rect> = faces
-        .iter()
-        .map(|f| {
-            let (lo, hi) = bounds(&f.fit.points);
-            Rect {
-                x: lo[0] as i32,
-                y: lo[1] as i32,
-                w: (hi[0] - lo[0]) as i32,
-                h: (hi[1] - lo[1]) as i32,
-            }
-        })
-        .collect();
+    let outlines: Vec<Rect> = faces.iter().map(|f| outline(&f.fit.points)).collect();
     matching_face(&outlines, truth)
 }
 
 /// The face box that best matches the true points' bounding box (IoU > 0.3).
 pub fn matching_face(faces: &[Rect], truth: &[[f64; 2]]) -> Option<usize> {
-    let (lo, hi) = bounds(truth);
-    let gt = Rect {
-        x: lo[0] as i32,
-        y: lo[1] as i32,
-        w: (hi[0] - lo[0]) as i32,
-        h: (hi[1] - lo[1]) as i32,
-    };
+    let gt = outline(truth);
     faces
         .iter()
         .enumerate()

@@ -2,6 +2,7 @@
 //! landmark descriptors, the trained cascade of shape-constrained updates, and its file.
 
 mod descriptor;
+mod draws;
 mod file;
 mod landmarks;
 mod model;

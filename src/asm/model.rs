@@ -15,9 +15,12 @@ use nalgebra::{DMatrix, DVector};
 use rayon::prelude::*;
 
 use super::descriptor::{describe, ImagePyramid, DESCRIPTOR_LEN};
+use super::draws::Draws;
 use super::landmarks::mirror_shape;
 use super::pca::{to_points, to_vector, ShapeModel};
-use super::procrustes::{align, align_weighted, generalised_procrustes, Similarity};
+use super::procrustes::{
+    align, align_weighted, generalised_procrustes, move_in_frame, residual_in_frame, Similarity,
+};
 use super::ridge::Ridge;
 use super::trees::{RefineSample, TreeRefiner, TreeSettings};
 
@@ -186,26 +189,6 @@ fn update_basis(reference: &[[f64; 2]], modes: &DMatrix<f64>) -> DMatrix<f64> {
     DMatrix::from_columns(&out)
 }
 
-/// Deterministic draws for training (SplitMix64).
-struct Draws(u64);
-
-impl Draws {
-    fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-    fn below(&mut self, n: usize) -> usize {
-        (self.next() % n.max(1) as u64) as usize
-    }
-    /// Uniform in `[lo, hi)`.
-    fn within(&mut self, lo: f64, hi: f64) -> f64 {
-        lo + (hi - lo) * ((self.next() >> 11) as f64 / (1u64 << 53) as f64)
-    }
-}
-
 /// Each training face, then `copies − 1` copies of it turned (±25°) and scaled (±15 %)
 /// about the face's centre and relit (gain 0.7–1.3, offset ±20 grey levels) at random: new
 /// pixels for the same face, so that what is learned is less tied to the photos. Copies
@@ -274,14 +257,7 @@ impl AsmModel {
         settings: AsmSettings,
         progress: impl Fn(usize, usize) + Sync,
     ) -> AsmModel {
-        let mut shapes: Vec<Vec<[f64; 2]>> = Vec::new();
-        for s in samples {
-            shapes.push(s.points.clone());
-            if settings.mirror {
-                shapes.push(mirror_shape(&s.points, s.gray.width() as f64));
-            }
-        }
-        let (_, aligned) = generalised_procrustes(&shapes, 1e-9, 50);
+        let aligned = aligned_shapes(samples, settings.mirror);
         let shape = ShapeModel::fit(&aligned, settings.variance_share, settings.max_modes);
         let mean_shape = to_points(&shape.mean);
         let r = settings.face_width / width_of(&mean_shape);
@@ -370,14 +346,7 @@ impl AsmModel {
                     for s in &v.shapes {
                         let (t, feats) = model.features(&pyr, s, step);
                         x.extend_from_slice(&feats);
-                        let inv = t.inverse();
-                        let d = DVector::from_iterator(
-                            2 * n_points,
-                            s.iter().zip(&v.truth).flat_map(|(p, q)| {
-                                let (p, q) = (inv.apply(*p), inv.apply(*q));
-                                [q[0] - p[0], q[1] - p[1]]
-                            }),
-                        );
+                        let d = residual_in_frame(&t, s, &v.truth);
                         y.extend((model.basis.transpose() * d).iter().map(|&v| v as f32));
                     }
                     tick();
@@ -451,14 +420,7 @@ impl AsmModel {
         settings: TreeSettings,
         progress: impl Fn(usize, usize) + Sync,
     ) {
-        let mut shapes: Vec<Vec<[f64; 2]>> = Vec::new();
-        for s in samples {
-            shapes.push(s.points.clone());
-            if self.settings.mirror {
-                shapes.push(mirror_shape(&s.points, s.gray.width() as f64));
-            }
-        }
-        let (_, aligned) = generalised_procrustes(&shapes, 1e-9, 50);
+        let aligned = aligned_shapes(samples, self.settings.mirror);
         let fine = ShapeModel::fit(&aligned, settings.variance_share, 2 * self.reference.len());
         let basis = update_basis(&self.reference, &fine.modes);
         let residuals = start_residuals(samples, &self.cascades, &self.reference);
@@ -540,15 +502,7 @@ impl AsmModel {
         let mut y = vec![0f32; self.basis.ncols()];
         stage.update.predict(&feats, &mut y);
         let d = &self.basis * DVector::from_iterator(y.len(), y.iter().map(|&v| v as f64));
-        let inv = t.inverse();
-        let moved: Vec<[f64; 2]> = shape
-            .iter()
-            .enumerate()
-            .map(|(i, p)| {
-                let q = inv.apply(*p);
-                t.apply([q[0] + d[2 * i], q[1] + d[2 * i + 1]])
-            })
-            .collect();
+        let moved = move_in_frame(&t, shape, &d);
         let mut b = DVector::zeros(self.shape.n_modes());
         let fit = self.fit_shape(&moved, &mut b);
         (self.shape_points(&fit, &b), feats)
@@ -680,6 +634,18 @@ impl AsmModel {
             stages: self.stages.len() - first.min(self.stages.len()),
         }
     }
+}
+
+/// The training shapes (and their mirror images) after generalised Procrustes alignment.
+fn aligned_shapes(samples: &[TrainSample], mirror: bool) -> Vec<Vec<[f64; 2]>> {
+    let mut shapes: Vec<Vec<[f64; 2]>> = Vec::new();
+    for s in samples {
+        shapes.push(s.points.clone());
+        if mirror {
+            shapes.push(mirror_shape(&s.points, s.gray.width() as f64));
+        }
+    }
+    generalised_procrustes(&shapes, 1e-9, 50).1
 }
 
 /// How far each training face's detector start is from its truth: `truth⁻¹ ∘ start`, a

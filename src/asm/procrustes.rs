@@ -4,6 +4,8 @@
 //! `[a −b; b a]` and translation minimising `Σ |T(xᵢ) − yᵢ|²`; with both centred,
 //! `a = Σ xᵢ·yᵢ / Σ|xᵢ|²` and `b = Σ xᵢ×yᵢ / Σ|xᵢ|²` (Cootes et al., appendix B).
 
+use nalgebra::DVector;
+
 /// The similarity transform `p ↦ [a −b; b a]·p + t`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Similarity {
@@ -44,6 +46,33 @@ impl Similarity {
         ];
         Similarity { a, b, t }
     }
+}
+
+/// `shape` moved by `d` (`2n` long, `[dx₀, dy₀, dx₁, …]`), a move written in the frame
+/// that `t` maps to the image: each point becomes `t(t⁻¹(p) + dᵢ)`.
+pub fn move_in_frame(t: &Similarity, shape: &[[f64; 2]], d: &DVector<f64>) -> Vec<[f64; 2]> {
+    let inv = t.inverse();
+    shape
+        .iter()
+        .enumerate()
+        .map(|(i, p)| {
+            let q = inv.apply(*p);
+            t.apply([q[0] + d[2 * i], q[1] + d[2 * i + 1]])
+        })
+        .collect()
+}
+
+/// The move from `shape` to `truth` in the frame that `t` maps to the image,
+/// `t⁻¹(truthᵢ) − t⁻¹(shapeᵢ)`: what [`move_in_frame`] must add to reach the truth.
+pub fn residual_in_frame(t: &Similarity, shape: &[[f64; 2]], truth: &[[f64; 2]]) -> DVector<f64> {
+    let inv = t.inverse();
+    DVector::from_iterator(
+        2 * shape.len(),
+        shape.iter().zip(truth).flat_map(|(p, q)| {
+            let (p, q) = (inv.apply(*p), inv.apply(*q));
+            [q[0] - p[0], q[1] - p[1]]
+        }),
+    )
 }
 
 pub fn centroid(shape: &[[f64; 2]]) -> [f64; 2] {

@@ -17,7 +17,8 @@ use nalgebra::{DMatrix, DVector};
 use rayon::prelude::*;
 
 use super::descriptor::ImagePyramid;
-use super::procrustes::{align, Similarity};
+use super::draws::Draws;
+use super::procrustes::{align, move_in_frame, residual_in_frame, Similarity};
 
 /// How the trees are grown.
 #[derive(Debug, Clone, PartialEq)]
@@ -162,38 +163,6 @@ pub struct RefineSample<'a> {
     pub shape: Vec<[f64; 2]>,
 }
 
-/// Deterministic draws (SplitMix64).
-struct Draws(u64);
-
-impl Draws {
-    fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-    fn below(&mut self, n: usize) -> usize {
-        (self.next() % n.max(1) as u64) as usize
-    }
-    fn unit(&mut self) -> f64 {
-        (self.next() >> 11) as f64 / (1u64 << 53) as f64
-    }
-}
-
-/// `shape` moved by `d` (reference-frame coordinates, `2n` long) through `t`.
-fn moved(t: &Similarity, shape: &[[f64; 2]], d: &DVector<f64>) -> Vec<[f64; 2]> {
-    let inv = t.inverse();
-    shape
-        .iter()
-        .enumerate()
-        .map(|(i, p)| {
-            let q = inv.apply(*p);
-            t.apply([q[0] + d[2 * i], q[1] + d[2 * i + 1]])
-        })
-        .collect()
-}
-
 impl TreeRefiner {
     /// Refines `shape` (image pixels) through every level.
     pub fn refine(
@@ -217,7 +186,7 @@ impl TreeRefiner {
                 }
             }
             let d = &self.basis * DVector::from_iterator(k, y.iter().map(|&v| v as f64));
-            s = moved(&t, &s, &d);
+            s = move_in_frame(&t, &s, &d);
         }
         s
     }
@@ -254,8 +223,8 @@ impl TreeRefiner {
             let mut offsets = Vec::with_capacity(p);
             let mut at = Vec::with_capacity(p);
             for _ in 0..p {
-                let x = lo[0] - pad[0] + draws.unit() * (hi[0] - lo[0] + 2.0 * pad[0]);
-                let y = lo[1] - pad[1] + draws.unit() * (hi[1] - lo[1] + 2.0 * pad[1]);
+                let x = lo[0] - pad[0] + draws.within(0.0, 1.0) * (hi[0] - lo[0] + 2.0 * pad[0]);
+                let y = lo[1] - pad[1] + draws.within(0.0, 1.0) * (hi[1] - lo[1] + 2.0 * pad[1]);
                 let a = reference
                     .iter()
                     .enumerate()
@@ -289,14 +258,7 @@ impl TreeRefiner {
                             let t = align(reference, &s.shape);
                             let mut v = vec![0f32; p];
                             level.read_pixels(pyr.as_ref().expect("built"), &t, &s.shape, &mut v);
-                            let inv = t.inverse();
-                            let d = DVector::from_iterator(
-                                2 * s.shape.len(),
-                                s.shape.iter().zip(s.truth).flat_map(|(a, b)| {
-                                    let (a, b) = (inv.apply(*a), inv.apply(*b));
-                                    [b[0] - a[0], b[1] - a[1]]
-                                }),
-                            );
+                            let d = residual_in_frame(&t, &s.shape, s.truth);
                             let r: Vec<f32> =
                                 (basis.transpose() * d).iter().map(|&v| v as f32).collect();
                             (i, v, r, t)
@@ -321,7 +283,7 @@ impl TreeRefiner {
             samples.par_iter_mut().enumerate().for_each(|(i, s)| {
                 let y =
                     DVector::from_iterator(k, delta[i * k..(i + 1) * k].iter().map(|&v| v as f64));
-                s.shape = moved(&sims[i], &s.shape, &(&basis * y));
+                s.shape = move_in_frame(&sims[i], &s.shape, &(&basis * y));
             });
             levels.push(level);
         }
@@ -363,7 +325,7 @@ fn grow_tree(
                 let (u, v) = loop {
                     let (u, v) = (draws.below(p), draws.below(p));
                     let d = (at[u][0] - at[v][0]).hypot(at[u][1] - at[v][1]);
-                    if u != v && draws.unit() < (-d / s.locality).exp() {
+                    if u != v && draws.within(0.0, 1.0) < (-d / s.locality).exp() {
                         break (u, v);
                     }
                 };

@@ -112,11 +112,8 @@ impl FaceLandmarker {
         let mut faces: Vec<FaceLandmarks> = Vec::new();
         let mut weak: Option<FaceLandmarks> = None;
         let mut consider = |f: FaceLandmarks, faces: &mut Vec<FaceLandmarks>| {
-            let (lo, hi) = bounds(&f.fit.points);
-            let repeat = faces.iter().any(|g| {
-                let (glo, ghi) = bounds(&g.fit.points);
-                overlap([lo, hi], [glo, ghi]) > 0.3
-            });
+            let at = outline(&f.fit.points);
+            let repeat = faces.iter().any(|g| outline(&g.fit.points).iou(&at) > 0.3);
             if f.fit.confidence >= ACCEPT_CONFIDENCE && !repeat {
                 faces.push(f);
             } else if !repeat
@@ -191,13 +188,15 @@ pub const ACCEPT_CONFIDENCE: f64 = 0.5;
 /// Rolls, degrees, at which an image where no upright face was found is searched again.
 pub const ROLLS: [f64; 4] = [18.0, -18.0, 34.0, -34.0];
 
-/// Intersection over union of two boxes given by corners.
-fn overlap(a: [[f64; 2]; 2], b: [[f64; 2]; 2]) -> f64 {
-    let w = (a[1][0].min(b[1][0]) - a[0][0].max(b[0][0])).max(0.0);
-    let h = (a[1][1].min(b[1][1]) - a[0][1].max(b[0][1])).max(0.0);
-    let area = |r: [[f64; 2]; 2]| (r[1][0] - r[0][0]) * (r[1][1] - r[0][1]);
-    let i = w * h;
-    i / (area(a) + area(b) - i).max(1e-9)
+/// The bounding box of a shape's points, in whole pixels.
+pub fn outline(points: &[[f64; 2]]) -> Rect {
+    let (lo, hi) = bounds(points);
+    Rect {
+        x: lo[0] as i32,
+        y: lo[1] as i32,
+        w: (hi[0] - lo[0]) as i32,
+        h: (hi[1] - lo[1]) as i32,
+    }
 }
 
 /// A box as `[x, y, w, h]` in `f64`.

@@ -13,7 +13,7 @@ pub use eval::{
     ReferenceFrame, SequenceReport, TrackedFrame,
 };
 pub use landmarker::{
-    load_model, rect_f64, FaceLandmarker, FaceLandmarks, ImageLandmarks, LandmarkerError,
+    load_model, outline, rect_f64, FaceLandmarker, FaceLandmarks, ImageLandmarks, LandmarkerError,
     ACCEPT_CONFIDENCE, ROLLS,
 };
 pub use one_euro::{OneEuroFilter, OneEuroSettings};
