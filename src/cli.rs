@@ -5,6 +5,9 @@ use std::path::PathBuf;
 use clap::Args;
 
 use crate::candide::{CandideModel, Params, ParamsError, UnitKind};
+use crate::send::{
+    BlendshapeSet, OscEncoder, OscFormat, OscSender, SendError, SendTarget, Senders, VMC_PORT,
+};
 
 /// Parses `WIDTHxHEIGHT`, both at least 1.
 pub fn parse_size(s: &str) -> Result<(u32, u32), String> {
@@ -123,4 +126,98 @@ pub struct LookArgs {
     /// Neutral mesh OBJ with the model's vertex order (e.g. edited from export-obj).
     #[arg(long, value_name = "FILE.obj")]
     pub mesh: Option<PathBuf>,
+}
+
+/// Which blendshape names `--vmc` sends.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
+pub enum BlendshapeArg {
+    /// The VRM 0.x presets (A, I, U, E, O, Blink, Joy, ...).
+    Vrm,
+    /// Apple ARKit's 52 names ("perfect sync": jawOpen, eyeBlinkLeft, ...).
+    Arkit,
+    /// Both sets.
+    #[default]
+    Both,
+}
+
+/// The messages `--osc` sends.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
+pub enum OscFormatArg {
+    /// FaceOSC's /found, /pose/*, /gesture/* and /raw.
+    #[default]
+    Faceosc,
+    /// facemirror's own /facemirror/au/*, /facemirror/su/* and /facemirror/pose.
+    Native,
+}
+
+fn parse_target(s: &str) -> Result<SendTarget, String> {
+    SendTarget::parse(s)
+}
+
+/// Sending the tracked face to other programs.
+#[derive(Debug, Clone, Args, Default)]
+pub struct SendArgs {
+    /// Send the VMC protocol (VSeeFace, VNyan, Warudo, ...) to [HOST:]PORT.
+    #[arg(long, value_name = "[HOST:]PORT", num_args = 0..=1,
+          default_missing_value = "127.0.0.1:39539", value_parser = parse_target)]
+    pub vmc: Option<SendTarget>,
+    /// The blendshape names --vmc sends.
+    #[arg(long, value_enum, default_value_t = BlendshapeArg::Both)]
+    pub blendshapes: BlendshapeArg,
+    /// Send OSC messages (see --osc-format) to [HOST:]PORT.
+    #[arg(long, value_name = "[HOST:]PORT", num_args = 0..=1,
+          default_missing_value = "127.0.0.1:8338", value_parser = parse_target)]
+    pub osc: Option<SendTarget>,
+    /// The messages --osc sends.
+    #[arg(long, value_enum, default_value_t = OscFormatArg::Faceosc)]
+    pub osc_format: OscFormatArg,
+}
+
+impl SendArgs {
+    /// The VMC format these arguments ask for.
+    pub fn vmc_format(&self) -> OscFormat {
+        OscFormat::Vmc(match self.blendshapes {
+            BlendshapeArg::Vrm => BlendshapeSet::Vrm,
+            BlendshapeArg::Arkit => BlendshapeSet::Arkit,
+            BlendshapeArg::Both => BlendshapeSet::Both,
+        })
+    }
+
+    pub fn osc_format(&self) -> OscFormat {
+        match self.osc_format {
+            OscFormatArg::Faceosc => OscFormat::FaceOsc,
+            OscFormatArg::Native => OscFormat::Native,
+        }
+    }
+
+    /// Starts a sender for each target given.
+    pub fn start(&self, model: &CandideModel) -> Result<Senders, SendError> {
+        self.start_senders(model, false)
+    }
+
+    /// The window's senders: VMC always (to the default target and off unless `--vmc`
+    /// is given, so the panel can switch it on), OSC where `--osc` is given.
+    pub fn start_for_window(&self, model: &CandideModel) -> Result<Senders, SendError> {
+        self.start_senders(model, true)
+    }
+
+    fn start_senders(&self, model: &CandideModel, vmc_always: bool) -> Result<Senders, SendError> {
+        let default_vmc = SendTarget {
+            host: "127.0.0.1".into(),
+            port: VMC_PORT,
+        };
+        let vmc = match &self.vmc {
+            Some(t) => Some((t.clone(), true)),
+            None => vmc_always.then_some((default_vmc, false)),
+        };
+        let osc = self.osc.clone().map(|t| (t, true));
+        let mut senders = Vec::new();
+        for (target, format) in [(vmc, self.vmc_format()), (osc, self.osc_format())] {
+            if let Some((t, enabled)) = target {
+                let encoder = OscEncoder::new(format, model);
+                senders.push(OscSender::start(format, encoder, t, enabled)?);
+            }
+        }
+        Ok(Senders::new(senders))
+    }
 }

@@ -16,5 +16,6 @@ pub mod imageio;
 pub mod landmarks_cmd;
 pub mod render;
 pub mod scene;
+pub mod send;
 pub mod track;
 pub mod track_cmd;

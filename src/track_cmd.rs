@@ -49,6 +49,10 @@ pub struct TrackArgs {
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
+    /// Sending to other programs (`--vmc`, `--osc`): frames are then sent at the
+    /// video's own pace.
+    #[command(flatten)]
+    pub send: crate::cli::SendArgs,
 }
 
 /// Why `track` failed.
@@ -75,6 +79,10 @@ pub enum TrackCmdError {
         expected: usize,
         lacking: usize,
     },
+    #[error(transparent)]
+    Send(#[from] crate::send::SendError),
+    #[error("{0} (the rows are written)")]
+    NotSent(crate::send::SendProblem),
     #[error("stopped by a signal after {frames} frames; the rows of those frames are written")]
     Interrupted { frames: usize },
 }
@@ -206,6 +214,8 @@ pub fn run(args: &TrackArgs, data: &DataDirs) -> Result<(), TrackCmdError> {
     } else {
         indicatif::ProgressBar::new(source.len_hint().unwrap_or(0) as u64)
     };
+    let senders = args.send.start(model)?;
+    let mut pacer = crate::send::FramePacer::default();
     let (mut failed, mut total) = (0, 0);
     while let Some(frame) = source.next_frame() {
         if stop.load(std::sync::atomic::Ordering::Relaxed) {
@@ -228,6 +238,26 @@ pub fn run(args: &TrackArgs, data: &DataDirs) -> Result<(), TrackCmdError> {
             csv_row(&result)
         };
         out.row(&line, &out_err)?;
+        if !senders.is_empty() {
+            // A receiver is to see the video's rate: wait until the frame is due, a
+            // little at a time so that a signal still ends the run at once.
+            loop {
+                let wait = pacer.wait_for(frame.timestamp);
+                if wait.is_zero() || stop.load(std::sync::atomic::Ordering::Relaxed) {
+                    break;
+                }
+                std::thread::sleep(wait.min(std::time::Duration::from_millis(50)));
+            }
+            let size = frame.image.dimensions();
+            senders.offer(&crate::send::FaceFrame::new(
+                &result,
+                tracker.calibrated,
+                size,
+            ));
+            for p in senders.new_problems() {
+                bar.suspend(|| eprintln!("facemirror: {p}"));
+            }
+        }
         if let (Some(gpu), Some(dir)) = (&gpu, &args.screenshots) {
             if frame.index.is_multiple_of(args.every) {
                 let img = render_image(
@@ -253,11 +283,19 @@ pub fn run(args: &TrackArgs, data: &DataDirs) -> Result<(), TrackCmdError> {
     }
     bar.finish_and_clear();
     out.finish(&out_err)?;
+    let stopped = senders
+        .finish()
+        .into_iter()
+        .filter_map(|s| s.problem)
+        .find(|p| p.stopped());
     if stop.load(std::sync::atomic::Ordering::Relaxed) {
         return Err(TrackCmdError::Interrupted { frames: total });
     }
     if failed > 0 {
         return Err(TrackCmdError::SomeFailed { failed, total });
+    }
+    if let Some(p) = stopped {
+        return Err(TrackCmdError::NotSent(p));
     }
     if let Some(expected) = announced {
         let lacking = expected.saturating_sub(total);

@@ -40,6 +40,7 @@ fn the_pipeline_tracks_drops_stale_results_and_stops_promptly() {
             ..TrackerSettings::default()
         },
         waker.clone(),
+        Arc::default(),
     );
     // Take results as they come until the calibration is done.
     let start = Instant::now();

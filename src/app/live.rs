@@ -18,9 +18,9 @@ use winit::keyboard::{Key, NamedKey};
 use winit::window::{Window, WindowId};
 
 use super::orbit_input::OrbitInput;
-use super::panel::{self, PanelAction, PanelState, WindowRates};
+use super::panel::{self, PanelAction, PanelState, SendView, WindowRates};
 use super::pipeline::{
-    CaptureStatus, LiveResult, Pipeline, RateMeter, SourceChoice, TrackerCommand, Waker,
+    CaptureStatus, CountRate, LiveResult, Pipeline, RateMeter, SourceChoice, TrackerCommand, Waker,
 };
 use crate::candide::{skin_tone, Params};
 use crate::capture::{list_cameras, CameraRequest};
@@ -31,6 +31,7 @@ use crate::render::{
     BACKGROUND,
 };
 use crate::scene::{HeadScene, SceneError};
+use crate::send::Senders;
 use crate::track::{face_texture, FaceLandmarker, LandmarkerError, TrackerSettings};
 
 /// Options of the live window.
@@ -71,6 +72,9 @@ pub struct LiveArgs {
     /// Save a screenshot of the window to FILE when quitting.
     #[arg(long, value_name = "FILE.png")]
     pub screenshot_on_exit: Option<PathBuf>,
+    /// Sending to other programs (`--vmc`, `--osc`); the panel switches VMC on and off.
+    #[command(flatten)]
+    pub send: crate::cli::SendArgs,
 }
 
 /// Why the live window could not run.
@@ -94,6 +98,8 @@ pub enum LiveError {
     Headless(String),
     #[error("{0}")]
     Tracker(String),
+    #[error(transparent)]
+    Send(#[from] crate::send::SendError),
 }
 
 /// Opens the live window. Without a display it says so and shows what the tracker does
@@ -135,12 +141,14 @@ pub fn run_live(data: &DataDirs, args: &LiveArgs) -> Result<(), LiveError> {
         calibrate_frames: args.calibrate,
         ..TrackerSettings::default()
     };
+    let senders = Arc::new(args.send.start_for_window(&scene.model)?);
     let pipeline = Pipeline::start(
         source.clone(),
         landmarker,
         scene.model.clone(),
         settings.clone(),
         waker.clone(),
+        senders.clone(),
     );
     let ui = PanelState {
         mirror: !args.no_mirror,
@@ -153,6 +161,7 @@ pub fn run_live(data: &DataDirs, args: &LiveArgs) -> Result<(), LiveError> {
         cameras: list_cameras(),
         source,
         wearing_face: false,
+        send_enabled: senders.senders.iter().map(|s| s.is_enabled()).collect(),
     };
     let edges = scene.head.mask_edges();
     let mut app = Live {
@@ -173,6 +182,8 @@ pub fn run_live(data: &DataDirs, args: &LiveArgs) -> Result<(), LiveError> {
         mouse: OrbitInput::default(),
         head_rect: [0.0; 4],
         render_fps: RateMeter::new(),
+        send_rates: senders.senders.iter().map(|_| CountRate::new()).collect(),
+        senders,
         latency_ms: 0.0,
         drawn_results: 0,
         exit_after: args.exit_after,
@@ -220,6 +231,9 @@ struct Live {
     /// The head's viewport in physical pixels: x, y, width, height.
     head_rect: [f32; 4],
     render_fps: RateMeter,
+    /// Where the tracked face is sent, and each sender's packet rate.
+    senders: Arc<Senders>,
+    send_rates: Vec<CountRate>,
     latency_ms: f32,
     drawn_results: u64,
     exit_after: Option<u64>,
@@ -326,6 +340,23 @@ impl Live {
             latency_ms: self.latency_ms,
             dropped_results: self.pipeline.dropped_results(),
         };
+        for p in self.senders.new_problems() {
+            eprintln!("facemirror: {p}");
+        }
+        let sends: Vec<SendView> = self
+            .senders
+            .senders
+            .iter()
+            .zip(&mut self.send_rates)
+            .map(|(s, rate)| {
+                let stats = s.stats();
+                SendView {
+                    label: format!("{} → {}", s.format.name(), s.target),
+                    rate: rate.update(stats.sent),
+                    problem: stats.problem.map(|p| p.to_string()),
+                }
+            })
+            .collect();
         let mut actions = Vec::new();
         let mut head = egui::Rect::NOTHING;
         let message = self
@@ -345,8 +376,16 @@ impl Live {
             egui::Panel::right("panel")
                 .default_size(400.0)
                 .show(ui, |ui| {
-                    actions =
-                        panel::show(ui, ui_state, model, edges, latest, status, texture, rates);
+                    let view = panel::PanelView {
+                        model,
+                        edges,
+                        result: latest,
+                        status,
+                        texture,
+                        rates,
+                        sends: &sends,
+                    };
+                    actions = panel::show(ui, ui_state, &view);
                 });
             head = ui.available_rect_before_wrap();
             let painter = ui.painter_at(head);
@@ -595,6 +634,11 @@ impl Live {
                 self.say(format!("{n} camera(s) found"));
             }
             PanelAction::ResetView => self.camera = OrbitCamera::default(),
+            PanelAction::Sending => {
+                for (s, on) in self.senders.senders.iter().zip(&self.ui.send_enabled) {
+                    s.set_enabled(*on);
+                }
+            }
             PanelAction::Screenshot => self.screenshot_wanted = true,
         }
     }

@@ -23,6 +23,8 @@ pub struct PanelState {
     pub cameras: Vec<CameraInfo>,
     pub source: SourceChoice,
     pub wearing_face: bool,
+    /// One switch per sender (VMC first), as the window's senders are listed.
+    pub send_enabled: Vec<bool>,
 }
 
 /// What the panel asks the app to do.
@@ -36,6 +38,29 @@ pub enum PanelAction {
     RefreshCameras,
     Smoothing,
     ResetView,
+    /// A sender was switched on or off.
+    Sending,
+}
+
+/// One sender as the panel shows it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SendView {
+    /// Format and target, e.g. `VMC → 127.0.0.1:39539`.
+    pub label: String,
+    /// Packets sent per second.
+    pub rate: f32,
+    pub problem: Option<String>,
+}
+
+/// What the panel shows and does not change.
+pub struct PanelView<'a> {
+    pub model: &'a CandideModel,
+    pub edges: &'a [[u32; 2]],
+    pub result: Option<&'a LiveResult>,
+    pub status: &'a CaptureStatus,
+    pub texture: Option<&'a egui::TextureHandle>,
+    pub rates: WindowRates,
+    pub sends: &'a [SendView],
 }
 
 /// Numbers the panel shows that the window measures.
@@ -142,17 +167,16 @@ fn unit_bar(ui: &mut egui::Ui, name: &str, value: f32) {
 }
 
 /// Draws the panel into `ui`; returns what the user asked for.
-#[allow(clippy::too_many_arguments)]
-pub fn show(
-    ui: &mut egui::Ui,
-    state: &mut PanelState,
-    model: &CandideModel,
-    edges: &[[u32; 2]],
-    result: Option<&LiveResult>,
-    status: &CaptureStatus,
-    texture: Option<&egui::TextureHandle>,
-    rates: WindowRates,
-) -> Vec<PanelAction> {
+pub fn show(ui: &mut egui::Ui, state: &mut PanelState, view: &PanelView) -> Vec<PanelAction> {
+    let PanelView {
+        model,
+        edges,
+        result,
+        status,
+        texture,
+        rates,
+        sends,
+    } = *view;
     let mut actions = Vec::new();
     egui::ScrollArea::vertical().show(ui, |ui| {
         ui.heading("facemirror");
@@ -274,6 +298,7 @@ pub fn show(
                     actions.push(PanelAction::Smoothing);
                 }
             });
+        send_controls(ui, state, sends, &mut actions);
         ui.separator();
         ui.label("Action units");
         let params = result.map(|r| &r.result.params);
@@ -299,6 +324,32 @@ pub fn show(
         }
     });
     actions
+}
+
+/// The switch, packet rate and problem of each sender.
+fn send_controls(
+    ui: &mut egui::Ui,
+    state: &mut PanelState,
+    sends: &[SendView],
+    actions: &mut Vec<PanelAction>,
+) {
+    egui::CollapsingHeader::new("Send to other programs")
+        .default_open(state.send_enabled.iter().any(|&on| on))
+        .show(ui, |ui| {
+            for (view, on) in sends.iter().zip(&mut state.send_enabled) {
+                ui.horizontal(|ui| {
+                    if ui.checkbox(on, &view.label).changed() {
+                        actions.push(PanelAction::Sending);
+                    }
+                    if *on {
+                        ui.label(format!("{:.0} packets/s", view.rate));
+                    }
+                });
+                if let (true, Some(p)) = (*on, &view.problem) {
+                    ui.colored_label(Color32::from_rgb(255, 170, 90), p);
+                }
+            }
+        });
 }
 
 fn source_picker(ui: &mut egui::Ui, state: &mut PanelState, actions: &mut Vec<PanelAction>) {

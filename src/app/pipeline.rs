@@ -22,6 +22,7 @@ use crate::candide::{CandideModel, DeformBasis};
 use crate::capture::{open_input, CameraRequest, FrameSource, Webcam};
 use crate::detect::to_gray;
 use crate::fit::{CandideFitter, FitSettings};
+use crate::send::{FaceFrame, Senders};
 use crate::track::{FaceLandmarker, OneEuroSettings, TrackResult, Tracker, TrackerSettings};
 
 /// Where the live app's frames come from.
@@ -107,6 +108,34 @@ impl RateMeter {
     }
 }
 
+/// A rate from a running count (packets sent so far), over the last second or so.
+pub(crate) struct CountRate {
+    since: Instant,
+    count: u64,
+    pub(crate) rate: f32,
+}
+
+impl CountRate {
+    pub(crate) fn new() -> Self {
+        CountRate {
+            since: Instant::now(),
+            count: 0,
+            rate: 0.0,
+        }
+    }
+
+    /// Takes the count now; the rate of the last full second.
+    pub(crate) fn update(&mut self, count: u64) -> f32 {
+        let elapsed = self.since.elapsed().as_secs_f32();
+        if elapsed >= 1.0 {
+            self.rate = count.saturating_sub(self.count) as f32 / elapsed;
+            self.count = count;
+            self.since = Instant::now();
+        }
+        self.rate
+    }
+}
+
 /// Tells the window that something new is waiting. At most one wake-up is in flight,
 /// so a window that stalls is not sent a growing queue of them.
 #[derive(Clone)]
@@ -181,13 +210,14 @@ fn panic_text(payload: &(dyn std::any::Any + Send)) -> String {
 const RETRY: Duration = Duration::from_secs(2);
 
 impl Pipeline {
-    /// Starts both threads.
+    /// Starts both threads; the tracker offers every result to `senders`.
     pub fn start(
         source: SourceChoice,
         landmarker: FaceLandmarker,
         model: CandideModel,
         settings: TrackerSettings,
         waker: Waker,
+        senders: Arc<Senders>,
     ) -> Pipeline {
         let frames = Arc::new(Slot::new());
         let results = Arc::new(Slot::new());
@@ -201,15 +231,14 @@ impl Pipeline {
                 .name("tracker".into())
                 .spawn(move || {
                     let run = std::panic::AssertUnwindSafe(|| {
-                        tracker_loop(
-                            &landmarker,
-                            &model,
-                            settings,
-                            &frames,
-                            &results,
-                            &receiver,
-                            &waker,
-                        )
+                        let ends = TrackerEnds {
+                            frames: &frames,
+                            results: &results,
+                            commands: &receiver,
+                            waker: &waker,
+                            senders: &senders,
+                        };
+                        tracker_loop(&landmarker, &model, settings, &ends)
                     });
                     // A failing tracker is seen: on stderr, over the head, and in the exit
                     // status (see `Pipeline::failure`), never a window stuck on "no frames".
@@ -420,15 +449,28 @@ fn capture_loop(
     }
 }
 
+/// What the tracker thread takes from and hands to.
+struct TrackerEnds<'a> {
+    frames: &'a Slot<Captured>,
+    results: &'a Slot<LiveResult>,
+    commands: &'a Receiver<TrackerCommand>,
+    waker: &'a Waker,
+    senders: &'a Senders,
+}
+
 fn tracker_loop(
     landmarker: &FaceLandmarker,
     model: &CandideModel,
     settings: TrackerSettings,
-    frames: &Slot<Captured>,
-    results: &Slot<LiveResult>,
-    commands: &Receiver<TrackerCommand>,
-    waker: &Waker,
+    ends: &TrackerEnds,
 ) {
+    let TrackerEnds {
+        frames,
+        results,
+        commands,
+        waker,
+        senders,
+    } = *ends;
     let fitter = CandideFitter::new(model, FitSettings::tracking(model));
     let basis = DeformBasis::from_model(model);
     let mut tracker = Tracker::new(landmarker, &fitter, model.neutral_params(), settings);
@@ -452,6 +494,10 @@ fn tracker_loop(
         };
         let gray = to_gray(&captured.frame.image);
         let result = tracker.process(&gray, captured.frame.index, captured.frame.timestamp);
+        if !senders.is_empty() {
+            let size = captured.frame.image.dimensions();
+            senders.offer(&FaceFrame::new(&result, tracker.calibrated, size));
+        }
         let mesh = if result.points.is_empty() {
             Vec::new()
         } else {

@@ -1,0 +1,333 @@
+//! Blendshape names that avatar programs know (VRM 0.x presets, Apple ARKit's 52) and how
+//! each is driven from the CANDIDE-3 Action Units.
+//!
+//! A blendshape's value is `clamp(Σ gain · max(0, sign · au), 0, 1)` over the [`Drive`]s
+//! of its row: each AU contributes only on one side of neutral, so the "lip corner
+//! depressor" drives `mouthFrown*` when positive and `mouthSmile*` when negative. A row
+//! with no drives is a name the tracker cannot measure (gaze, cheeks, tongue, ...): it is
+//! sent as 0, never guessed.
+//!
+//! **Left and right** are the person's own, as in ARKit: CANDIDE's +x is the image's
+//! right in an unmirrored frame, which is the person's left. CANDIDE's AUs are
+//! symmetric, so both sides of a pair get the same value — except the jaw's side push.
+//!
+//! ```
+//! use facemirror::send::{BlendshapeSet, BlendshapeTable};
+//! let names = ["Jaw drop".to_string(), "Eyes closed".to_string()];
+//! let table = BlendshapeTable::new(BlendshapeSet::Vrm, &names);
+//! let values = table.values(&[0.4, 1.5]);
+//! assert!(values.contains(&("A", 0.5)));   // 0.4 × gain 1.25
+//! assert!(values.contains(&("Blink", 1.0))); // clamped
+//! assert!(values.contains(&("E", 0.0)));   // not driven
+//! ```
+
+/// Which side of neutral an AU drives a blendshape from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Side {
+    /// The AU's positive values.
+    Raise,
+    /// The AU's negative values (as a positive amount).
+    Lower,
+}
+
+/// One AU's contribution to a blendshape.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Drive {
+    /// The AU's name in the `.wfm` file.
+    pub au: &'static str,
+    pub side: Side,
+    pub gain: f32,
+}
+
+/// A named blendshape and the AUs that drive it (none: not driven, always 0).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Blendshape {
+    pub name: &'static str,
+    pub drives: &'static [Drive],
+}
+
+const fn up(au: &'static str, gain: f32) -> Drive {
+    Drive {
+        au,
+        side: Side::Raise,
+        gain,
+    }
+}
+
+const fn down(au: &'static str, gain: f32) -> Drive {
+    Drive {
+        au,
+        side: Side::Lower,
+        gain,
+    }
+}
+
+const fn shape(name: &'static str, drives: &'static [Drive]) -> Blendshape {
+    Blendshape { name, drives }
+}
+
+/// The jaw opens fully (1.0) at a CANDIDE jaw drop of 0.8: a wide-open mouth tracks at
+/// 0.7–1.0, talking at 0.1–0.5.
+const JAW: f32 = 1.25;
+/// CANDIDE's eyes are fully closed at 1; a raised upper lid shows as down to −0.6.
+const WIDE: f32 = 1.6;
+
+const JAW_OPEN: &[Drive] = &[up("Jaw drop", JAW)];
+const BLINK: &[Drive] = &[up("Eyes closed", 1.0)];
+const EYE_WIDE: &[Drive] = &[down("Eyes closed", WIDE), up("Upper lid raiser", 1.0)];
+const SQUINT: &[Drive] = &[up("Lid tightener", 1.0)];
+const SMILE: &[Drive] = &[down("Lip corner depressor", 1.0)];
+const FROWN: &[Drive] = &[up("Lip corner depressor", 1.0)];
+const STRETCH: &[Drive] = &[up("Lip stretcher", 1.0)];
+const PUCKER: &[Drive] = &[down("Lip stretcher", 1.0)];
+const PRESS: &[Drive] = &[up("Lip presser", 1.0)];
+const UPPER_UP: &[Drive] = &[up("Upper lip raiser", 1.0)];
+const BROW_DOWN: &[Drive] = &[up("Brow lowerer", 1.0), down("Inner brows raiser", 0.5)];
+const BROW_INNER_UP: &[Drive] = &[up("Inner brows raiser", 1.0)];
+const BROW_OUTER_UP: &[Drive] = &[up("Outer brow raiser", 1.0)];
+const SNEER: &[Drive] = &[up("Nose wrinkler", 1.0)];
+const NONE: &[Drive] = &[];
+
+/// The VRM 0.x blendshape presets. `E`, `O` and `Fun` are not driven: no AU tells those
+/// mouth shapes (or that mood) apart from `A`, `U` and `Joy`.
+pub const VRM: [Blendshape; 12] = [
+    shape("A", JAW_OPEN),
+    shape("I", STRETCH),
+    shape("U", PUCKER),
+    shape("E", NONE),
+    shape("O", NONE),
+    shape("Blink", BLINK),
+    shape("Blink_L", BLINK),
+    shape("Blink_R", BLINK),
+    shape("Joy", SMILE),
+    shape("Angry", BROW_DOWN),
+    shape("Sorrow", FROWN),
+    shape("Fun", NONE),
+];
+
+/// Apple ARKit's 52 blendshapes ("perfect sync"), in ARKit's order.
+pub const ARKIT: [Blendshape; 52] = [
+    shape("eyeBlinkLeft", BLINK),
+    shape("eyeLookDownLeft", NONE),
+    shape("eyeLookInLeft", NONE),
+    shape("eyeLookOutLeft", NONE),
+    shape("eyeLookUpLeft", NONE),
+    shape("eyeSquintLeft", SQUINT),
+    shape("eyeWideLeft", EYE_WIDE),
+    shape("eyeBlinkRight", BLINK),
+    shape("eyeLookDownRight", NONE),
+    shape("eyeLookInRight", NONE),
+    shape("eyeLookOutRight", NONE),
+    shape("eyeLookUpRight", NONE),
+    shape("eyeSquintRight", SQUINT),
+    shape("eyeWideRight", EYE_WIDE),
+    shape("jawForward", &[up("Jaw z-push", 1.0)]),
+    // CANDIDE's +x is the person's left (see the module docs).
+    shape("jawLeft", &[up("Jaw x-push", 1.0)]),
+    shape("jawRight", &[down("Jaw x-push", 1.0)]),
+    shape("jawOpen", JAW_OPEN),
+    shape("mouthClose", NONE),
+    shape("mouthFunnel", NONE),
+    shape("mouthPucker", PUCKER),
+    shape("mouthLeft", NONE),
+    shape("mouthRight", NONE),
+    shape("mouthSmileLeft", SMILE),
+    shape("mouthSmileRight", SMILE),
+    shape("mouthFrownLeft", FROWN),
+    shape("mouthFrownRight", FROWN),
+    shape("mouthDimpleLeft", NONE),
+    shape("mouthDimpleRight", NONE),
+    shape("mouthStretchLeft", STRETCH),
+    shape("mouthStretchRight", STRETCH),
+    shape("mouthRollLower", NONE),
+    shape("mouthRollUpper", NONE),
+    shape("mouthShrugLower", NONE),
+    shape("mouthShrugUpper", NONE),
+    shape("mouthPressLeft", PRESS),
+    shape("mouthPressRight", PRESS),
+    shape("mouthLowerDownLeft", NONE),
+    shape("mouthLowerDownRight", NONE),
+    shape("mouthUpperUpLeft", UPPER_UP),
+    shape("mouthUpperUpRight", UPPER_UP),
+    shape("browDownLeft", BROW_DOWN),
+    shape("browDownRight", BROW_DOWN),
+    shape("browInnerUp", BROW_INNER_UP),
+    shape("browOuterUpLeft", BROW_OUTER_UP),
+    shape("browOuterUpRight", BROW_OUTER_UP),
+    shape("cheekPuff", NONE),
+    shape("cheekSquintLeft", NONE),
+    shape("cheekSquintRight", NONE),
+    shape("noseSneerLeft", SNEER),
+    shape("noseSneerRight", SNEER),
+    shape("tongueOut", NONE),
+];
+
+/// Which names are sent.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum BlendshapeSet {
+    Vrm,
+    Arkit,
+    #[default]
+    Both,
+}
+
+impl BlendshapeSet {
+    /// The rows of this set, VRM's first.
+    pub fn rows(self) -> impl Iterator<Item = &'static Blendshape> {
+        let vrm: &[Blendshape] = match self {
+            BlendshapeSet::Vrm | BlendshapeSet::Both => &VRM,
+            BlendshapeSet::Arkit => &[],
+        };
+        let arkit: &[Blendshape] = match self {
+            BlendshapeSet::Arkit | BlendshapeSet::Both => &ARKIT,
+            BlendshapeSet::Vrm => &[],
+        };
+        vrm.iter().chain(arkit)
+    }
+}
+
+/// A [`Drive`] with its AU found in the model: (AU index, side, gain).
+type ResolvedDrive = (usize, Side, f32);
+
+/// A blendshape set resolved against one model's AU names.
+#[derive(Debug, Clone)]
+pub struct BlendshapeTable {
+    /// Each name with its drives; AUs the model lacks are left out.
+    rows: Vec<(&'static str, Vec<ResolvedDrive>)>,
+}
+
+impl BlendshapeTable {
+    /// Resolves `set` against the model's AU names (in `.wfm` order).
+    pub fn new(set: BlendshapeSet, au_names: &[String]) -> Self {
+        let rows = set
+            .rows()
+            .map(|b| {
+                let drives = b
+                    .drives
+                    .iter()
+                    .filter_map(|d| {
+                        let i = au_names.iter().position(|n| n == d.au)?;
+                        Some((i, d.side, d.gain))
+                    })
+                    .collect();
+                (b.name, drives)
+            })
+            .collect();
+        BlendshapeTable { rows }
+    }
+
+    /// Every name of the set with its value in [0, 1] for these AU weights.
+    pub fn values(&self, au: &[f32]) -> Vec<(&'static str, f32)> {
+        self.rows
+            .iter()
+            .map(|(name, drives)| {
+                // A fold from +0 (the `Sum` of no terms is −0, which would be sent).
+                let sum = drives
+                    .iter()
+                    .map(|&(i, side, gain)| {
+                        let a = au.get(i).copied().unwrap_or(0.0);
+                        let a = if a.is_finite() { a } else { 0.0 };
+                        gain * match side {
+                            Side::Raise => a.max(0.0),
+                            Side::Lower => (-a).max(0.0),
+                        }
+                    })
+                    .fold(0.0f32, |a, b| a + b);
+                (*name, sum.clamp(0.0, 1.0))
+            })
+            .collect()
+    }
+
+    pub fn len(&self) -> usize {
+        self.rows.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.rows.is_empty()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn candide_names() -> Vec<String> {
+        [
+            "Nose wrinkler",
+            "Jaw z-push",
+            "Jaw x-push",
+            "Jaw drop",
+            "Upper lip raiser",
+            "Lip stretcher",
+            "Lip corner depressor",
+            "Lip presser",
+            "Outer brow raiser",
+            "Inner brows raiser",
+            "Brow lowerer",
+            "Eyes closed",
+            "Lid tightener",
+            "Upper lid raiser",
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect()
+    }
+
+    #[test]
+    fn names_are_unique_and_the_sets_have_their_sizes() {
+        for set in [
+            BlendshapeSet::Vrm,
+            BlendshapeSet::Arkit,
+            BlendshapeSet::Both,
+        ] {
+            let names: Vec<_> = set.rows().map(|b| b.name).collect();
+            let mut unique = names.clone();
+            unique.sort();
+            unique.dedup();
+            assert_eq!(unique.len(), names.len(), "{set:?}");
+        }
+        assert_eq!(BlendshapeSet::Both.rows().count(), 64);
+    }
+
+    #[test]
+    fn every_drive_names_a_candide_au() {
+        let names = candide_names();
+        for b in BlendshapeSet::Both.rows() {
+            for d in b.drives {
+                assert!(names.iter().any(|n| n == d.au), "{}: {}", b.name, d.au);
+            }
+        }
+    }
+
+    #[test]
+    fn each_side_of_an_au_drives_only_its_own_shapes() {
+        let names = candide_names();
+        let t = BlendshapeTable::new(BlendshapeSet::Arkit, &names);
+        let mut au = vec![0.0; 14];
+        au[6] = -0.6; // lip corners up: a smile
+        let v = t.values(&au);
+        let get = |n: &str| v.iter().find(|(k, _)| *k == n).unwrap().1;
+        assert!((get("mouthSmileLeft") - 0.6).abs() < 1e-6);
+        assert_eq!(get("mouthFrownLeft"), 0.0);
+        au[6] = 0.3;
+        au[2] = 0.5; // the jaw pushed to +x: the person's left
+        let v = t.values(&au);
+        let get = |n: &str| v.iter().find(|(k, _)| *k == n).unwrap().1;
+        assert_eq!(get("mouthSmileRight"), 0.0);
+        assert!((get("mouthFrownRight") - 0.3).abs() < 1e-6);
+        assert!((get("jawLeft") - 0.5).abs() < 1e-6);
+        assert_eq!(get("jawRight"), 0.0);
+    }
+
+    #[test]
+    fn neutral_sends_zeros_and_values_stay_in_range() {
+        let names = candide_names();
+        let t = BlendshapeTable::new(BlendshapeSet::Both, &names);
+        assert!(t.values(&[0.0; 14]).iter().all(|(_, v)| *v == 0.0));
+        for x in [-5.0, -1.0, 0.3, 1.0, 7.0, f32::NAN, f32::INFINITY] {
+            for (n, v) in t.values(&[x; 14]) {
+                assert!((0.0..=1.0).contains(&v), "{n} = {v} at {x}");
+            }
+        }
+    }
+}
