@@ -1,7 +1,8 @@
 //! Criterion benchmarks of one tracker frame at 640×480 on one core (capture and render
 //! excluded): the track state (a fresh search from the last shape's similarity + fit),
 //! the same with an upright re-detection around the face, and the acquire state (one
-//! whole-frame scan, upright or turned, + a search from the box refined once + cold fit).
+//! whole-frame scan, upright or turned, + a search from the box refined once + cold fit),
+//! and the track state handing each result to a VMC sender.
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use facemirror::candide::CandideModel;
@@ -60,6 +61,41 @@ fn benches(c: &mut Criterion) {
         b.iter(|| {
             i += 1;
             calibrated.process(&gray, i, i as f64 / 30.0)
+        })
+    });
+    // The same frame handed to a VMC sender (ARKit and VRM names) aimed at a loopback
+    // socket: what `--vmc` costs the tracker's thread is the hand-off, the sender's own
+    // thread encodes and sends.
+    let receiver = std::net::UdpSocket::bind("127.0.0.1:0").expect("a loopback port");
+    let target = facemirror::send::SendTarget {
+        host: "127.0.0.1".into(),
+        port: receiver.local_addr().expect("bound").port(),
+    };
+    let vmc = facemirror::send::OscFormat::Vmc(facemirror::send::BlendshapeSet::Both);
+    let encoder = facemirror::send::OscEncoder::new(vmc, &model);
+    let senders = facemirror::send::Senders::new(vec![facemirror::send::OscSender::start(
+        vmc, encoder, target, true,
+    )
+    .expect("sender thread")]);
+    group.bench_function("track frame, sending VMC", |b| {
+        b.iter(|| {
+            i += 1;
+            let r = calibrated.process(&gray, i, i as f64 / 30.0);
+            senders.offer(&facemirror::send::FaceFrame::new(&r, true, (640, 480)));
+            r
+        })
+    });
+    let last = calibrated.process(&gray, i, i as f64 / 30.0);
+    let frame = facemirror::send::FaceFrame::new(&last, true, (640, 480));
+    group.bench_function("VMC hand-off alone (the tracker thread's share)", |b| {
+        b.iter(|| senders.offer(&frame))
+    });
+    let encoder = facemirror::send::OscEncoder::new(vmc, &model);
+    let mut buf = Vec::new();
+    group.bench_function("VMC bundle encoding (the sender thread's share)", |b| {
+        b.iter(|| {
+            buf.clear();
+            rosc::encoder::encode_into(&encoder.bundle(&frame), &mut buf).expect("encodes")
         })
     });
     group.bench_function("track frame, SUs free (before calibration)", |b| {
@@ -138,6 +174,8 @@ fn benches(c: &mut Criterion) {
         Box::new(|_| turned().process(&rolled, 1, 1.0 / 30.0).ms),
     );
     group.finish();
+    let sent = senders.finish();
+    eprintln!("VMC bundles sent during the bench: {}", sent[0].sent);
 }
 
 criterion_group! {

@@ -477,3 +477,43 @@ fn when_the_face_is_lost_vmc_says_so_and_the_blendshapes_ease_to_neutral() {
     let head = |b: &[Dumped]| quat(&b[4]);
     assert!(head(lost[lost.len() - 1]).angle_between(head(&all[11])) < 0.05);
 }
+
+#[test]
+fn the_live_window_sends_vmc_from_its_tracker() {
+    use common::xvfb::{run_with_limit, runtime_dir, Xvfb};
+    let xvfb = Xvfb::start();
+    let dump = OscDump::start();
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_facemirror"));
+    cmd.args(["live", "--input"])
+        .arg(frames())
+        .args(["--exit-after-seconds", "8", "--vmc"])
+        .arg(format!("127.0.0.1:{}", dump.port))
+        .env("DISPLAY", &xvfb.display)
+        .env_remove("WAYLAND_DISPLAY")
+        .env("XDG_RUNTIME_DIR", runtime_dir());
+    let (code, stdout, stderr) = run_with_limit(cmd, Duration::from_secs(240));
+    assert_eq!(
+        code,
+        Some(0),
+        "live --vmc\nstdout: {stdout}\nstderr: {stderr}"
+    );
+    let (msgs, _) = dump.finish();
+    let all = bundles(msgs);
+    // The tracker runs at the folder's 30 fps for most of the 8 s (the window takes a
+    // moment to open): a steady stream, every bundle whole, the face tracked.
+    assert!(all.len() >= 60, "{} bundles in 8 s", all.len());
+    let layout = vmc_layout(64);
+    for b in &all {
+        let got: Vec<(&str, &str)> = b
+            .iter()
+            .map(|m| (m.addr.as_str(), m.types.as_str()))
+            .collect();
+        assert_eq!(got, layout);
+    }
+    let tracked = all.iter().filter(|b| b[0].args[3] == "1").count();
+    assert!(
+        tracked * 10 >= all.len() * 9,
+        "{tracked} of {} tracked",
+        all.len()
+    );
+}

@@ -351,7 +351,7 @@ impl Live {
             .map(|(s, rate)| {
                 let stats = s.stats();
                 SendView {
-                    label: format!("{} → {}", s.format.name(), s.target),
+                    label: format!("{} to {}", s.format.name(), s.target),
                     rate: rate.update(stats.sent),
                     problem: stats.problem.map(|p| p.to_string()),
                 }

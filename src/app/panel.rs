@@ -45,7 +45,7 @@ pub enum PanelAction {
 /// One sender as the panel shows it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SendView {
-    /// Format and target, e.g. `VMC → 127.0.0.1:39539`.
+    /// Format and target, e.g. `VMC to 127.0.0.1:39539`.
     pub label: String,
     /// Packets sent per second.
     pub rate: f32,
