@@ -517,3 +517,46 @@ fn the_live_window_sends_vmc_from_its_tracker() {
         all.len()
     );
 }
+
+#[test]
+fn the_native_form_names_every_unit() {
+    let dump = OscDump::start();
+    let csv = common::output_dir().join("osc_send_native.csv");
+    let target = format!("127.0.0.1:{}", dump.port);
+    let out = track(
+        &["--osc", &target, "--osc-format", "native"],
+        &frames(),
+        &csv,
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let (msgs, _) = dump.finish();
+    let all = bundles(msgs);
+    assert_eq!(all.len(), 30);
+    let model = common::model();
+    let rows = read_csv(&csv);
+    for (k, b) in all.iter().enumerate() {
+        assert_eq!(b.len(), 3 + model.aus.len() + model.sus.len());
+        assert_eq!(
+            (b[0].addr.as_str(), b[0].types.as_str()),
+            ("/facemirror/found", "i")
+        );
+        assert_eq!(
+            (b[1].addr.as_str(), b[1].types.as_str()),
+            ("/facemirror/time", "f")
+        );
+        assert_eq!(
+            (b[2].addr.as_str(), b[2].types.as_str()),
+            ("/facemirror/pose", "ffffff")
+        );
+        assert_eq!(b[3].addr, "/facemirror/au/nose_wrinkler");
+        assert_eq!(b[6].addr, "/facemirror/au/jaw_drop");
+        assert_eq!(b[3 + model.aus.len()].addr, "/facemirror/su/head_height");
+        // The values are the CSV's (to its four decimals).
+        assert!((b[6].float(0) - rows["au_Jaw_drop"][k]).abs() < 1e-3);
+        assert!((b[2].float(1) - rows["pose_ry"][k]).abs() < 1e-4);
+    }
+}
