@@ -81,7 +81,7 @@ pub enum TrackCmdError {
     },
     #[error(transparent)]
     Send(#[from] crate::send::SendError),
-    #[error("{0} (the rows are written)")]
+    #[error("{}: nothing could be sent (said above); the rows are written", .0.destination())]
     NotSent(crate::send::SendProblem),
     #[error("stopped by a signal after {frames} frames; the rows of those frames are written")]
     Interrupted { frames: usize },

@@ -100,6 +100,18 @@ pub enum SendProblem {
 }
 
 impl SendProblem {
+    /// Format and target, e.g. `VMC to 127.0.0.1:39539`.
+    pub fn destination(&self) -> String {
+        let (format, target) = match self {
+            SendProblem::Unresolved { format, target, .. }
+            | SendProblem::PortZero { format, target }
+            | SendProblem::Socket { format, target, .. }
+            | SendProblem::Refused { format, target }
+            | SendProblem::Send { format, target, .. } => (format, target),
+        };
+        format!("{format} to {target}")
+    }
+
     /// The sender has stopped: nothing more will be sent.
     pub fn stopped(&self) -> bool {
         matches!(
