@@ -18,6 +18,9 @@ use winit::keyboard::{Key, NamedKey};
 use winit::window::{Window, WindowId};
 
 use super::orbit_input::OrbitInput;
+use super::panel_layer::{split_panel, PanelLayer};
+use super::quality::{Level, Quality, QualityChoice};
+use super::stats::{FrameTimes, LiveStats};
 use super::panel::{self, PanelAction, PanelState, SendView, WindowRates};
 use super::pipeline::{
     CaptureStatus, CountRate, LiveResult, Pipeline, RateMeter, SourceChoice, TrackerCommand, Waker,
@@ -27,7 +30,7 @@ use crate::capture::{list_cameras, CameraRequest};
 use crate::cli::{parse_size, LookArgs};
 use crate::data::DataDirs;
 use crate::render::{
-    FrameTargets, Gpu, HeadRenderer, Offscreen, OrbitCamera, RenderError, WindowSurface, Wireframe,
+    FrameTargets, HeadRenderer, Offscreen, OrbitCamera, RenderError, WindowSurface, Wireframe,
     BACKGROUND,
 };
 use crate::scene::{HeadScene, SceneError};
@@ -72,6 +75,13 @@ pub struct LiveArgs {
     /// Save a screenshot of the window to FILE when quitting.
     #[arg(long, value_name = "FILE.png")]
     pub screenshot_on_exit: Option<PathBuf>,
+    /// Drawing quality: auto picks it for the adapter (low on a CPU adapter, raised while
+    /// the frames leave room; high on a GPU).
+    #[arg(long, value_enum, default_value_t = Quality::Auto)]
+    pub quality: Quality,
+    /// Write the run's rates, latencies and drops as JSON to FILE on quitting.
+    #[arg(long, value_name = "FILE.json")]
+    pub stats: Option<PathBuf>,
     /// Sending to other programs (`--vmc`, `--osc`); the panel switches VMC on and off.
     #[command(flatten)]
     pub send: crate::cli::SendArgs,
@@ -100,6 +110,12 @@ pub enum LiveError {
     Tracker(String),
     #[error(transparent)]
     Send(#[from] crate::send::SendError),
+    #[error("{path}: cannot write the stats: {source}")]
+    Stats {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
 }
 
 /// Opens the live window. Without a display it says so and shows what the tracker does
@@ -186,6 +202,10 @@ pub fn run_live(data: &DataDirs, args: &LiveArgs) -> Result<(), LiveError> {
         senders,
         latency_ms: 0.0,
         drawn_results: 0,
+        stats: LiveStats::new(),
+        adapter: None,
+        quality: args.quality,
+        worn: None,
         exit_after: args.exit_after,
         deadline: args
             .exit_after_seconds
@@ -199,6 +219,16 @@ pub fn run_live(data: &DataDirs, args: &LiveArgs) -> Result<(), LiveError> {
         .run_app(&mut app)
         .map_err(|e| LiveError::Window(e.to_string()))?;
     app.pipeline.stop();
+    if let Some(path) = &args.stats {
+        let json = app.stats_json();
+        let text = serde_json::to_string_pretty(&json).unwrap_or_default() + "\n";
+        if let Err(e) = crate::fileio::write_atomic(path, text.as_bytes()) {
+            app.error.get_or_insert(LiveError::Stats {
+                path: path.clone(),
+                source: e,
+            });
+        }
+    }
     match (app.error, app.pipeline.failure()) {
         (Some(e), _) => Err(e),
         (None, Some(why)) => Err(LiveError::Tracker(why)),
@@ -211,7 +241,14 @@ struct WindowState {
     renderer: HeadRenderer,
     egui_ctx: egui::Context,
     egui_state: egui_winit::State,
+    /// Draws what egui puts over the head, every frame.
     egui_renderer: egui_wgpu::Renderer,
+    /// The side panel's cached layer (none where the swap chain cannot be copied into:
+    /// the panel is then drawn every frame with the rest).
+    panel: Option<PanelLayer>,
+    /// The panel's left edge in points, from the last egui pass.
+    panel_left: f32,
+    quality: QualityChoice,
     camera_texture: Option<egui::TextureHandle>,
 }
 
@@ -236,6 +273,14 @@ struct Live {
     send_rates: Vec<CountRate>,
     latency_ms: f32,
     drawn_results: u64,
+    /// The run's rates, latencies and stage times (`--stats`, the panel).
+    stats: LiveStats,
+    /// The adapter's name and type, once the window has one.
+    adapter: Option<wgpu::AdapterInfo>,
+    /// The quality asked for (`--quality`, the panel).
+    quality: Quality,
+    /// The face texture the head wears ("Wear my face"), kept for remade renderers.
+    worn: Option<(image::RgbaImage, glam::Vec3)>,
     exit_after: Option<u64>,
     deadline: Option<Instant>,
     screenshot_on_exit: Option<PathBuf>,
@@ -247,7 +292,12 @@ struct Live {
 
 /// What one frame of the window draws, ready to encode (for the screen or a screenshot).
 struct FrameJobs {
-    paint: Vec<egui::ClippedPrimitive>,
+    /// The panel's primitives when it is repainted this frame.
+    panel: Option<Vec<egui::ClippedPrimitive>>,
+    /// What egui draws over the head (everything, where there is no panel layer).
+    overlay: Vec<egui::ClippedPrimitive>,
+    /// The panel's rectangle in physical pixels.
+    panel_px: [u32; 4],
     screen: egui_wgpu::ScreenDescriptor,
 }
 
@@ -263,6 +313,32 @@ impl Live {
             p.pose.rotation.z = -p.pose.rotation.z;
         }
         p
+    }
+
+    /// `--stats`: the run's numbers with the adapter, the drawing settings and the drops.
+    fn stats_json(&self) -> serde_json::Value {
+        let (produced, dropped) = (
+            self.pipeline.produced_results(),
+            self.pipeline.dropped_results(),
+        );
+        let adapter = self.adapter.as_ref().map(|a| {
+            serde_json::json!({"name": a.name, "type": format!("{:?}", a.device_type), "driver": a.driver_info})
+        });
+        let drawing = self.window.as_ref().map(|st| {
+            serde_json::json!({
+                "msaa": st.screen.samples,
+                "present_mode": format!("{:?}", st.screen.config.present_mode),
+                "size": [st.screen.config.width, st.screen.config.height],
+            })
+        });
+        self.stats.to_json(serde_json::json!({
+            "adapter": adapter,
+            "drawing": drawing,
+            "results_from_tracker": produced,
+            "results_dropped_by_window": dropped,
+            "results_dropped_share": if produced > 0 { dropped as f64 / produced as f64 } else { 0.0 },
+            "frames_dropped_by_tracker": self.latest.as_ref().map_or(0, |r| r.dropped_frames),
+        }))
     }
 
     fn say(&mut self, text: String) {
@@ -282,7 +358,11 @@ impl Live {
                 .create_window(attrs)
                 .map_err(|e| LiveError::Window(e.to_string()))?,
         );
-        let screen = WindowSurface::new(window)?;
+        let wanted = self.quality;
+        let screen = WindowSurface::new(window, |a| QualityChoice::new(wanted, a).level.msaa())?;
+        let info = screen.gpu.adapter.get_info();
+        let quality = QualityChoice::new(wanted, &info);
+        self.adapter = Some(info);
         let (gpu, format) = (&screen.gpu, screen.format());
         let renderer = HeadRenderer::new(
             gpu,
@@ -303,12 +383,21 @@ impl Live {
         );
         let egui_renderer =
             egui_wgpu::Renderer::new(&gpu.device, format, egui_wgpu::RendererOptions::default());
+        let panel = screen.copy_dst.then(|| {
+            let size = (screen.config.width, screen.config.height);
+            let mut layer = PanelLayer::new(&gpu.device, size, format, Default::default());
+            layer.interval = quality.level.panel_interval();
+            layer
+        });
         Ok(WindowState {
             screen,
             renderer,
             egui_ctx,
             egui_state,
             egui_renderer,
+            panel,
+            panel_left: f32::MAX,
+            quality,
             camera_texture: None,
         })
     }
@@ -316,7 +405,20 @@ impl Live {
     /// Runs the egui pass: the panel, the messages over the head; uploads textures.
     fn build_ui(&mut self) -> Option<(FrameJobs, Vec<PanelAction>)> {
         let st = self.window.as_mut()?;
-        if self.new_frame {
+        // Input over the panel repaints it at once; otherwise it waits for its interval.
+        let raw = st.egui_state.take_egui_input(&st.screen.window);
+        let left = st.panel_left;
+        let forced = raw.events.iter().any(|e| match e {
+            egui::Event::PointerMoved(p) | egui::Event::PointerButton { pos: p, .. } => {
+                p.x >= left
+            }
+            egui::Event::Key { .. } | egui::Event::Text(_) | egui::Event::MouseWheel { .. } => {
+                true
+            }
+            _ => false,
+        });
+        let panel_due = st.panel.as_ref().is_none_or(|l| l.due(forced));
+        if self.new_frame && panel_due {
             if let Some(r) = &self.latest {
                 let image = egui::ColorImage::from_rgb(
                     [r.frame.width() as usize, r.frame.height() as usize],
@@ -334,7 +436,6 @@ impl Live {
                 }
             }
         }
-        let raw = st.egui_state.take_egui_input(&st.screen.window);
         let rates = WindowRates {
             render_fps: self.render_fps.rate,
             latency_ms: self.latency_ms,
@@ -372,8 +473,9 @@ impl Live {
             &self.status,
             st.camera_texture.as_ref(),
         );
+        let mut panel_left = f32::MAX;
         let out = st.egui_ctx.run_ui(raw, |ui| {
-            egui::Panel::right("panel")
+            panel_left = egui::Panel::right("panel")
                 .default_size(400.0)
                 .show(ui, |ui| {
                     let view = panel::PanelView {
@@ -386,7 +488,11 @@ impl Live {
                         sends: &sends,
                     };
                     actions = panel::show(ui, ui_state, &view);
-                });
+                })
+                .response
+                .rect
+                .min
+                .x;
             head = ui.available_rect_before_wrap();
             let painter = ui.painter_at(head);
             if !status.running {
@@ -444,39 +550,67 @@ impl Live {
             .map_or(Duration::MAX, |v| v.repaint_delay);
         self.repaint_at = (repaint < Duration::from_secs(1)).then(|| Instant::now() + repaint);
         let gpu = &st.screen.gpu;
-        for (id, deltas) in &out.textures_delta.set {
-            for delta in deltas {
-                st.egui_renderer
-                    .update_texture(&gpu.device, &gpu.queue, *id, delta);
+        // Both renderers hold every texture: the fonts serve both.
+        let renderers = std::iter::once(&mut st.egui_renderer)
+            .chain(st.panel.as_mut().map(|l| &mut l.renderer));
+        for r in renderers {
+            for (id, deltas) in &out.textures_delta.set {
+                for delta in deltas {
+                    r.update_texture(&gpu.device, &gpu.queue, *id, delta);
+                }
+            }
+            for id in &out.textures_delta.free {
+                r.free_texture(id);
             }
         }
-        for id in &out.textures_delta.free {
-            st.egui_renderer.free_texture(id);
-        }
+        st.panel_left = panel_left;
         let paint = st.egui_ctx.tessellate(out.shapes, ppp);
+        let (panel, overlay) = match &st.panel {
+            Some(_) => {
+                let (panel, overlay) = split_panel(paint, panel_left);
+                (panel_due.then_some(panel), overlay)
+            }
+            None => (None, paint),
+        };
         let screen = egui_wgpu::ScreenDescriptor {
             size_in_pixels: [st.screen.config.width, st.screen.config.height],
             pixels_per_point: ppp,
         };
-        Some((FrameJobs { paint, screen }, actions))
+        let left = (panel_left * ppp).floor().max(0.0) as u32;
+        let jobs = FrameJobs {
+            panel,
+            overlay,
+            panel_px: [left, 0, st.screen.config.width.saturating_sub(left), st.screen.config.height],
+            screen,
+        };
+        Some((jobs, actions))
     }
 
-    /// Records the head and the egui overlay into `view` (of the surface's size).
+    /// Records the frame into `target` (of the surface's size): the head, the panel
+    /// (repainted into its layer when due, then copied) and egui's overlay. `targets` are
+    /// the head's depth/MSAA targets for `target` (the window's own when `None`).
     fn encode(
         &self,
-        gpu: &Gpu,
-        renderer: &HeadRenderer,
-        egui_renderer: &mut egui_wgpu::Renderer,
+        st: &mut WindowState,
         jobs: &FrameJobs,
-        targets: &FrameTargets,
-        view: &wgpu::TextureView,
+        targets: Option<&FrameTargets>,
+        target: &wgpu::Texture,
     ) -> Vec<wgpu::CommandBuffer> {
+        let WindowState {
+            screen,
+            renderer,
+            egui_renderer,
+            panel,
+            ..
+        } = st;
+        let (gpu, targets) = (&screen.gpu, targets.unwrap_or(&screen.targets));
+        let view = target.create_view(&Default::default());
         let mut encoder = gpu.device.create_command_encoder(&Default::default());
         let mut buffers = egui_renderer.update_buffers(
             &gpu.device,
             &gpu.queue,
             &mut encoder,
-            &jobs.paint,
+            &jobs.overlay,
             &jobs.screen,
         );
         let [x, y, w, h] = self.head_rect;
@@ -491,18 +625,24 @@ impl Live {
             self.ui.wireframe == Wireframe::Only,
         );
         {
-            let mut pass = targets.begin_pass(&mut encoder, view, BACKGROUND);
+            let mut pass = targets.begin_pass(&mut encoder, &view, BACKGROUND);
             if w >= 1.0 && h >= 1.0 {
                 pass.set_viewport(x, y, w, h, 0.0, 1.0);
                 renderer.draw(&mut pass, self.ui.wireframe);
             }
+        }
+        if let Some(layer) = panel {
+            if let Some(prims) = &jobs.panel {
+                buffers.extend(layer.paint(gpu, &mut encoder, prims, &jobs.screen, BACKGROUND));
+            }
+            layer.copy_onto(&mut encoder, target, jobs.panel_px);
         }
         {
             let mut pass = encoder
                 .begin_render_pass(&wgpu::RenderPassDescriptor {
                     label: Some("egui pass"),
                     color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                        view,
+                        view: &view,
                         depth_slice: None,
                         resolve_target: None,
                         ops: wgpu::Operations {
@@ -516,13 +656,14 @@ impl Live {
                     multiview_mask: None,
                 })
                 .forget_lifetime();
-            egui_renderer.render(&mut pass, &jobs.paint, &jobs.screen);
+            egui_renderer.render(&mut pass, &jobs.overlay, &jobs.screen);
         }
         buffers.push(encoder.finish());
         buffers
     }
 
     fn redraw(&mut self) {
+        let start = Instant::now();
         let Some((jobs, actions)) = self.build_ui() else {
             return;
         };
@@ -530,25 +671,31 @@ impl Live {
             return;
         };
         if let Some(frame) = st.screen.next_frame() {
-            let view = frame.texture.create_view(&Default::default());
+            let buffers = self.encode(&mut st, &jobs, None, &frame.texture);
             let sc = &st.screen;
-            let buffers = self.encode(
-                &sc.gpu,
-                &st.renderer,
-                &mut st.egui_renderer,
-                &jobs,
-                &sc.targets,
-                &view,
-            );
             sc.gpu.queue.submit(buffers);
+            let submitted = Instant::now();
             sc.present(frame);
-            if self.new_frame {
-                self.new_frame = false;
-                self.drawn_results += 1;
-                if let Some(r) = &self.latest {
+            let shown = match (&self.latest, std::mem::take(&mut self.new_frame)) {
+                (Some(r), true) => {
+                    let interval = 1e3 / r.capture_fps.max(1.0);
+                    let spent = start.elapsed().as_secs_f32() * 1e3;
+                    if let Some(level) = st.quality.observe(spent, interval) {
+                        self.set_level(&mut st, level);
+                    }
+                    self.drawn_results += 1;
                     self.latency_ms = r.captured.elapsed().as_secs_f32() * 1e3;
+                    let times = FrameTimes {
+                        captured: r.captured,
+                        tracked: r.tracked,
+                        submitted,
+                        presented: Instant::now(),
+                    };
+                    Some((times, r.track_fps))
                 }
-            }
+                _ => None,
+            };
+            self.stats.presented(shown);
         }
         self.render_fps.tick();
         self.window = Some(st);
@@ -578,14 +725,8 @@ impl Live {
                 sc.samples,
                 sc.config.format,
             )?;
-            let mut buffers = self.encode(
-                &sc.gpu,
-                &st.renderer,
-                &mut st.egui_renderer,
-                jobs,
-                &off.targets,
-                &off.view,
-            );
+            let mut buffers = self.encode(&mut st, jobs, Some(&off.targets), &off.texture);
+            let sc = &st.screen;
             let mut encoder = sc.gpu.device.create_command_encoder(&Default::default());
             off.copy_out(&mut encoder);
             buffers.push(encoder.finish());
@@ -622,6 +763,7 @@ impl Live {
                     st.renderer
                         .set_texture(&st.screen.gpu, &self.scene.texture, self.scene.skin);
                 }
+                self.worn = None;
                 self.ui.wearing_face = false;
             }
             PanelAction::Source(s) => {
@@ -643,6 +785,36 @@ impl Live {
         }
     }
 
+    /// Draws at `level` from now on: the head's targets and pipelines for its MSAA, the
+    /// panel's repaint interval.
+    fn set_level(&self, st: &mut WindowState, level: Level) {
+        if st.screen.samples != level.msaa() {
+            st.screen.set_samples(level.msaa());
+            st.renderer = HeadRenderer::new(
+                &st.screen.gpu,
+                &self.scene.head,
+                &self.scene.texture,
+                self.scene.skin,
+                st.screen.format(),
+                st.screen.samples,
+            );
+            if let Some((texture, skin)) = &self.worn {
+                st.renderer.set_texture(&st.screen.gpu, texture, *skin);
+            }
+        }
+        if let Some(layer) = &mut st.panel {
+            layer.interval = level.panel_interval();
+        }
+        eprintln!(
+            "facemirror: drawing quality {}: {}",
+            match level {
+                Level::Low => "low",
+                Level::High => "high",
+            },
+            st.quality.reason
+        );
+    }
+
     fn wear_face(&mut self) {
         let Some(r) = self.latest.as_ref().filter(|r| r.result.success) else {
             self.say("Wear my face: no face in the current frame".into());
@@ -658,6 +830,7 @@ impl Live {
         if let Some(st) = &mut self.window {
             st.renderer.set_texture(&st.screen.gpu, &texture, skin);
         }
+        self.worn = Some((texture, skin));
         self.ui.wearing_face = true;
         self.say("The head now wears your face".into());
     }
@@ -745,7 +918,9 @@ impl ApplicationHandler<()> for Live {
         let consumed = match &mut self.window {
             Some(st) => {
                 let r = st.egui_state.on_window_event(&st.screen.window, &event);
-                if r.repaint {
+                // egui asks to repaint after every redraw too; honouring that would draw
+                // without end. New results and input are what call for a frame.
+                if r.repaint && !matches!(event, WindowEvent::RedrawRequested) {
                     st.screen.window.request_redraw();
                 }
                 r.consumed
@@ -769,6 +944,10 @@ impl ApplicationHandler<()> for Live {
             WindowEvent::Resized(size) => {
                 if let Some(st) = &mut self.window {
                     st.screen.resize(size.width, size.height);
+                    let size = (st.screen.config.width, st.screen.config.height);
+                    if let Some(layer) = &mut st.panel {
+                        layer.resize(&st.screen.gpu.device, size);
+                    }
                 }
                 self.request_redraw();
             }

@@ -4,13 +4,18 @@ mod headless;
 mod live;
 mod orbit_input;
 mod panel;
+mod panel_layer;
 mod pipeline;
+mod quality;
 mod slot;
+mod stats;
 mod viewer;
 pub use live::{run_live, LiveArgs, LiveError};
 pub use panel::{PanelAction, PanelState};
 pub use pipeline::{CaptureStatus, LiveResult, Pipeline, SourceChoice, TrackerCommand, Waker};
+pub use quality::{Level, Quality, QualityChoice};
 pub use slot::{Slot, Taken};
+pub use stats::{FrameTimes, Histogram, LiveStats};
 pub use viewer::{run_viewer, ViewArgs};
 
 /// An event loop on the display, or why there is none: no display named, or one named

@@ -65,6 +65,8 @@ pub struct LiveResult {
     pub mesh: Vec<[f64; 2]>,
     /// When the frame was captured (for the latency).
     pub captured: Instant,
+    /// When the tracker was done with it.
+    pub tracked: Instant,
     pub capture_fps: f32,
     pub track_fps: f32,
     /// Frames captured that the tracker never saw (it was busy).
@@ -330,6 +332,11 @@ impl Pipeline {
     }
 
     /// Results the window never drew (it was busy).
+    /// Results the tracker has handed to the window so far.
+    pub fn produced_results(&self) -> u64 {
+        self.results.put_count()
+    }
+
     pub fn dropped_results(&self) -> u64 {
         self.results.dropped()
     }
@@ -508,6 +515,7 @@ fn tracker_loop(
             frame: Arc::new(captured.frame.image),
             mesh,
             captured: captured.at,
+            tracked: Instant::now(),
             capture_fps: captured.fps,
             track_fps: meter.tick(),
             dropped_frames: frames.dropped(),

@@ -248,7 +248,7 @@ impl Viewer {
                 .create_window(attrs)
                 .map_err(|e| ViewerError::Window(e.to_string()))?,
         );
-        let screen = WindowSurface::new(window)?;
+        let screen = WindowSurface::new(window, |_| 4)?;
         let renderer = HeadRenderer::new(
             &screen.gpu,
             &self.scene.head,

@@ -8,7 +8,7 @@ use super::{FrameTargets, Gpu, RenderError, COLOR_FORMAT};
 /// read-back buffer whose rows are padded to wgpu's 256-byte copy alignment.
 pub struct Offscreen {
     pub targets: FrameTargets,
-    texture: wgpu::Texture,
+    pub texture: wgpu::Texture,
     pub view: wgpu::TextureView,
     readback: wgpu::Buffer,
     padded_row: u32,
@@ -44,7 +44,9 @@ impl Offscreen {
             sample_count: 1,
             dimension: wgpu::TextureDimension::D2,
             format,
-            usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
+            usage: wgpu::TextureUsages::RENDER_ATTACHMENT
+                | wgpu::TextureUsages::COPY_SRC
+                | wgpu::TextureUsages::COPY_DST,
             view_formats: &[],
         });
         let view = texture.create_view(&Default::default());

@@ -13,13 +13,22 @@ pub struct WindowSurface {
     pub config: wgpu::SurfaceConfiguration,
     pub gpu: Gpu,
     pub targets: FrameTargets,
-    /// MSAA samples of `targets` (4 where the format allows, else 1).
+    /// MSAA samples of `targets`.
     pub samples: u32,
+    /// The swap-chain images can be copied into (a cached layer is copied onto them).
+    pub copy_dst: bool,
 }
 
 impl WindowSurface {
-    /// Opens the GPU for `window` and configures an sRGB swap chain of its size.
-    pub fn new(window: Arc<Window>) -> Result<WindowSurface, RenderError> {
+    /// Opens the GPU for `window` and configures an sRGB swap chain of its size, with
+    /// the MSAA samples `samples` asks for this adapter (1 or 4; 4 only where the
+    /// format allows it). The present mode is Mailbox where offered (no tearing, and a
+    /// frame drawn late replaces the one waiting instead of queueing behind it), else
+    /// Fifo; one frame in flight.
+    pub fn new(
+        window: Arc<Window>,
+        samples: impl FnOnce(&wgpu::AdapterInfo) -> u32,
+    ) -> Result<WindowSurface, RenderError> {
         let instance = Gpu::instance();
         let surface = instance
             .create_surface(window.clone())
@@ -34,22 +43,24 @@ impl WindowSurface {
             .or_else(|| caps.formats.first().copied())
             .ok_or_else(|| RenderError::Surface("the surface offers no format".into()))?;
         let size = window.inner_size();
+        let copy_dst = caps.usages.contains(wgpu::TextureUsages::COPY_DST);
+        let mut usage = wgpu::TextureUsages::RENDER_ATTACHMENT;
+        if copy_dst {
+            usage |= wgpu::TextureUsages::COPY_DST;
+        }
+        let present_mode = if caps.present_modes.contains(&wgpu::PresentMode::Mailbox) {
+            wgpu::PresentMode::Mailbox
+        } else {
+            wgpu::PresentMode::Fifo
+        };
         let config = wgpu::SurfaceConfiguration {
-            usage: wgpu::TextureUsages::RENDER_ATTACHMENT,
+            usage,
             format,
             color_space: wgpu::SurfaceColorSpace::Auto,
             width: size.width.max(1),
             height: size.height.max(1),
-            present_mode: match std::env::var("FMX_PM").as_deref() {
-                Ok("imm") => wgpu::PresentMode::Immediate,
-                Ok("mail") => wgpu::PresentMode::Mailbox,
-                Ok("fifo") => wgpu::PresentMode::Fifo,
-                _ => wgpu::PresentMode::AutoVsync,
-            },
-            desired_maximum_frame_latency: std::env::var("FMX_LAT")
-                .ok()
-                .and_then(|v| v.parse().ok())
-                .unwrap_or(2),
+            present_mode,
+            desired_maximum_frame_latency: 1,
             alpha_mode: caps
                 .alpha_modes
                 .first()
@@ -58,7 +69,7 @@ impl WindowSurface {
             view_formats: vec![],
         };
         surface.configure(&gpu.device, &config);
-        let samples = gpu.best_sample_count(format, 4);
+        let samples = gpu.best_sample_count(format, samples(&gpu.adapter.get_info()));
         let targets = FrameTargets::new(&gpu.device, config.width, config.height, format, samples);
         Ok(WindowSurface {
             window,
@@ -67,7 +78,15 @@ impl WindowSurface {
             gpu,
             targets,
             samples,
+            copy_dst,
         })
+    }
+
+    /// Changes the MSAA samples (remaking the targets); the head's pipelines must be
+    /// remade for them too.
+    pub fn set_samples(&mut self, samples: u32) {
+        self.samples = self.gpu.best_sample_count(self.config.format, samples);
+        self.resize(self.config.width, self.config.height);
     }
 
     pub fn format(&self) -> wgpu::TextureFormat {

@@ -1,0 +1,191 @@
+//! The live window's drawing quality, picked for the adapter: MSAA, and how often the
+//! side panel is repainted (see `panel_layer`).
+//!
+//! On a CPU adapter (lavapipe, llvmpipe, SwiftShader) 4× MSAA triples the head's cost
+//! (`facemirror bench`: 24.7 ms against 7.4 ms at 1280×720) and egui's panel costs more
+//! than the head, so `auto` starts low there: MSAA off, the panel repainted 10 times a
+//! second. It raises the quality when the frames leave room for it, and lowers it again
+//! (for good) when they stop doing so. A GPU draws everything every frame at 4×.
+
+use std::time::Duration;
+
+/// What the user asks for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
+pub enum Quality {
+    /// Low on a CPU adapter, raised while the frame budget allows; high on a GPU.
+    #[default]
+    Auto,
+    /// MSAA off, the panel repainted 10×/s.
+    Low,
+    /// 4× MSAA, the panel repainted every frame.
+    High,
+}
+
+impl Quality {
+    pub fn name(self) -> &'static str {
+        match self {
+            Quality::Auto => "auto",
+            Quality::Low => "low",
+            Quality::High => "high",
+        }
+    }
+}
+
+/// The two levels the window draws at.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Level {
+    Low,
+    High,
+}
+
+impl Level {
+    pub fn msaa(self) -> u32 {
+        match self {
+            Level::Low => 1,
+            Level::High => 4,
+        }
+    }
+
+    pub fn panel_interval(self) -> Duration {
+        match self {
+            Level::Low => Duration::from_millis(100),
+            Level::High => Duration::ZERO,
+        }
+    }
+}
+
+/// Whether the adapter draws on the CPU.
+pub fn is_cpu(adapter: &wgpu::AdapterInfo) -> bool {
+    adapter.device_type == wgpu::DeviceType::Cpu
+}
+
+/// Frames a level is judged on before `auto` moves.
+const WINDOW: usize = 60;
+
+/// The level the window draws at, and why.
+#[derive(Debug, Clone)]
+pub struct QualityChoice {
+    pub quality: Quality,
+    pub level: Level,
+    pub reason: String,
+    /// `auto` on a CPU adapter may still try the high level.
+    probing: bool,
+    /// Recent draw times (ms) at the current level; a fixed ring.
+    draws: [f32; WINDOW],
+    filled: usize,
+}
+
+impl QualityChoice {
+    pub fn new(quality: Quality, adapter: &wgpu::AdapterInfo) -> Self {
+        let cpu = is_cpu(adapter);
+        let (level, reason, probing) = match (quality, cpu) {
+            (Quality::Low, _) => (Level::Low, "set to low".to_string(), false),
+            (Quality::High, _) => (Level::High, "set to high".to_string(), false),
+            (Quality::Auto, true) => (
+                Level::Low,
+                format!(
+                    "CPU adapter ({}): MSAA off, panel 10×/s while the frames leave no room",
+                    adapter.name
+                ),
+                true,
+            ),
+            (Quality::Auto, false) => (
+                Level::High,
+                format!("GPU adapter ({})", adapter.name),
+                false,
+            ),
+        };
+        QualityChoice {
+            quality,
+            level,
+            reason,
+            probing,
+            draws: [0.0; WINDOW],
+            filled: 0,
+        }
+    }
+
+    /// Takes one drawn frame's time from the tracker's result to the screen, against the
+    /// source's frame interval; returns the new level when `auto` moves.
+    pub fn observe(&mut self, draw_ms: f32, frame_interval_ms: f32) -> Option<Level> {
+        if !self.probing || !draw_ms.is_finite() || !(frame_interval_ms > 0.0) {
+            return None;
+        }
+        self.draws[self.filled % WINDOW] = draw_ms;
+        self.filled += 1;
+        if self.filled < WINDOW {
+            return None;
+        }
+        let mut sorted = self.draws;
+        sorted.sort_by(f32::total_cmp);
+        let median = sorted[WINDOW / 2];
+        self.filled = 0;
+        match self.level {
+            // Room for a dearer level: a third of the interval is used.
+            Level::Low if median < frame_interval_ms / 3.0 => {
+                self.level = Level::High;
+                self.reason = format!("raised: frames took {median:.0} ms of {frame_interval_ms:.0}");
+                Some(Level::High)
+            }
+            Level::High if median > frame_interval_ms * 0.6 => {
+                self.level = Level::Low;
+                self.probing = false;
+                self.reason =
+                    format!("lowered for good: frames took {median:.0} ms of {frame_interval_ms:.0}");
+                Some(Level::Low)
+            }
+            _ => None,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn adapter(device_type: wgpu::DeviceType) -> wgpu::AdapterInfo {
+        wgpu::AdapterInfo {
+            name: "test".into(),
+            vendor: 0,
+            device: 0,
+            device_type,
+            device_pci_bus_id: String::new(),
+            driver: String::new(),
+            driver_info: String::new(),
+            backend: wgpu::Backend::Vulkan,
+            subgroup_min_size: 4,
+            subgroup_max_size: 4,
+            transient_saves_memory: false,
+        }
+    }
+
+    #[test]
+    fn auto_starts_low_on_a_cpu_and_high_on_a_gpu() {
+        assert_eq!(
+            QualityChoice::new(Quality::Auto, &adapter(wgpu::DeviceType::Cpu)).level,
+            Level::Low
+        );
+        assert_eq!(
+            QualityChoice::new(Quality::Auto, &adapter(wgpu::DeviceType::DiscreteGpu)).level,
+            Level::High
+        );
+        assert_eq!(
+            QualityChoice::new(Quality::High, &adapter(wgpu::DeviceType::Cpu)).level,
+            Level::High
+        );
+    }
+
+    #[test]
+    fn auto_rises_with_room_and_falls_back_for_good_without() {
+        let mut q = QualityChoice::new(Quality::Auto, &adapter(wgpu::DeviceType::Cpu));
+        // Frames taking 20 of 33 ms: no room, stays low.
+        assert!((0..3 * WINDOW).all(|_| q.observe(20.0, 33.3).is_none()));
+        // 5 ms: room; raised once a window is seen.
+        let moves: Vec<_> = (0..WINDOW).filter_map(|_| q.observe(5.0, 33.3)).collect();
+        assert_eq!(moves, vec![Level::High]);
+        // The high level takes 25 ms: back to low, and no more tries.
+        let moves: Vec<_> = (0..WINDOW).filter_map(|_| q.observe(25.0, 33.3)).collect();
+        assert_eq!(moves, vec![Level::Low]);
+        assert!((0..3 * WINDOW).all(|_| q.observe(1.0, 33.3).is_none()));
+    }
+}
