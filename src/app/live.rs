@@ -18,13 +18,13 @@ use winit::keyboard::{Key, NamedKey};
 use winit::window::{Window, WindowId};
 
 use super::orbit_input::OrbitInput;
-use super::panel_layer::{split_panel, PanelLayer};
-use super::quality::{Level, Quality, QualityChoice};
-use super::stats::{FrameTimes, LiveStats};
 use super::panel::{self, PanelAction, PanelState, SendView, WindowRates};
+use super::panel_layer::{split_panel, PanelLayer};
 use super::pipeline::{
     CaptureStatus, CountRate, LiveResult, Pipeline, RateMeter, SourceChoice, TrackerCommand, Waker,
 };
+use super::quality::{Level, Quality, QualityChoice};
+use super::stats::{FrameTimes, LiveStats};
 use crate::candide::{skin_tone, Params};
 use crate::capture::{list_cameras, CameraRequest};
 use crate::cli::{parse_size, LookArgs};
@@ -178,6 +178,7 @@ pub fn run_live(data: &DataDirs, args: &LiveArgs) -> Result<(), LiveError> {
         source,
         wearing_face: false,
         send_enabled: senders.senders.iter().map(|s| s.is_enabled()).collect(),
+        quality: args.quality,
     };
     let edges = scene.head.mask_edges();
     let mut app = Live {
@@ -204,7 +205,6 @@ pub fn run_live(data: &DataDirs, args: &LiveArgs) -> Result<(), LiveError> {
         drawn_results: 0,
         stats: LiveStats::new(),
         adapter: None,
-        quality: args.quality,
         worn: None,
         exit_after: args.exit_after,
         deadline: args
@@ -277,8 +277,6 @@ struct Live {
     stats: LiveStats,
     /// The adapter's name and type, once the window has one.
     adapter: Option<wgpu::AdapterInfo>,
-    /// The quality asked for (`--quality`, the panel).
-    quality: Quality,
     /// The face texture the head wears ("Wear my face"), kept for remade renderers.
     worn: Option<(image::RgbaImage, glam::Vec3)>,
     exit_after: Option<u64>,
@@ -326,6 +324,10 @@ impl Live {
         });
         let drawing = self.window.as_ref().map(|st| {
             serde_json::json!({
+                "quality": self.ui.quality.name(),
+                "level": match st.quality.level { Level::Low => "low", Level::High => "high" },
+                "reason": st.quality.reason,
+                "panel_layer": st.panel.is_some(),
                 "msaa": st.screen.samples,
                 "present_mode": format!("{:?}", st.screen.config.present_mode),
                 "size": [st.screen.config.width, st.screen.config.height],
@@ -358,7 +360,7 @@ impl Live {
                 .create_window(attrs)
                 .map_err(|e| LiveError::Window(e.to_string()))?,
         );
-        let wanted = self.quality;
+        let wanted = self.ui.quality;
         let screen = WindowSurface::new(window, |a| QualityChoice::new(wanted, a).level.msaa())?;
         let info = screen.gpu.adapter.get_info();
         let quality = QualityChoice::new(wanted, &info);
@@ -409,12 +411,8 @@ impl Live {
         let raw = st.egui_state.take_egui_input(&st.screen.window);
         let left = st.panel_left;
         let forced = raw.events.iter().any(|e| match e {
-            egui::Event::PointerMoved(p) | egui::Event::PointerButton { pos: p, .. } => {
-                p.x >= left
-            }
-            egui::Event::Key { .. } | egui::Event::Text(_) | egui::Event::MouseWheel { .. } => {
-                true
-            }
+            egui::Event::PointerMoved(p) | egui::Event::PointerButton { pos: p, .. } => p.x >= left,
+            egui::Event::Key { .. } | egui::Event::Text(_) | egui::Event::MouseWheel { .. } => true,
             _ => false,
         });
         let panel_due = st.panel.as_ref().is_none_or(|l| l.due(forced));
@@ -440,7 +438,16 @@ impl Live {
             render_fps: self.render_fps.rate,
             latency_ms: self.latency_ms,
             dropped_results: self.pipeline.dropped_results(),
+            stages_ms: self.stats.last,
         };
+        let quality_text = format!(
+            "drawing {}: {}",
+            match st.quality.level {
+                Level::Low => "low",
+                Level::High => "high",
+            },
+            st.quality.reason
+        );
         for p in self.senders.new_problems() {
             eprintln!("facemirror: {p}");
         }
@@ -486,6 +493,7 @@ impl Live {
                         texture,
                         rates,
                         sends: &sends,
+                        quality_text: &quality_text,
                     };
                     actions = panel::show(ui, ui_state, &view);
                 })
@@ -580,7 +588,12 @@ impl Live {
         let jobs = FrameJobs {
             panel,
             overlay,
-            panel_px: [left, 0, st.screen.config.width.saturating_sub(left), st.screen.config.height],
+            panel_px: [
+                left,
+                0,
+                st.screen.config.width.saturating_sub(left),
+                st.screen.config.height,
+            ],
             screen,
         };
         Some((jobs, actions))
@@ -776,6 +789,14 @@ impl Live {
                 self.say(format!("{n} camera(s) found"));
             }
             PanelAction::ResetView => self.camera = OrbitCamera::default(),
+            PanelAction::Quality => {
+                if let (Some(mut st), Some(adapter)) = (self.window.take(), &self.adapter) {
+                    st.quality = QualityChoice::new(self.ui.quality, adapter);
+                    let level = st.quality.level;
+                    self.set_level(&mut st, level);
+                    self.window = Some(st);
+                }
+            }
             PanelAction::Sending => {
                 for (s, on) in self.senders.senders.iter().zip(&self.ui.send_enabled) {
                     s.set_enabled(*on);

@@ -10,6 +10,8 @@ use crate::capture::{CameraInfo, CameraRequest};
 use crate::render::Wireframe;
 use crate::track::OneEuroSettings;
 
+use super::quality::Quality;
+
 /// What the user set in the panel.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PanelState {
@@ -25,6 +27,7 @@ pub struct PanelState {
     pub wearing_face: bool,
     /// One switch per sender (VMC first), as the window's senders are listed.
     pub send_enabled: Vec<bool>,
+    pub quality: Quality,
 }
 
 /// What the panel asks the app to do.
@@ -40,6 +43,8 @@ pub enum PanelAction {
     ResetView,
     /// A sender was switched on or off.
     Sending,
+    /// The drawing quality was changed.
+    Quality,
 }
 
 /// One sender as the panel shows it.
@@ -54,6 +59,8 @@ pub struct SendView {
 
 /// What the panel shows and does not change.
 pub struct PanelView<'a> {
+    /// The drawing level in use and why, e.g. `low: CPU adapter (llvmpipe)…`.
+    pub quality_text: &'a str,
     pub model: &'a CandideModel,
     pub edges: &'a [[u32; 2]],
     pub result: Option<&'a LiveResult>,
@@ -69,6 +76,8 @@ pub struct WindowRates {
     pub render_fps: f32,
     pub latency_ms: f32,
     pub dropped_results: u64,
+    /// The last drawn result's stages in ms: capture → tracked, → submitted, → shown.
+    pub stages_ms: [f32; 3],
 }
 
 const LANDMARK: Color32 = Color32::from_rgb(80, 230, 120);
@@ -176,6 +185,7 @@ pub fn show(ui: &mut egui::Ui, state: &mut PanelState, view: &PanelView) -> Vec<
         texture,
         rates,
         sends,
+        quality_text,
     } = *view;
     let mut actions = Vec::new();
     egui::ScrollArea::vertical().show(ui, |ui| {
@@ -212,6 +222,12 @@ pub fn show(ui: &mut egui::Ui, state: &mut PanelState, view: &PanelView) -> Vec<
                 ui.end_row();
                 ui.label("latency");
                 ui.label(format!("{:.0} ms from capture to screen", rates.latency_ms));
+                ui.end_row();
+                let [tracked, drawn, shown] = rates.stages_ms;
+                ui.label("stages");
+                ui.label(format!(
+                    "tracked +{tracked:.0} · drawn +{drawn:.0} · shown +{shown:.0} ms"
+                ));
                 ui.end_row();
                 ui.label("tracker ms");
                 ui.label(format!(
@@ -265,6 +281,20 @@ pub fn show(ui: &mut egui::Ui, state: &mut PanelState, view: &PanelView) -> Vec<
                 "SUs not calibrated: fitted on every frame"
             });
         }
+        ui.horizontal(|ui| {
+            ui.label("quality");
+            for q in [Quality::Auto, Quality::Low, Quality::High] {
+                if ui
+                    .selectable_value(&mut state.quality, q, q.name())
+                    .changed()
+                {
+                    actions.push(PanelAction::Quality);
+                }
+            }
+        })
+        .response
+        .on_hover_text("low: MSAA off, panel 10×/s · high: 4× MSAA, panel every frame");
+        ui.label(egui::RichText::new(quality_text).small());
         ui.horizontal(|ui| {
             ui.label("wireframe");
             for (w, name) in [

@@ -66,10 +66,7 @@ impl PanelLayer {
     /// Whether the panel should be repainted now: when its interval has passed, when
     /// `forced` (input over the panel, a resize, a screenshot), or before its first paint.
     pub fn due(&self, forced: bool) -> bool {
-        forced
-            || self
-                .painted_at
-                .is_none_or(|t| t.elapsed() >= self.interval)
+        forced || self.painted_at.is_none_or(|t| t.elapsed() >= self.interval)
     }
 
     /// Follows the window's size (the next paint is then forced by [`Self::due`]'s
@@ -126,7 +123,10 @@ impl PanelLayer {
         target: &wgpu::Texture,
         [x, y, w, h]: [u32; 4],
     ) {
-        let (tw, th) = (target.width().min(self.size.0), target.height().min(self.size.1));
+        let (tw, th) = (
+            target.width().min(self.size.0),
+            target.height().min(self.size.1),
+        );
         let (x, y) = (x.min(tw), y.min(th));
         let (w, h) = (w.min(tw - x), h.min(th - y));
         if w == 0 || h == 0 {

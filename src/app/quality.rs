@@ -77,23 +77,22 @@ pub struct QualityChoice {
 
 impl QualityChoice {
     pub fn new(quality: Quality, adapter: &wgpu::AdapterInfo) -> Self {
-        let cpu = is_cpu(adapter);
+        Self::for_adapter(quality, is_cpu(adapter), &adapter.name)
+    }
+
+    /// The choice for an adapter named `name` that draws on the CPU or not.
+    pub fn for_adapter(quality: Quality, cpu: bool, name: &str) -> Self {
         let (level, reason, probing) = match (quality, cpu) {
             (Quality::Low, _) => (Level::Low, "set to low".to_string(), false),
             (Quality::High, _) => (Level::High, "set to high".to_string(), false),
             (Quality::Auto, true) => (
                 Level::Low,
                 format!(
-                    "CPU adapter ({}): MSAA off, panel 10×/s while the frames leave no room",
-                    adapter.name
+                    "CPU adapter ({name}): MSAA off, panel 10×/s while the frames leave no room"
                 ),
                 true,
             ),
-            (Quality::Auto, false) => (
-                Level::High,
-                format!("GPU adapter ({})", adapter.name),
-                false,
-            ),
+            (Quality::Auto, false) => (Level::High, format!("GPU adapter ({name})"), false),
         };
         QualityChoice {
             quality,
@@ -108,7 +107,10 @@ impl QualityChoice {
     /// Takes one drawn frame's time from the tracker's result to the screen, against the
     /// source's frame interval; returns the new level when `auto` moves.
     pub fn observe(&mut self, draw_ms: f32, frame_interval_ms: f32) -> Option<Level> {
-        if !self.probing || !draw_ms.is_finite() || !(frame_interval_ms > 0.0) {
+        if !self.probing
+            || !draw_ms.is_finite()
+            || frame_interval_ms.partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater)
+        {
             return None;
         }
         self.draws[self.filled % WINDOW] = draw_ms;
@@ -124,14 +126,16 @@ impl QualityChoice {
             // Room for a dearer level: a third of the interval is used.
             Level::Low if median < frame_interval_ms / 3.0 => {
                 self.level = Level::High;
-                self.reason = format!("raised: frames took {median:.0} ms of {frame_interval_ms:.0}");
+                self.reason =
+                    format!("raised: frames took {median:.0} ms of {frame_interval_ms:.0}");
                 Some(Level::High)
             }
             Level::High if median > frame_interval_ms * 0.6 => {
                 self.level = Level::Low;
                 self.probing = false;
-                self.reason =
-                    format!("lowered for good: frames took {median:.0} ms of {frame_interval_ms:.0}");
+                self.reason = format!(
+                    "lowered for good: frames took {median:.0} ms of {frame_interval_ms:.0}"
+                );
                 Some(Level::Low)
             }
             _ => None,
@@ -143,41 +147,24 @@ impl QualityChoice {
 mod tests {
     use super::*;
 
-    fn adapter(device_type: wgpu::DeviceType) -> wgpu::AdapterInfo {
-        wgpu::AdapterInfo {
-            name: "test".into(),
-            vendor: 0,
-            device: 0,
-            device_type,
-            device_pci_bus_id: String::new(),
-            driver: String::new(),
-            driver_info: String::new(),
-            backend: wgpu::Backend::Vulkan,
-            subgroup_min_size: 4,
-            subgroup_max_size: 4,
-            transient_saves_memory: false,
-        }
+    fn choice(quality: Quality, cpu: bool) -> QualityChoice {
+        QualityChoice::for_adapter(quality, cpu, "test")
     }
 
     #[test]
     fn auto_starts_low_on_a_cpu_and_high_on_a_gpu() {
-        assert_eq!(
-            QualityChoice::new(Quality::Auto, &adapter(wgpu::DeviceType::Cpu)).level,
-            Level::Low
-        );
-        assert_eq!(
-            QualityChoice::new(Quality::Auto, &adapter(wgpu::DeviceType::DiscreteGpu)).level,
-            Level::High
-        );
-        assert_eq!(
-            QualityChoice::new(Quality::High, &adapter(wgpu::DeviceType::Cpu)).level,
-            Level::High
-        );
+        assert_eq!(choice(Quality::Auto, true).level, Level::Low);
+        assert_eq!(choice(Quality::Auto, false).level, Level::High);
+        assert_eq!(choice(Quality::High, true).level, Level::High);
+        assert_eq!(choice(Quality::Low, false).level, Level::Low);
+        // Only auto on a CPU adapter moves.
+        let mut gpu = choice(Quality::Auto, false);
+        assert!((0..3 * WINDOW).all(|_| gpu.observe(30.0, 33.3).is_none()));
     }
 
     #[test]
     fn auto_rises_with_room_and_falls_back_for_good_without() {
-        let mut q = QualityChoice::new(Quality::Auto, &adapter(wgpu::DeviceType::Cpu));
+        let mut q = choice(Quality::Auto, true);
         // Frames taking 20 of 33 ms: no room, stays low.
         assert!((0..3 * WINDOW).all(|_| q.observe(20.0, 33.3).is_none()));
         // 5 ms: room; raised once a window is seen.

@@ -46,7 +46,11 @@ impl Histogram {
         let k = ((v.max(0.0) / self.width) as usize).min(last);
         self.bins[k] += 1;
         self.count += 1;
-        self.max = if self.max.is_nan() { v } else { self.max.max(v) };
+        self.max = if self.max.is_nan() {
+            v
+        } else {
+            self.max.max(v)
+        };
     }
 
     pub fn count(&self) -> u64 {
@@ -107,6 +111,8 @@ pub struct LiveStats {
     draw_ms: Histogram,
     /// The last frame's stages in ms: capture → tracked, → submitted, → presented.
     pub last: [f32; 3],
+    /// Frames presented, with or without a new result.
+    frames: u64,
 }
 
 impl Default for LiveStats {
@@ -127,6 +133,7 @@ impl LiveStats {
             track_ms: Histogram::new(0.5, 2000),
             draw_ms: Histogram::new(0.5, 2000),
             last: [0.0; 3],
+            frames: 0,
         }
     }
 
@@ -145,6 +152,7 @@ impl LiveStats {
         let now = Instant::now();
         self.roll_second(now);
         self.second.1 += 1;
+        self.frames += 1;
         if let Some((t, track_fps)) = result {
             self.track_fps.add(track_fps as f64);
             let ms = |a: Instant, b: Instant| b.saturating_duration_since(a).as_secs_f64() * 1e3;
@@ -166,9 +174,7 @@ impl LiveStats {
 
     /// The run's JSON; `extra` (adapter, quality, drop counts) is merged in.
     pub fn to_json(&self, extra: Value) -> Value {
-        let q = |h: &Histogram| {
-            json!({"p50": h.quantile(0.5), "p95": h.quantile(0.95), "max": h.max()})
-        };
+        let q = |h: &Histogram| json!({"p50": h.quantile(0.5), "p95": h.quantile(0.95), "max": h.max()});
         let mut v = json!({
             "seconds": self.started.elapsed().as_secs_f64(),
             "render_fps": {"median": self.render_fps.quantile(0.5), "p5": self.render_fps.quantile(0.05), "seconds": self.render_fps.count()},
@@ -177,6 +183,7 @@ impl LiveStats {
             "capture_to_tracked_ms": q(&self.track_ms),
             "tracked_to_presented_ms": q(&self.draw_ms),
             "results_drawn": self.latency_ms.count(),
+            "frames_presented": self.frames,
         });
         if let (Some(o), Value::Object(e)) = (v.as_object_mut(), extra) {
             o.extend(e);
