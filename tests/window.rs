@@ -131,3 +131,57 @@ fn the_live_window_shows_the_tracked_head_and_closes_cleanly() {
         assert!(red > 300, "{red} message pixels");
     }
 }
+
+/// `live --stats`: the run's numbers are written, the quality auto picks for a CPU
+/// adapter is the low one, and the window draws only for new results (no frame loop).
+#[test]
+fn live_stats_report_the_run_and_the_window_draws_only_for_results() {
+    let xvfb = Xvfb::start();
+    let clip = common::data().find("video/talking_cap12.mp4", "").unwrap();
+    let run = |quality: &str| -> serde_json::Value {
+        let stats = common::output_dir().join(format!("window_stats_{quality}.json"));
+        let _ = std::fs::remove_file(&stats);
+        let mut cmd = Command::new(env!("CARGO_BIN_EXE_facemirror"));
+        cmd.args(["live", "--input"])
+            .arg(&clip)
+            .args(["--exit-after-seconds", "8", "--quality", quality, "--stats"])
+            .arg(&stats)
+            .env("DISPLAY", &xvfb.display)
+            .env_remove("WAYLAND_DISPLAY")
+            .env("XDG_RUNTIME_DIR", runtime_dir());
+        let (code, stdout, stderr) = run_with_limit(cmd, Duration::from_secs(240));
+        assert_eq!(code, Some(0), "stdout: {stdout}\nstderr: {stderr}");
+        let text = std::fs::read_to_string(&stats).expect("--stats writes its file");
+        serde_json::from_str(&text).expect("--stats writes JSON")
+    };
+    let auto = run("auto");
+    let cpu = auto["adapter"]["type"] == "Cpu";
+    eprintln!("{auto:#}");
+    let produced = auto["results_from_tracker"].as_u64().unwrap();
+    let presented = auto["frames_presented"].as_u64().unwrap();
+    let drawn = auto["results_drawn"].as_u64().unwrap();
+    assert!(produced > 20, "{produced} results in 8 s");
+    assert!(drawn > 0 && drawn <= produced);
+    // Frames come from results (and the odd status change), not from a redraw loop.
+    assert!(
+        presented <= produced + 20,
+        "{presented} frames presented for {produced} results"
+    );
+    let lat = &auto["latency_ms"];
+    let (p50, p95, max) = (
+        lat["p50"].as_f64().unwrap(),
+        lat["p95"].as_f64().unwrap(),
+        lat["max"].as_f64().unwrap(),
+    );
+    assert!(0.0 < p50 && p50 <= p95 && p95 <= max.ceil() + 1.0, "{lat}");
+    assert!(auto["render_fps"]["median"].as_f64().unwrap() > 0.0);
+    let drawing = &auto["drawing"];
+    if cpu {
+        assert_eq!(drawing["level"], "low", "{drawing}");
+        assert_eq!(drawing["msaa"], 1, "{drawing}");
+        assert_eq!(drawing["panel_layer"], true, "{drawing}");
+    }
+    let high = run("high");
+    assert_eq!(high["drawing"]["level"], "high");
+    assert_eq!(high["drawing"]["msaa"], 4);
+}
