@@ -632,6 +632,7 @@ impl Live {
         let (w, h) = (w.min(tw - x), h.min(th - y));
         renderer.update(
             gpu,
+            &mut encoder,
             &self.display_params(),
             &self.camera,
             w.max(1.0) / h.max(1.0),

@@ -272,14 +272,15 @@ impl Viewer {
         let view = frame.texture.create_view(&Default::default());
         let sc = &st.screen;
         let aspect = sc.config.width as f32 / sc.config.height as f32;
+        let mut encoder = sc.gpu.device.create_command_encoder(&Default::default());
         st.renderer.update(
             &sc.gpu,
+            &mut encoder,
             &params,
             &self.camera,
             aspect,
             self.wireframe == Wireframe::Only,
         );
-        let mut encoder = sc.gpu.device.create_command_encoder(&Default::default());
         {
             let mut pass = sc.targets.begin_pass(&mut encoder, &view, BACKGROUND);
             st.renderer.draw(&mut pass, self.wireframe);

@@ -532,13 +532,15 @@ impl HeadRenderer {
         self.rebuild_bind_group(&gpu.device);
     }
 
-    /// Writes this frame's uniforms and active unit weights and submits the deformation
-    /// pass; draws recorded after it see this frame's shape. The 3-D view applies the
+    /// Writes this frame's uniforms and active unit weights and records the deformation
+    /// pass into `encoder` (one submission with the draws: a second one costs lavapipe
+    /// more than the head itself); draws recorded after it see this frame's shape. The 3-D view applies the
     /// pose's rotation only: translation and scale place the face in a camera image,
     /// while the orbit camera frames the head itself.
     pub fn update(
         &self,
         gpu: &Gpu,
+        encoder: &mut wgpu::CommandEncoder,
         params: &Params,
         camera: &OrbitCamera,
         aspect: f32,
@@ -547,6 +549,7 @@ impl HeadRenderer {
         let model = params.pose.rotation_only().matrix();
         self.write(
             gpu,
+            encoder,
             params,
             camera.view_proj(aspect),
             model,
@@ -560,6 +563,7 @@ impl HeadRenderer {
     fn write(
         &self,
         gpu: &Gpu,
+        encoder: &mut wgpu::CommandEncoder,
         params: &Params,
         view_proj: Mat4,
         model: Mat4,
@@ -594,9 +598,7 @@ impl HeadRenderer {
             gpu.queue
                 .write_buffer(&self.active, 0, bytemuck::cast_slice(&active));
         }
-        let mut encoder = gpu.device.create_command_encoder(&Default::default());
-        self.encode_positions(&mut encoder);
-        gpu.queue.submit([encoder.finish()]);
+        self.encode_positions(encoder);
     }
 
     /// Records the deformation pass: every vertex's blended position, once.
@@ -638,7 +640,18 @@ impl HeadRenderer {
         view_proj: Mat4,
         model: Mat4,
     ) -> Result<Vec<GpuVertex>, super::RenderError> {
-        self.write(gpu, params, view_proj, model, Vec3::Z, Vec3::Z, false);
+        let mut encoder = gpu.device.create_command_encoder(&Default::default());
+        self.write(
+            gpu,
+            &mut encoder,
+            params,
+            view_proj,
+            model,
+            Vec3::Z,
+            Vec3::Z,
+            false,
+        );
+        gpu.queue.submit([encoder.finish()]);
         let size = (self.n_vertices as usize * std::mem::size_of::<GpuVertex>()) as u64;
         let out = gpu.device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("deformed"),

@@ -77,9 +77,10 @@ impl Snapshotter {
         read: bool,
     ) -> Result<Option<RgbaImage>, RenderError> {
         let wire_only = self.options.wireframe == Wireframe::Only;
-        self.renderer
-            .update(gpu, params, camera, self.offscreen.aspect(), wire_only);
         let mut encoder = gpu.device.create_command_encoder(&Default::default());
+        let aspect = self.offscreen.aspect();
+        self.renderer
+            .update(gpu, &mut encoder, params, camera, aspect, wire_only);
         {
             let mut pass = self.offscreen.targets.begin_pass(
                 &mut encoder,
