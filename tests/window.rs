@@ -177,8 +177,10 @@ fn live_stats_report_the_run_and_the_window_draws_only_for_results() {
     assert!(auto["render_fps"]["median"].as_f64().unwrap() > 0.0);
     let drawing = &auto["drawing"];
     if cpu {
-        assert_eq!(drawing["level"], "low", "{drawing}");
-        assert_eq!(drawing["msaa"], 1, "{drawing}");
+        // A CPU adapter keeps the panel cached; MSAA only where the frames left room.
+        assert_ne!(drawing["level"], "high", "{drawing}");
+        let msaa = if drawing["level"] == "low" { 1 } else { 4 };
+        assert_eq!(drawing["msaa"], msaa, "{drawing}");
         assert_eq!(drawing["panel_layer"], true, "{drawing}");
     }
     let high = run("high");

@@ -325,7 +325,7 @@ impl Live {
         let drawing = self.window.as_ref().map(|st| {
             serde_json::json!({
                 "quality": self.ui.quality.name(),
-                "level": match st.quality.level { Level::Low => "low", Level::High => "high" },
+                "level": st.quality.level.name(),
                 "reason": st.quality.reason,
                 "panel_layer": st.panel.is_some(),
                 "msaa": st.screen.samples,
@@ -423,6 +423,11 @@ impl Live {
                     r.frame.as_raw(),
                 );
                 match &mut st.camera_texture {
+                    // Same size: written into the texture in place (a whole-image
+                    // set would make a new texture every time).
+                    Some(t) if t.size() == image.size => {
+                        t.set_partial([0, 0], image, egui::TextureOptions::LINEAR)
+                    }
                     Some(t) => t.set(image, egui::TextureOptions::LINEAR),
                     None => {
                         st.camera_texture = Some(st.egui_ctx.load_texture(
@@ -440,14 +445,7 @@ impl Live {
             dropped_results: self.pipeline.dropped_results(),
             stages_ms: self.stats.last,
         };
-        let quality_text = format!(
-            "drawing {}: {}",
-            match st.quality.level {
-                Level::Low => "low",
-                Level::High => "high",
-            },
-            st.quality.reason
-        );
+        let quality_text = format!("drawing {}: {}", st.quality.level.name(), st.quality.reason);
         for p in self.senders.new_problems() {
             eprintln!("facemirror: {p}");
         }
@@ -829,10 +827,7 @@ impl Live {
         }
         eprintln!(
             "facemirror: drawing quality {}: {}",
-            match level {
-                Level::Low => "low",
-                Level::High => "high",
-            },
+            level.name(),
             st.quality.reason
         );
     }

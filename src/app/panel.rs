@@ -293,7 +293,9 @@ pub fn show(ui: &mut egui::Ui, state: &mut PanelState, view: &PanelView) -> Vec<
             }
         })
         .response
-        .on_hover_text("low: MSAA off, panel 10×/s · high: 4× MSAA, panel every frame");
+        .on_hover_text(
+            "low: MSAA off, panel 10×/s · medium: 4× MSAA, panel 10×/s · high: 4× MSAA, panel every frame",
+        );
         ui.label(egui::RichText::new(quality_text).small());
         ui.horizontal(|ui| {
             ui.label("wireframe");

@@ -2,10 +2,12 @@
 //! side panel is repainted (see `panel_layer`).
 //!
 //! On a CPU adapter (lavapipe, llvmpipe, SwiftShader) 4× MSAA triples the head's cost
-//! (`facemirror bench`: 24.7 ms against 7.4 ms at 1280×720) and egui's panel costs more
+//! (`facemirror bench`: 18 ms against 5 ms at 1280×720) and egui's panel costs more
 //! than the head, so `auto` starts low there: MSAA off, the panel repainted 10 times a
-//! second. It raises the quality when the frames leave room for it, and lowers it again
-//! (for good) when they stop doing so. A GPU draws everything every frame at 4×.
+//! second. It raises MSAA (the medium level) when the frames leave three quarters of
+//! the frame interval free, and lowers it again, for good, when they stop leaving 40 %.
+//! Repainting the panel every frame (high) is never chosen on a CPU adapter. A GPU
+//! draws everything every frame at 4×.
 
 use std::time::Duration;
 
@@ -31,10 +33,14 @@ impl Quality {
     }
 }
 
-/// The two levels the window draws at.
+/// The levels the window draws at.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Level {
+    /// MSAA off, the panel repainted 10×/s.
     Low,
+    /// 4× MSAA, the panel repainted 10×/s.
+    Medium,
+    /// 4× MSAA, the panel repainted every frame.
     High,
 }
 
@@ -42,14 +48,22 @@ impl Level {
     pub fn msaa(self) -> u32 {
         match self {
             Level::Low => 1,
-            Level::High => 4,
+            Level::Medium | Level::High => 4,
         }
     }
 
     pub fn panel_interval(self) -> Duration {
         match self {
-            Level::Low => Duration::from_millis(100),
+            Level::Low | Level::Medium => Duration::from_millis(100),
             Level::High => Duration::ZERO,
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Level::Low => "low",
+            Level::Medium => "medium",
+            Level::High => "high",
         }
     }
 }
@@ -123,14 +137,14 @@ impl QualityChoice {
         let median = sorted[WINDOW / 2];
         self.filled = 0;
         match self.level {
-            // Room for a dearer level: a third of the interval is used.
-            Level::Low if median < frame_interval_ms / 3.0 => {
-                self.level = Level::High;
+            // Room for MSAA: a quarter of the interval is used.
+            Level::Low if median < frame_interval_ms / 4.0 => {
+                self.level = Level::Medium;
                 self.reason =
                     format!("raised: frames took {median:.0} ms of {frame_interval_ms:.0}");
-                Some(Level::High)
+                Some(Level::Medium)
             }
-            Level::High if median > frame_interval_ms * 0.6 => {
+            Level::Medium if median > frame_interval_ms * 0.6 => {
                 self.level = Level::Low;
                 self.probing = false;
                 self.reason = format!(
@@ -165,12 +179,12 @@ mod tests {
     #[test]
     fn auto_rises_with_room_and_falls_back_for_good_without() {
         let mut q = choice(Quality::Auto, true);
-        // Frames taking 20 of 33 ms: no room, stays low.
-        assert!((0..3 * WINDOW).all(|_| q.observe(20.0, 33.3).is_none()));
-        // 5 ms: room; raised once a window is seen.
+        // Frames taking 12 of 33 ms: not enough room, stays low.
+        assert!((0..3 * WINDOW).all(|_| q.observe(12.0, 33.3).is_none()));
+        // 5 ms: room; raised once a window is seen, to MSAA with the panel still cached.
         let moves: Vec<_> = (0..WINDOW).filter_map(|_| q.observe(5.0, 33.3)).collect();
-        assert_eq!(moves, vec![Level::High]);
-        // The high level takes 25 ms: back to low, and no more tries.
+        assert_eq!(moves, vec![Level::Medium]);
+        // The medium level takes 25 ms: back to low, and no more tries.
         let moves: Vec<_> = (0..WINDOW).filter_map(|_| q.observe(25.0, 33.3)).collect();
         assert_eq!(moves, vec![Level::Low]);
         assert!((0..3 * WINDOW).all(|_| q.observe(1.0, 33.3).is_none()));
