@@ -40,6 +40,10 @@ enum Command {
     /// Write the deformed head as an OBJ with texture coordinates, normals and a .mtl.
     #[command(allow_negative_numbers = true)]
     ExportObj(ExportArgs),
+    /// Write the head as glTF 2.0 (.glb): SUs in the base, the AUs as named morph targets,
+    /// the texture embedded.
+    #[command(allow_negative_numbers = true)]
+    ExportGltf(ExportGltfArgs),
     /// Detect faces with an OpenCV cascade; one JSON object per image.
     #[command(allow_negative_numbers = true)]
     Detect(facemirror::detect_cmd::DetectArgs),
@@ -96,6 +100,22 @@ struct RenderArgs {
     /// Multisampling: 1 (off) or 4.
     #[arg(long, default_value_t = 4, value_parser = facemirror::cli::parse_msaa)]
     msaa: u32,
+}
+
+#[derive(clap::Args)]
+struct ExportGltfArgs {
+    /// Output: binary glTF (.glb), or .gltf with a .bin beside it.
+    #[arg(long, value_name = "FILE.glb")]
+    out: PathBuf,
+    /// SUs shape the base; AUs are the morph targets' starting weights.
+    #[command(flatten)]
+    params: ParamArgs,
+    /// Neutral mesh OBJ with the model's vertex order.
+    #[arg(long, value_name = "FILE.obj")]
+    mesh: Option<PathBuf>,
+    /// Face texture image in the CANDIDE-3 UV layout (default: painted by facemirror).
+    #[arg(long, value_name = "IMAGE")]
+    texture: Option<PathBuf>,
 }
 
 #[derive(clap::Args)]
@@ -181,6 +201,27 @@ fn run(cli: Cli) -> Result<()> {
                 args.out.display(),
                 scene.head.n_vertices(),
                 scene.head.triangles.len()
+            )?;
+        }
+        Command::ExportGltf(args) => {
+            let scene = HeadScene::load(&data, args.mesh.as_deref(), args.texture.as_deref())?;
+            let params = args.params.resolve(&scene.model)?;
+            let head = facemirror::candide::GltfHead {
+                model: &scene.model,
+                head: &scene.head,
+                params: &params,
+                texture: &scene.texture,
+                skin: scene.skin,
+                hair: facemirror::candide::HAIR_COLOUR,
+                animation: None,
+            };
+            facemirror::candide::write_gltf(&args.out, &head)?;
+            facemirror::say!(
+                "wrote {} ({} vertices, {} triangles, {} morph targets)",
+                args.out.display(),
+                scene.head.n_vertices(),
+                scene.head.triangles.len(),
+                scene.model.aus.len()
             )?;
         }
         Command::Bench(args) => facemirror::bench::run(&data, &args)?,

@@ -43,6 +43,10 @@ pub struct TrackArgs {
     /// No One-Euro smoothing of the landmarks (the parameters are fitted to them).
     #[arg(long)]
     pub no_smoothing: bool,
+    /// Write the performance as an animated glTF (.glb or .gltf): the head with the AUs as
+    /// morph targets, their weights and the head's rotation keyed at every frame.
+    #[arg(long, value_name = "FILE.glb")]
+    pub gltf: Option<PathBuf>,
     /// Landmark model (default: assets/asm68.bin).
     #[arg(long, value_name = "FILE")]
     pub model: Option<PathBuf>,
@@ -81,6 +85,8 @@ pub enum TrackCmdError {
     },
     #[error(transparent)]
     Send(#[from] crate::send::SendError),
+    #[error(transparent)]
+    Gltf(#[from] crate::candide::GltfError),
     #[error("{}: nothing could be sent (said above); the rows are written", .0.destination())]
     NotSent(crate::send::SendProblem),
     #[error("stopped by a signal after {frames} frames; the rows of those frames are written")]
@@ -215,6 +221,7 @@ pub fn run(args: &TrackArgs, data: &DataDirs) -> Result<(), TrackCmdError> {
         indicatif::ProgressBar::new(source.len_hint().unwrap_or(0) as u64)
     };
     let senders = args.send.start(model)?;
+    let mut performance = args.gltf.as_ref().map(|_| PerformanceRecorder::new(model));
     let mut pacer = crate::send::FramePacer::default();
     let (mut failed, mut total) = (0, 0);
     while let Some(frame) = source.next_frame() {
@@ -238,6 +245,9 @@ pub fn run(args: &TrackArgs, data: &DataDirs) -> Result<(), TrackCmdError> {
             csv_row(&result)
         };
         out.row(&line, &out_err)?;
+        if let Some(p) = &mut performance {
+            p.add(&result);
+        }
         if !senders.is_empty() {
             // A receiver is to see the video's rate: wait until the frame is due, a
             // little at a time so that a signal still ends the run at once.
@@ -283,6 +293,9 @@ pub fn run(args: &TrackArgs, data: &DataDirs) -> Result<(), TrackCmdError> {
     }
     bar.finish_and_clear();
     out.finish(&out_err)?;
+    if let (Some(path), Some(p)) = (&args.gltf, performance) {
+        p.write(path, &scene, &tracker)?;
+    }
     let stopped = senders
         .finish()
         .into_iter()
@@ -341,5 +354,62 @@ impl RowSink {
             RowSink::File(f) => f.commit().map_err(file_err),
             RowSink::Stdout(mut s) => s.flush().map_err(|e| crate::fileio::StdoutError(e).into()),
         }
+    }
+}
+
+/// The keyframes of `track --gltf`: every frame's AUs and rotation, a lost frame holding
+/// the last tracked pose, and the SUs' mean over the tracked frames for the base.
+struct PerformanceRecorder {
+    keys: crate::candide::Performance,
+    last: Params,
+    su_sum: Vec<f64>,
+    tracked: usize,
+}
+
+impl PerformanceRecorder {
+    fn new(model: &CandideModel) -> Self {
+        let last = model.neutral_params();
+        PerformanceRecorder {
+            keys: Default::default(),
+            su_sum: vec![0.0; last.su.len()],
+            last,
+            tracked: 0,
+        }
+    }
+
+    fn add(&mut self, r: &TrackResult) {
+        if r.success {
+            self.last = r.params.clone();
+            self.tracked += 1;
+            for (s, v) in self.su_sum.iter_mut().zip(&r.params.su) {
+                *s += *v as f64;
+            }
+        }
+        self.keys.push(r.timestamp, &self.last);
+    }
+
+    fn write(
+        self,
+        path: &std::path::Path,
+        scene: &HeadScene,
+        tracker: &Tracker,
+    ) -> Result<(), crate::candide::GltfError> {
+        let mut base = scene.model.neutral_params();
+        if tracker.calibrated {
+            base.su = tracker.su.clone();
+        } else if self.tracked > 0 {
+            let n = self.tracked as f64;
+            base.su = self.su_sum.iter().map(|s| (s / n) as f32).collect();
+        }
+        let head = crate::candide::GltfHead {
+            model: &scene.model,
+            head: &scene.head,
+            params: &base,
+            texture: &scene.texture,
+            skin: scene.skin,
+            hair: crate::candide::HAIR_COLOUR,
+            animation: Some(&self.keys),
+        };
+        crate::candide::write_gltf(path, &head)
     }
 }

@@ -45,6 +45,9 @@ pub struct HeadMesh {
     pub parts: Vec<MeshPart>,
 }
 
+/// Linear RGB of the hair on the shell (the renderer's and the exports').
+pub const HAIR_COLOUR: glam::Vec3 = glam::Vec3::new(0.035, 0.018, 0.01);
+
 /// Centre and radii of the ellipsoid the skull shell settles onto, in model units.
 const SKULL_CENTRE: Vec3 = Vec3::new(0.0, 0.15, -0.55);
 const SKULL_RADIUS_X: f32 = 0.68;

@@ -13,6 +13,7 @@
 //! the face (the nose tip has the largest z).
 
 mod deform;
+mod gltf;
 mod head;
 mod obj;
 mod params;
@@ -20,7 +21,8 @@ mod texture;
 mod wfm;
 
 pub use deform::{rotation_matrix, vertex_normals, DeformBasis, VertexFans};
-pub use head::{HeadMesh, MeshPart};
+pub use gltf::{head_rotation, write_gltf, GltfError, GltfHead, Performance, METRES_PER_UNIT};
+pub use head::{HeadMesh, MeshPart, HAIR_COLOUR};
 pub use obj::{export_obj, import_neutral_obj, ObjError};
 pub use params::{Params, ParamsError, Pose, UnitKind};
 pub use texture::{paint_default_texture, rasterize_mask, skin_tone, uv_to_texel};

@@ -502,7 +502,7 @@ impl HeadRenderer {
             n_units: basis.n_units(),
             n_au: basis.n_au,
             skin,
-            hair: Vec3::new(0.035, 0.018, 0.01),
+            hair: crate::candide::HAIR_COLOUR,
             wire_colour: Vec4::new(0.02, 0.35, 0.12, 1.0),
         }
     }
