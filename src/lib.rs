@@ -19,3 +19,4 @@ pub mod scene;
 pub mod send;
 pub mod track;
 pub mod track_cmd;
+pub mod video_out;

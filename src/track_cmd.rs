@@ -12,9 +12,10 @@ use crate::capture::{open_input, CaptureError};
 use crate::data::DataDirs;
 use crate::detect::to_gray;
 use crate::fit::{CandideFitter, FitSettings};
-use crate::render::{render_image, Gpu, OrbitCamera, SnapshotOptions};
+use crate::render::{Gpu, OrbitCamera, SnapshotOptions, Snapshotter};
 use crate::scene::HeadScene;
 use crate::track::{FaceLandmarker, TrackResult, Tracker, TrackerSettings};
+use crate::video_out::{FrameComposer, VideoWriter};
 
 #[derive(Debug, Clone, clap::Args)]
 pub struct TrackArgs {
@@ -43,6 +44,12 @@ pub struct TrackArgs {
     /// No One-Euro smoothing of the landmarks (the parameters are fitted to them).
     #[arg(long)]
     pub no_smoothing: bool,
+    /// Render the head for every frame into a video (H.264 by ffmpeg, the input's rate).
+    #[arg(long, value_name = "FILE.mp4")]
+    pub render_video: Option<PathBuf>,
+    /// In --render-video, the input frame with its landmarks and mesh beside the head.
+    #[arg(long, requires = "render_video")]
+    pub side_by_side: bool,
     /// Write the performance as an animated glTF (.glb or .gltf): the head with the AUs as
     /// morph targets, their weights and the head's rotation keyed at every frame.
     #[arg(long, value_name = "FILE.glb")]
@@ -87,6 +94,10 @@ pub enum TrackCmdError {
     Send(#[from] crate::send::SendError),
     #[error(transparent)]
     Gltf(#[from] crate::candide::GltfError),
+    #[error(transparent)]
+    Video(#[from] crate::video_out::VideoError),
+    #[error("{path}: no face was found in any frame; {what} not written")]
+    NoFace { path: PathBuf, what: String },
     #[error("{}: nothing could be sent (said above); the rows are written", .0.destination())]
     NotSent(crate::send::SendProblem),
     #[error("stopped by a signal after {frames} frames; the rows of those frames are written")]
@@ -202,16 +213,27 @@ pub fn run(args: &TrackArgs, data: &DataDirs) -> Result<(), TrackCmdError> {
     for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
         signal_hook::flag::register(signal, stop.clone()).map_err(out_err)?;
     }
-    let gpu = match &args.screenshots {
+    // Built once: the head is drawn many times.
+    let shooter = match &args.screenshots {
         Some(d) => {
             std::fs::create_dir_all(d).map_err(|e| TrackCmdError::Output {
                 path: d.clone(),
                 message: e.to_string(),
             })?;
-            Some(Gpu::headless()?)
+            let gpu = Gpu::headless()?;
+            let options = SnapshotOptions {
+                width: 480,
+                height: 480,
+                ..Default::default()
+            };
+            let snapshotter = Snapshotter::new(&gpu, &scene, options)?;
+            Some((gpu, snapshotter))
         }
         None => None,
     };
+    let video_fps = source.fps().unwrap_or(args.fps);
+    let mut video: Option<(FrameComposer, VideoWriter)> = None;
+    let mut tracked_frames = 0usize;
     if !args.json {
         out.row(&csv_header(model), &out_err)?;
     }
@@ -268,19 +290,23 @@ pub fn run(args: &TrackArgs, data: &DataDirs) -> Result<(), TrackCmdError> {
                 bar.suspend(|| eprintln!("facemirror: {p}"));
             }
         }
-        if let (Some(gpu), Some(dir)) = (&gpu, &args.screenshots) {
+        tracked_frames += result.success as usize;
+        if let Some(out) = &args.render_video {
+            if video.is_none() {
+                let composer =
+                    FrameComposer::new(&scene, frame.image.dimensions(), args.side_by_side)?;
+                let writer = VideoWriter::start(out, composer.size(), video_fps)?;
+                video = Some((composer, writer));
+            }
+            if let Some((composer, writer)) = &mut video {
+                writer.push(&composer.compose(&frame.image, &result)?)?;
+            }
+        }
+        if let (Some((gpu, snapshotter)), Some(dir)) = (&shooter, &args.screenshots) {
             if frame.index.is_multiple_of(args.every) {
-                let img = render_image(
-                    gpu,
-                    &scene,
-                    &result.params,
-                    &OrbitCamera::default(),
-                    SnapshotOptions {
-                        width: 480,
-                        height: 480,
-                        ..Default::default()
-                    },
-                )?;
+                let img = snapshotter
+                    .frame(gpu, &result.params, &OrbitCamera::default(), true)?
+                    .expect("read back");
                 let path = dir.join(format!("head_{:06}.png", frame.index));
                 crate::fileio::save_image(&img.into(), &path).map_err(|e| {
                     TrackCmdError::Output {
@@ -293,7 +319,21 @@ pub fn run(args: &TrackArgs, data: &DataDirs) -> Result<(), TrackCmdError> {
     }
     bar.finish_and_clear();
     out.finish(&out_err)?;
+    let no_face = |what: &str| TrackCmdError::NoFace {
+        path: args.input.clone(),
+        what: what.to_string(),
+    };
+    if let Some((_, writer)) = video {
+        if tracked_frames == 0 {
+            // Dropping the writer removes its partial file.
+            return Err(no_face("the video is"));
+        }
+        writer.finish()?;
+    }
     if let (Some(path), Some(p)) = (&args.gltf, performance) {
+        if tracked_frames == 0 {
+            return Err(no_face("the glTF is"));
+        }
         p.write(path, &scene, &tracker)?;
     }
     let stopped = senders
