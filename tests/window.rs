@@ -1,6 +1,7 @@
-//! The live window under Xvfb: the app starts on an image folder standing in for the
-//! camera, tracks it, draws the head and the camera overlay, saves a screenshot of the
-//! window and closes cleanly (its threads joined, exit status 0).
+//! The live window under Xvfb (X11) and under a headless Weston (Wayland): the app starts
+//! on an image folder standing in for the camera, tracks it, draws the head and the
+//! camera overlay, saves a screenshot of the window and closes cleanly (its threads
+//! joined, exit status 0).
 
 mod common;
 
@@ -10,39 +11,10 @@ use std::time::Duration;
 
 use common::xvfb::{run_with_limit, runtime_dir, Xvfb};
 
-#[test]
-fn the_live_window_shows_the_tracked_head_and_closes_cleanly() {
-    let xvfb = Xvfb::start();
-    let dir = common::output_dir().join("window_frames");
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    let photo = common::data()
-        .find("faces68/val/helen_train_1385689774_1.jpg", "")
-        .unwrap();
-    for i in 0..6 {
-        std::fs::copy(&photo, dir.join(format!("frame{i:02}.jpg"))).unwrap();
-    }
-    let shot = common::output_dir().join("window.png");
-    let _ = std::fs::remove_file(&shot);
-    let xdg = runtime_dir();
-    let mut cmd = Command::new(env!("CARGO_BIN_EXE_facemirror"));
-    cmd.args(["live", "--input"])
-        .arg(&dir)
-        .args(["--exit-after", "25", "--screenshot-on-exit"])
-        .arg(&shot)
-        .env("DISPLAY", &xvfb.display)
-        .env_remove("WAYLAND_DISPLAY")
-        .env("XDG_RUNTIME_DIR", &xdg);
-    let (code, stdout, stderr) = run_with_limit(cmd, Duration::from_secs(240));
-    assert_eq!(
-        code,
-        Some(0),
-        "facemirror live exits cleanly\nstdout: {stdout}\nstderr: {stderr}"
-    );
-    assert!(!stderr.contains("panicked"), "{stderr}");
-    assert!(stdout.contains("saved"), "{stdout}");
-
-    let img = image::open(&shot)
+/// The screenshot of a live window tracking the val photo: a lit, skin-coloured head on
+/// the left, the camera image in the panel.
+fn check_live_screenshot(shot: &Path) {
+    let img = image::open(shot)
         .expect("the screenshot is a PNG")
         .to_rgb8();
     let (w, h) = img.dimensions();
@@ -93,6 +65,73 @@ fn the_live_window_shows_the_tracked_head_and_closes_cleanly() {
         "{} colours in the panel",
         colours.len()
     );
+}
+
+/// A folder of six copies of one val photo, standing in for the camera.
+fn photo_frames(name: &str) -> std::path::PathBuf {
+    let dir = common::output_dir().join(name);
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let photo = common::data()
+        .find("faces68/val/helen_train_1385689774_1.jpg", "")
+        .unwrap();
+    for i in 0..6 {
+        std::fs::copy(&photo, dir.join(format!("frame{i:02}.jpg"))).unwrap();
+    }
+    dir
+}
+
+/// The same window natively on Wayland: a headless Weston compositor (Debian `weston`),
+/// no X server at all.
+#[test]
+fn the_live_window_runs_natively_under_wayland() {
+    let weston = common::xvfb::Weston::start();
+    let dir = photo_frames("wayland_frames");
+    let shot = common::output_dir().join("window_wayland.png");
+    let _ = std::fs::remove_file(&shot);
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_facemirror"));
+    cmd.args(["live", "--input"])
+        .arg(&dir)
+        .args(["--exit-after", "25", "--screenshot-on-exit"])
+        .arg(&shot)
+        .env_remove("DISPLAY")
+        .env("WAYLAND_DISPLAY", &weston.socket)
+        .env("XDG_RUNTIME_DIR", &weston.runtime_dir);
+    let (code, stdout, stderr) = run_with_limit(cmd, Duration::from_secs(240));
+    assert_eq!(
+        code,
+        Some(0),
+        "facemirror live on Wayland\nstdout: {stdout}\nstderr: {stderr}"
+    );
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    check_live_screenshot(&shot);
+}
+
+#[test]
+fn the_live_window_shows_the_tracked_head_and_closes_cleanly() {
+    let xvfb = Xvfb::start();
+    let dir = photo_frames("window_frames");
+    let shot = common::output_dir().join("window.png");
+    let _ = std::fs::remove_file(&shot);
+    let xdg = runtime_dir();
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_facemirror"));
+    cmd.args(["live", "--input"])
+        .arg(&dir)
+        .args(["--exit-after", "25", "--screenshot-on-exit"])
+        .arg(&shot)
+        .env("DISPLAY", &xvfb.display)
+        .env_remove("WAYLAND_DISPLAY")
+        .env("XDG_RUNTIME_DIR", &xdg);
+    let (code, stdout, stderr) = run_with_limit(cmd, Duration::from_secs(240));
+    assert_eq!(
+        code,
+        Some(0),
+        "facemirror live exits cleanly\nstdout: {stdout}\nstderr: {stderr}"
+    );
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    assert!(stdout.contains("saved"), "{stdout}");
+
+    check_live_screenshot(&shot);
 
     // No camera: the window still opens, says so over the head, and keeps retrying.
     if !Path::new("/dev/video9").exists() {

@@ -59,6 +59,52 @@ impl Drop for Xvfb {
     }
 }
 
+/// A headless Weston compositor of our own (Wayland), killed when dropped.
+pub struct Weston {
+    child: Child,
+    /// `WAYLAND_DISPLAY` for clients.
+    pub socket: String,
+    /// The `XDG_RUNTIME_DIR` its socket lives in.
+    pub runtime_dir: PathBuf,
+}
+
+impl Weston {
+    pub fn start() -> Weston {
+        let runtime_dir = runtime_dir();
+        let socket = format!("facemirror-test-{}", std::process::id());
+        let child = Command::new("weston")
+            .args(["--backend=headless-backend.so", "--idle-time=0"])
+            .args(["--width=1400", "--height=900"])
+            .arg(format!("--socket={socket}"))
+            .env("XDG_RUNTIME_DIR", &runtime_dir)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("weston runs (Debian package weston; .ci/run installs it)");
+        let path = runtime_dir.join(&socket);
+        let start = Instant::now();
+        while !path.exists() {
+            assert!(
+                start.elapsed() < Duration::from_secs(20),
+                "weston did not start"
+            );
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        Weston {
+            child,
+            socket,
+            runtime_dir,
+        }
+    }
+}
+
+impl Drop for Weston {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
 /// Runs `cmd` to its end or kills it after `limit`; the exit status and both outputs.
 pub fn run_with_limit(mut cmd: Command, limit: Duration) -> (Option<i32>, String, String) {
     let mut child = cmd
