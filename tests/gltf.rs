@@ -267,3 +267,131 @@ fn bad_outputs_are_one_line_and_leave_nothing() {
     assert!(String::from_utf8_lossy(&out.stderr).contains(".glb or .gltf"));
     assert!(!wrong.exists());
 }
+
+/// The head rebuilt from the file alone (positions, texture coordinates, `_SURFACE`,
+/// triangles, the 14 targets and the embedded texture), for our own renderer.
+fn head_from_gltf(path: &Path) -> facemirror::scene::HeadScene {
+    use facemirror::candide::{skin_tone, MeshPart, VertexFans};
+    let (doc, buffers, images) = gltf::import(path).unwrap();
+    let model = common::model();
+    let (mut base, mut uvs, mut surface, mut triangles) = (vec![], vec![], vec![], vec![]);
+    let mut targets: Vec<Vec<glam::Vec3>> = vec![vec![]; model.aus.len()];
+    for prim in doc.meshes().next().unwrap().primitives() {
+        let reader = prim.reader(|b| Some(&buffers[b.index()]));
+        let offset = base.len() as u32;
+        base.extend(reader.read_positions().unwrap().map(glam::Vec3::from));
+        uvs.extend(
+            reader
+                .read_tex_coords(0)
+                .unwrap()
+                .into_f32()
+                .map(glam::Vec2::from),
+        );
+        let attr = prim
+            .attributes()
+            .find(|(s, _)| *s == gltf::Semantic::Extras("SURFACE".into()))
+            .expect("_SURFACE")
+            .1;
+        let view = attr.view().unwrap();
+        let bytes = &buffers[view.buffer().index()][view.offset()..view.offset() + view.length()];
+        surface.extend(bytes.chunks(16).map(|c| {
+            let f = |k: usize| f32::from_le_bytes(c[4 * k..4 * k + 4].try_into().unwrap());
+            [f(0), f(1), f(2), f(3)]
+        }));
+        let idx: Vec<u32> = reader.read_indices().unwrap().into_u32().collect();
+        triangles.extend(
+            idx.chunks(3)
+                .map(|t| [t[0] + offset, t[1] + offset, t[2] + offset]),
+        );
+        for (t, (dp, _, _)) in targets.iter_mut().zip(reader.read_morph_targets()) {
+            t.extend(dp.unwrap().map(glam::Vec3::from));
+        }
+    }
+    let n = base.len();
+    let mut deltas: Vec<glam::Vec3> = targets.into_iter().flatten().collect();
+    // The SUs are in the base already: their deltas are zero.
+    deltas.extend(std::iter::repeat_n(glam::Vec3::ZERO, model.sus.len() * n));
+    let image = &images[0];
+    let texture = image::RgbaImage::from_raw(image.width, image.height, image.pixels.clone())
+        .expect("an RGBA texture");
+    let head = HeadMesh {
+        basis: DeformBasis {
+            base,
+            deltas,
+            n_au: model.aus.len(),
+            n_su: model.sus.len(),
+        },
+        uvs,
+        surface,
+        fans: VertexFans::new(n, &triangles),
+        mask_triangles: 0,
+        n_model_vertices: 0,
+        parts: vec![MeshPart::Mask; n],
+        triangles,
+    };
+    let skin = skin_tone(&model, &texture);
+    facemirror::scene::HeadScene {
+        model,
+        head,
+        texture,
+        skin,
+    }
+}
+
+#[test]
+fn the_imported_gltf_renders_as_the_head_does() {
+    use facemirror::render::{render_image, Gpu, OrbitCamera, SnapshotOptions};
+    let glb = common::output_dir().join("gltf_render.glb");
+    let out = facemirror(&["export-gltf", "--out", s(&glb), "--su", "Head height=0.3"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let imported = head_from_gltf(&glb);
+    let original = facemirror::scene::HeadScene::load(&common::data(), None, None).unwrap();
+    let gpu = Gpu::headless().unwrap();
+    let mut params = original.model.neutral_params();
+    params
+        .set(&original.model, UnitKind::Su, "Head height", 0.3)
+        .unwrap();
+    params
+        .set(&original.model, UnitKind::Au, "Jaw drop", 0.6)
+        .unwrap();
+    params
+        .set(&original.model, UnitKind::Au, "Outer brow raiser", 0.5)
+        .unwrap();
+    params.pose.rotation.y = 0.5;
+    let mut from_file = params.clone();
+    from_file.su.iter_mut().for_each(|s| *s = 0.0);
+    let options = SnapshotOptions {
+        width: 480,
+        height: 480,
+        ..Default::default()
+    };
+    let camera = OrbitCamera::default();
+    let want = render_image(&gpu, &original, &params, &camera, options).unwrap();
+    let got = render_image(&gpu, &imported, &from_file, &camera, options).unwrap();
+    got.save(common::output_dir().join("gltf_render_imported.png"))
+        .unwrap();
+    want.save(common::output_dir().join("gltf_render_original.png"))
+        .unwrap();
+    let (mut sum, mut far) = (0u64, 0usize);
+    for (a, b) in got.pixels().zip(want.pixels()) {
+        let d: u64 = (0..3)
+            .map(|c| (a[c] as i64 - b[c] as i64).unsigned_abs())
+            .sum();
+        sum += d;
+        far += (d > 48) as usize;
+    }
+    let mean = sum as f64 / (480.0 * 480.0 * 3.0);
+    let share = far as f64 / (480.0 * 480.0);
+    println!(
+        "imported vs original: mean {mean:.3} levels, {:.3} % of pixels far",
+        100.0 * share
+    );
+    assert!(
+        mean < 1.0 && share < 0.005,
+        "mean {mean:.3}, far {share:.4}"
+    );
+}

@@ -15,6 +15,8 @@
 //! **Materials.** The renderer blends the texture into flat skin, hair, mouth and teeth
 //! colours per vertex; glTF has no such blend, so the head is two primitives: the
 //! textured mask, and the rest with those colours as `COLOR_0` (metallic-roughness PBR).
+//! Both also carry the renderer's per-vertex surface weights as the application-specific
+//! attribute `_SURFACE`, which other tools ignore.
 
 use std::path::{Path, PathBuf};
 
@@ -321,15 +323,27 @@ fn build(h: &GltfHead) -> Result<(json::Root, Vec<u8>), GltfError> {
         let normal = b.floats(&pick(&base_normals), false, Some(ArrayBuffer));
         attributes.insert(Valid(json::mesh::Semantic::Positions), position);
         attributes.insert(Valid(json::mesh::Semantic::Normals), normal);
-        if !coloured {
-            let uv: Vec<[f32; 2]> = s
-                .vertices
-                .iter()
-                .map(|&v| head.uvs[v as usize].to_array())
-                .collect();
-            let uv = b.floats(&uv, false, Some(ArrayBuffer));
-            attributes.insert(Valid(json::mesh::Semantic::TexCoords(0)), uv);
-        } else {
+        // Both carry the texture coordinates and facemirror's own surface weights
+        // (`_SURFACE`: material, hair, mouth, teeth), so a reader can rebuild the head
+        // exactly as the renderer draws it.
+        let uv: Vec<[f32; 2]> = s
+            .vertices
+            .iter()
+            .map(|&v| head.uvs[v as usize].to_array())
+            .collect();
+        let uv = b.floats(&uv, false, Some(ArrayBuffer));
+        attributes.insert(Valid(json::mesh::Semantic::TexCoords(0)), uv);
+        let surface: Vec<[f32; 4]> = s
+            .vertices
+            .iter()
+            .map(|&v| head.surface[v as usize])
+            .collect();
+        let surface = b.floats(&surface, false, Some(ArrayBuffer));
+        attributes.insert(
+            Valid(json::mesh::Semantic::Extras("SURFACE".into())),
+            surface,
+        );
+        if coloured {
             let colours: Vec<[f32; 3]> = s
                 .vertices
                 .iter()
