@@ -114,8 +114,12 @@ struct ExportGltfArgs {
     #[arg(long, value_name = "FILE.obj")]
     mesh: Option<PathBuf>,
     /// Face texture image in the CANDIDE-3 UV layout (default: painted by facemirror).
-    #[arg(long, value_name = "IMAGE")]
+    #[arg(long, value_name = "IMAGE", conflicts_with = "wear")]
     texture: Option<PathBuf>,
+    /// Wear the face in this photo: its texture projected from the photo and, unless
+    /// --params/--su say otherwise, the shape fitted to it.
+    #[arg(long, value_name = "PHOTO")]
+    wear: Option<PathBuf>,
 }
 
 #[derive(clap::Args)]
@@ -204,8 +208,23 @@ fn run(cli: Cli) -> Result<()> {
             )?;
         }
         Command::ExportGltf(args) => {
-            let scene = HeadScene::load(&data, args.mesh.as_deref(), args.texture.as_deref())?;
-            let params = args.params.resolve(&scene.model)?;
+            let mut scene = HeadScene::load(&data, args.mesh.as_deref(), args.texture.as_deref())?;
+            let mut params = args.params.resolve(&scene.model)?;
+            if let Some(photo) = &args.wear {
+                let img = facemirror::imageio::load_rgb(photo)?;
+                let landmarker = facemirror::track::FaceLandmarker::new(None)?;
+                let Some((_, fit)) = facemirror::track::fit_photo(&landmarker, &scene.model, &img)
+                    .map_err(|e| anyhow::anyhow!("{}: {e}", photo.display()))?
+                else {
+                    bail!("{}: no face found to wear", photo.display());
+                };
+                scene.texture =
+                    facemirror::track::face_texture(&scene.model, &img, &fit, &scene.texture);
+                scene.skin = facemirror::candide::skin_tone(&scene.model, &scene.texture);
+                if args.params.params.is_none() && args.params.su.is_empty() {
+                    params.su = fit.su;
+                }
+            }
             let head = facemirror::candide::GltfHead {
                 model: &scene.model,
                 head: &scene.head,

@@ -395,3 +395,50 @@ fn the_imported_gltf_renders_as_the_head_does() {
         "mean {mean:.3}, far {share:.4}"
     );
 }
+
+#[test]
+fn a_worn_face_is_embedded_as_the_texture() {
+    let dir = common::output_dir();
+    let photo = common::data().find("photos/codait_bryan.jpg", "").unwrap();
+    let (worn, painted) = (dir.join("gltf_worn.glb"), dir.join("gltf_painted.glb"));
+    for (path, extra) in [(&worn, vec!["--wear", s(&photo)]), (&painted, vec![])] {
+        let mut args = vec!["export-gltf", "--out", s(path)];
+        args.extend(extra);
+        let out = facemirror(&args);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    let (errors, warnings, messages) = validate(&worn);
+    assert_eq!((errors, warnings), (0, 0), "{messages:#}");
+    let texture = |p: &Path| gltf::import(p).unwrap().2.remove(0);
+    let (a, b) = (texture(&worn), texture(&painted));
+    let changed = a
+        .pixels
+        .iter()
+        .zip(&b.pixels)
+        .filter(|(x, y)| x.abs_diff(**y) > 24)
+        .count();
+    let share = changed as f64 / a.pixels.len() as f64;
+    println!(
+        "{:.1} % of the texture's channels from the photo",
+        100.0 * share
+    );
+    assert!(
+        share > 0.05,
+        "the photo's face is in the texture: {share:.3}"
+    );
+    // A photo without a face: one line, nothing written.
+    let grey = dir.join("gltf_grey.png");
+    image::RgbImage::from_pixel(200, 200, image::Rgb([90, 90, 90]))
+        .save(&grey)
+        .unwrap();
+    let none = dir.join("gltf_none.glb");
+    let _ = std::fs::remove_file(&none);
+    let out = facemirror(&["export-gltf", "--out", s(&none), "--wear", s(&grey)]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("no face found to wear"));
+    assert!(!none.exists());
+}

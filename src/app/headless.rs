@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use super::live::{LiveArgs, LiveError};
 use crate::capture::{list_cameras, open_input};
 use crate::data::DataDirs;
-use crate::fit::{CandideFitter, FitSettings};
+use crate::fit::CandideFitter;
 use crate::render::{render_image, Gpu, OrbitCamera, SnapshotOptions};
 use crate::scene::HeadScene;
 use crate::track::FaceLandmarker;
@@ -53,23 +53,11 @@ pub fn fallback(
         "facemirror: {why}, so no live window; \
          {camera_note}. Showing the tracker on {name} instead."
     );
-    let found = landmarker.run_rgb(&frame);
-    let Some(face) = found.faces.first() else {
-        return Err(failed(format!("{name}: no face found")));
-    };
     let model = &scene.model;
-    let fitter = CandideFitter::new(model, FitSettings::new(model));
-    let all: Vec<usize> = (0..model.sus.len()).collect();
-    let fit = fitter
-        .fit_units(
-            &face.fit.points,
-            &model.neutral_params().su,
-            &all,
-            None,
-            None,
-        )
-        .map_err(|e| failed(format!("{name}: {e}")))?;
-    let p = &fit.params;
+    let (face, params) = crate::track::fit_photo(landmarker, model, &frame)
+        .map_err(|e| failed(format!("{name}: {e}")))?
+        .ok_or_else(|| failed(format!("{name}: no face found")))?;
+    let p = &params;
 
     let mut drawn = frame.clone();
     let basis = crate::candide::DeformBasis::from_model(model);

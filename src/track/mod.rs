@@ -20,4 +20,4 @@ pub use one_euro::{OneEuroFilter, OneEuroSettings};
 pub use tracker::{
     bounding_box, shape_roll, StageTimes, TrackResult, TrackState, Tracker, TrackerSettings,
 };
-pub use wear::{face_texture, texel_of};
+pub use wear::{face_texture, fit_photo, texel_of};

@@ -82,6 +82,30 @@ pub fn texel_of(model: &CandideModel, vertex: usize, size: (u32, u32)) -> Vec2 {
     uv_to_texel(model.uvs[vertex], Vec2::new(size.0 as f32, size.1 as f32))
 }
 
+/// The first face the landmarker finds in `photo`, fitted with every SU free (one photo
+/// is the whole calibration): the face (box, 68 points, confidence) and its parameters,
+/// or `None` without a face.
+pub fn fit_photo(
+    landmarker: &crate::track::FaceLandmarker,
+    model: &CandideModel,
+    photo: &RgbImage,
+) -> Result<Option<(crate::track::FaceLandmarks, Params)>, crate::fit::FitError> {
+    let found = landmarker.run_rgb(photo);
+    let Some(face) = found.faces.first() else {
+        return Ok(None);
+    };
+    let fitter = CandideFitter::new(model, crate::fit::FitSettings::new(model));
+    let all: Vec<usize> = (0..model.sus.len()).collect();
+    let fit = fitter.fit_units(
+        &face.fit.points,
+        &model.neutral_params().su,
+        &all,
+        None,
+        None,
+    )?;
+    Ok(Some((face.clone(), fit.params)))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
