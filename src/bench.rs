@@ -29,19 +29,7 @@ pub enum BenchError {
     Render(#[from] RenderError),
 }
 
-/// Median of a sample (sorted in place).
-pub fn median(xs: &mut [f64]) -> f64 {
-    xs.sort_by(f64::total_cmp);
-    let n = xs.len();
-    if n == 0 {
-        return f64::NAN;
-    }
-    if n % 2 == 1 {
-        xs[n / 2]
-    } else {
-        (xs[n / 2 - 1] + xs[n / 2]) / 2.0
-    }
-}
+pub use crate::summary::median;
 
 pub fn run(data: &DataDirs, args: &BenchArgs) -> Result<(), BenchError> {
     let scene = HeadScene::load(data, None, None)?;

@@ -34,7 +34,9 @@ impl DataDirs {
             dirs.push(PathBuf::from(d));
         }
         dirs.push(PathBuf::from("../shared/data"));
-        dirs.push(Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data"));
+        // Beside the checkout the program runs from (target/release/facemirror sits two
+        // folders below it): found from the executable, not baked in at build time.
+        dirs.extend(beside_executable("shared/data"));
         dirs.push(PathBuf::from("shared/data"));
         DataDirs { dirs }
     }
@@ -66,4 +68,18 @@ impl DataDirs {
             "pass --data DIR or set FACEMIRROR_DATA to the folder holding candide3/candide3.wfm",
         )
     }
+}
+
+/// `rel` under each of the executable's first few ancestor folders (a checkout's
+/// `target/release/` binary, its test binaries in `target/release/deps/`, an installed
+/// `bin/`): where a file shipped or shared beside the program is found.
+pub fn beside_executable(rel: &str) -> Vec<PathBuf> {
+    let Ok(exe) = std::env::current_exe() else {
+        return Vec::new();
+    };
+    exe.ancestors()
+        .skip(1)
+        .take(5)
+        .map(|d| d.join(rel))
+        .collect()
 }

@@ -176,8 +176,7 @@ pub fn val_photos(data: &DataDirs, n: usize) -> Result<Vec<AnnotatedPhoto>, Eval
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
+    crate::summary::median(&mut v)
 }
 
 /// `facemirror eval-track`.

@@ -263,8 +263,7 @@ pub struct EvalSummary {
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
+    crate::summary::median(&mut v)
 }
 
 impl EvalSummary {

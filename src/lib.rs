@@ -17,6 +17,7 @@ pub mod landmarks_cmd;
 pub mod render;
 pub mod scene;
 pub mod send;
+pub mod summary;
 pub mod track;
 pub mod track_cmd;
 pub mod video_out;

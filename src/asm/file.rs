@@ -562,14 +562,14 @@ fn check_ranges(s: &AsmSettings, cascades: &[CascadeMap]) -> Result<(), String> 
 }
 
 /// Where the committed model is looked for when no path is given:
-/// `$FACEMIRROR_ASM`, `assets/asm68.bin` in the working directory, then in the source tree
-/// this program was built from.
+/// `$FACEMIRROR_ASM`, `assets/asm68.bin` in the working directory, then beside the
+/// executable (in the checkout it was built in).
 pub fn default_model_paths() -> Vec<PathBuf> {
     let mut out = Vec::new();
     if let Some(p) = std::env::var_os("FACEMIRROR_ASM") {
         out.push(PathBuf::from(p));
     }
     out.push(PathBuf::from("assets/asm68.bin"));
-    out.push(Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/asm68.bin"));
+    out.extend(crate::data::beside_executable("assets/asm68.bin"));
     out
 }
