@@ -232,7 +232,7 @@ fn draw_mesh(
         path: path.clone(),
         message: e.to_string(),
     })?;
-    let verts = CandideFitter::project_vertices(basis, &fit.params);
+    let verts = crate::fit::project_vertices(basis, &fit.params);
     draw_overlay(
         &mut img,
         &model.faces,

@@ -9,7 +9,6 @@ use std::process::{Child, ChildStdin, Command, Stdio};
 
 use image::{Rgba, RgbaImage};
 
-use crate::fit::CandideFitter;
 use crate::render::{Gpu, OrbitCamera, RenderError, SnapshotOptions, Snapshotter};
 use crate::scene::HeadScene;
 use crate::track::TrackResult;
@@ -234,7 +233,7 @@ impl FrameComposer {
         }
         let mut left = frame.clone();
         if !result.points.is_empty() {
-            let mesh = CandideFitter::project_vertices(&self.basis, &result.params);
+            let mesh = crate::fit::project_vertices(&self.basis, &result.params);
             crate::fit_cmd::draw_overlay(&mut left, &self.triangles, &mesh, &[], &result.points);
         }
         let left = image::imageops::resize(

@@ -25,7 +25,7 @@ fn the_worn_texture_shows_the_photo_under_each_visible_vertex() {
     let worn = face_texture(&model, &frame, &params, &base);
     assert_eq!(worn.dimensions(), base.dimensions());
 
-    let projected = CandideFitter::project_vertices(&DeformBasis::from_model(&model), &params);
+    let projected = facemirror::fit::project_vertices(&DeformBasis::from_model(&model), &params);
     // Vertices inside the face (eye corners, nose, mouth, cheeks): each texel under a
     // vertex has the photo's colour at the projected vertex.
     let inner = [5usize, 7, 8, 26, 31, 53, 59, 64, 20, 23, 56];

@@ -8,7 +8,6 @@ use std::path::{Path, PathBuf};
 use super::live::{LiveArgs, LiveError};
 use crate::capture::{list_cameras, open_input};
 use crate::data::DataDirs;
-use crate::fit::CandideFitter;
 use crate::render::{render_image, Gpu, OrbitCamera, SnapshotOptions};
 use crate::scene::HeadScene;
 use crate::track::FaceLandmarker;
@@ -61,7 +60,7 @@ pub fn fallback(
 
     let mut drawn = frame.clone();
     let basis = crate::candide::DeformBasis::from_model(model);
-    let verts = CandideFitter::project_vertices(&basis, p);
+    let verts = crate::fit::project_vertices(&basis, p);
     crate::fit_cmd::draw_overlay(&mut drawn, &model.faces, &verts, &[], &face.fit.points);
     let overlay = PathBuf::from("facemirror-fit.png");
     save(drawn.into(), &overlay)?;

@@ -508,7 +508,7 @@ fn tracker_loop(
         let mesh = if result.points.is_empty() {
             Vec::new()
         } else {
-            CandideFitter::project_vertices(&basis, &result.params)
+            crate::fit::project_vertices(&basis, &result.params)
         };
         let live = LiveResult {
             result,

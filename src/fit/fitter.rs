@@ -19,10 +19,12 @@
 //! differentiate `R` factor by factor.
 
 use glam::Vec3;
-use nalgebra::{DMatrix, DVector};
+use nalgebra::DVector;
 
-use super::correspond::{FIXED_POINTS, JAW_CONTOUR, JAW_WEIGHT};
-use super::lm::{solve, LmReport, LmSettings, Residuals};
+use super::camera::{pose_theta, project};
+use super::correspond::{FIXED_POINTS, JAW_CONTOUR};
+use super::lm::{solve, LmReport, LmSettings};
+use super::problem::{nearest_segment, Problem, Site};
 use crate::asm::align;
 use crate::candide::{CandideModel, DeformBasis, Params, Pose};
 
@@ -69,24 +71,17 @@ pub struct FitResult {
     pub report: LmReport,
 }
 
-/// A vertex blend's neutral position and its delta per unit (AUs then SUs).
-#[derive(Debug, Clone)]
-struct Site {
-    base: Vec3,
-    deltas: Vec<Vec3>,
-}
-
 /// The fitter for one model.
 #[derive(Debug, Clone)]
 pub struct CandideFitter {
     pub settings: FitSettings,
     pub n_au: usize,
     pub n_su: usize,
-    au_bounds: Vec<(f64, f64)>,
+    pub(super) au_bounds: Vec<(f64, f64)>,
     /// `FIXED_POINTS` in order, then the jaw contour vertices.
-    sites: Vec<Site>,
-    fixed_landmarks: Vec<usize>,
-    fixed_weights: Vec<f64>,
+    pub(super) sites: Vec<Site>,
+    pub(super) fixed_landmarks: Vec<usize>,
+    pub(super) fixed_weights: Vec<f64>,
 }
 
 /// The AU ranges: 0 … 1.2 for the jaw drop, −1 … 1 otherwise (a negative brow raiser is
@@ -148,336 +143,7 @@ impl FitSettings {
     }
 }
 
-/// Which parameters one solve moves: pose always, some AUs, some SUs.
-struct Problem<'a> {
-    f: &'a CandideFitter,
-    obs: &'a [[f64; 2]],
-    /// Parameter vector layout: pose (6), the active AUs, the active SUs.
-    aus: &'a [usize],
-    sus: &'a [usize],
-    /// Full AU and SU values for units not in the solve.
-    fixed_au: &'a [f64],
-    fixed_su: &'a [f64],
-    inv_scale: f64,
-    /// Temporal target and its weights (`√λ/ρ`), full layout; `None` for no prior.
-    temporal: Option<(&'a DVector<f64>, &'a DVector<f64>)>,
-    au_prior: f64,
-    su_prior: f64,
-}
-
-fn rot(rx: f64, ry: f64, rz: f64) -> [[f64; 9]; 4] {
-    let (sx, cx) = rx.sin_cos();
-    let (sy, cy) = ry.sin_cos();
-    let (sz, cz) = rz.sin_cos();
-    let rxm = [1.0, 0.0, 0.0, 0.0, cx, -sx, 0.0, sx, cx];
-    let rym = [cy, 0.0, sy, 0.0, 1.0, 0.0, -sy, 0.0, cy];
-    let rzm = [cz, -sz, 0.0, sz, cz, 0.0, 0.0, 0.0, 1.0];
-    let drx = [0.0, 0.0, 0.0, 0.0, -sx, -cx, 0.0, cx, -sx];
-    let dry = [-sy, 0.0, cy, 0.0, 0.0, 0.0, -cy, 0.0, -sy];
-    let drz = [-sz, -cz, 0.0, cz, -sz, 0.0, 0.0, 0.0, 0.0];
-    let mul = |a: &[f64; 9], b: &[f64; 9]| {
-        let mut o = [0.0; 9];
-        for i in 0..3 {
-            for j in 0..3 {
-                o[i * 3 + j] = (0..3).map(|k| a[i * 3 + k] * b[k * 3 + j]).sum();
-            }
-        }
-        o
-    };
-    [
-        mul(&rzm, &mul(&rym, &rxm)),
-        mul(&rzm, &mul(&rym, &drx)),
-        mul(&rzm, &mul(&dry, &rxm)),
-        mul(&drz, &mul(&rym, &rxm)),
-    ]
-}
-
-/// `[rx, ry, rz, s, tx, ty]` of a parameter set.
-fn pose_theta(p: &Params) -> [f64; POSE_LEN] {
-    let (r, t) = (p.pose.rotation, p.pose.translation);
-    [
-        r.x as f64,
-        r.y as f64,
-        r.z as f64,
-        p.pose.scale as f64,
-        t.x as f64,
-        t.y as f64,
-    ]
-}
-
-/// Image positions of pre-pose points under the pose in `theta[..6]`.
-fn project(theta: &DVector<f64>, pts: &[[f64; 3]]) -> Vec<[f64; 2]> {
-    let [rm, ..] = rot(theta[0], theta[1], theta[2]);
-    pts.iter()
-        .map(|&p| {
-            let v = proj(&rm, p);
-            [theta[4] + theta[3] * v[0], theta[5] + theta[3] * v[1]]
-        })
-        .collect()
-}
-
-/// The first two rows of `R·p` with the image's y flip: `(Rp)ₓ, −(Rp)ᵧ`.
-#[inline]
-fn proj(r: &[f64; 9], p: [f64; 3]) -> [f64; 2] {
-    [
-        r[0] * p[0] + r[1] * p[1] + r[2] * p[2],
-        -(r[3] * p[0] + r[4] * p[1] + r[5] * p[2]),
-    ]
-}
-
-impl Problem<'_> {
-    fn n(&self) -> usize {
-        POSE_LEN + self.aus.len() + self.sus.len()
-    }
-
-    /// Site positions (pre-pose) for `theta`, and the image projections.
-    fn sites(&self, theta: &DVector<f64>) -> Vec<[f64; 3]> {
-        let f = self.f;
-        let mut au = self.fixed_au.to_vec();
-        let mut su = self.fixed_su.to_vec();
-        for (k, &i) in self.aus.iter().enumerate() {
-            au[i] = theta[POSE_LEN + k];
-        }
-        for (k, &i) in self.sus.iter().enumerate() {
-            su[i] = theta[POSE_LEN + self.aus.len() + k];
-        }
-        f.sites
-            .iter()
-            .map(|s| {
-                let mut p = s.base;
-                for (i, &w) in au.iter().enumerate() {
-                    if w != 0.0 {
-                        p += s.deltas[i] * w as f32;
-                    }
-                }
-                for (i, &w) in su.iter().enumerate() {
-                    if w != 0.0 {
-                        p += s.deltas[f.n_au + i] * w as f32;
-                    }
-                }
-                [p.x as f64, p.y as f64, p.z as f64]
-            })
-            .collect()
-    }
-}
-
-impl Residuals for Problem<'_> {
-    fn residual_count(&self) -> usize {
-        let fixed = 2 * self.f.fixed_landmarks.len() + 17;
-        let priors = self.aus.len() + self.sus.len();
-        fixed + priors + if self.temporal.is_some() { self.n() } else { 0 }
-    }
-
-    fn evaluate(&self, theta: &DVector<f64>, r: &mut DVector<f64>, jac: Option<&mut DMatrix<f64>>) {
-        let f = self.f;
-        let n = self.n();
-        let [rm, drx, dry, drz] = rot(theta[0], theta[1], theta[2]);
-        let s = theta[3];
-        let pts = self.sites(theta);
-        let q = project(theta, &pts);
-        // Jacobian rows of a site's projection: 2 × n.
-        let site_jac = |i: usize, out: &mut [[f64; 2]]| {
-            let p = pts[i];
-            let a = proj(&drx, p);
-            let b = proj(&dry, p);
-            let c = proj(&drz, p);
-            let v = proj(&rm, p);
-            out[0] = [s * a[0], s * a[1]];
-            out[1] = [s * b[0], s * b[1]];
-            out[2] = [s * c[0], s * c[1]];
-            out[3] = v;
-            out[4] = [1.0, 0.0];
-            out[5] = [0.0, 1.0];
-            let units = self
-                .aus
-                .iter()
-                .copied()
-                .chain(self.sus.iter().map(|&i| f.n_au + i));
-            for (k, u) in units.enumerate() {
-                let d = f.sites[i].deltas[u];
-                let dv = proj(&rm, [d.x as f64, d.y as f64, d.z as f64]);
-                out[POSE_LEN + k] = [s * dv[0], s * dv[1]];
-            }
-        };
-        let mut jac = jac;
-        if let Some(j) = jac.as_deref_mut() {
-            j.fill(0.0);
-        }
-        let mut row = 0;
-        let mut buf = vec![[0.0f64; 2]; n];
-        for (k, &lm) in f.fixed_landmarks.iter().enumerate() {
-            let w = f.fixed_weights[k].sqrt() * self.inv_scale;
-            r[row] = w * (q[k][0] - self.obs[lm][0]);
-            r[row + 1] = w * (q[k][1] - self.obs[lm][1]);
-            if let Some(j) = jac.as_deref_mut() {
-                site_jac(k, &mut buf);
-                for (c, d) in buf.iter().enumerate() {
-                    j[(row, c)] = w * d[0];
-                    j[(row + 1, c)] = w * d[1];
-                }
-            }
-            row += 2;
-        }
-        // Jaw landmarks: normal distance to the nearest outline segment.
-        let first = f.fixed_landmarks.len();
-        let w = (JAW_WEIGHT as f64).sqrt() * self.inv_scale;
-        let mut buf_b = vec![[0.0f64; 2]; n];
-        for lm in 0..17 {
-            let o = self.obs[lm];
-            let (seg, t, normal) = nearest_segment(&q[first..], o);
-            let (a, b) = (first + seg, first + seg + 1);
-            let m = [
-                q[a][0] + t * (q[b][0] - q[a][0]),
-                q[a][1] + t * (q[b][1] - q[a][1]),
-            ];
-            r[row] = w * (normal[0] * (m[0] - o[0]) + normal[1] * (m[1] - o[1]));
-            if let Some(j) = jac.as_deref_mut() {
-                site_jac(a, &mut buf);
-                site_jac(b, &mut buf_b);
-                for c in 0..n {
-                    let d0 = (1.0 - t) * buf[c][0] + t * buf_b[c][0];
-                    let d1 = (1.0 - t) * buf[c][1] + t * buf_b[c][1];
-                    j[(row, c)] = w * (normal[0] * d0 + normal[1] * d1);
-                }
-            }
-            row += 1;
-        }
-        // Pulls toward neutral.
-        for k in 0..self.aus.len() + self.sus.len() {
-            let lam = if k < self.aus.len() {
-                self.au_prior
-            } else {
-                self.su_prior
-            };
-            let w = lam.sqrt();
-            r[row] = w * theta[POSE_LEN + k];
-            if let Some(j) = jac.as_deref_mut() {
-                j[(row, POSE_LEN + k)] = w;
-            }
-            row += 1;
-        }
-        if let Some((target, weights)) = self.temporal {
-            for c in 0..n {
-                r[row] = weights[c] * (theta[c] - target[c]);
-                if let Some(j) = jac.as_deref_mut() {
-                    j[(row, c)] = weights[c];
-                }
-                row += 1;
-            }
-        }
-        debug_assert_eq!(row, r.len());
-    }
-
-    fn clamp(&self, theta: &mut DVector<f64>) {
-        theta[0] = theta[0].clamp(-1.3, 1.3);
-        theta[1] = theta[1].clamp(-1.3, 1.3);
-        theta[2] = theta[2].clamp(-std::f64::consts::PI, std::f64::consts::PI);
-        theta[3] = theta[3].max(1e-3);
-        for (k, &i) in self.aus.iter().enumerate() {
-            let (lo, hi) = self.f.au_bounds[i];
-            theta[POSE_LEN + k] = theta[POSE_LEN + k].clamp(lo, hi);
-        }
-        for k in 0..self.sus.len() {
-            let i = POSE_LEN + self.aus.len() + k;
-            theta[i] = theta[i].clamp(-1.0, 1.0);
-        }
-    }
-}
-
-/// The SUs alone, over several frames whose pose and AUs are held.
-struct JointSuProblem<'a> {
-    fitter: &'a CandideFitter,
-    frames: &'a [Vec<[f64; 2]>],
-    params: &'a [Params],
-    aus: &'a [usize],
-    sus: &'a [usize],
-}
-
-impl JointSuProblem<'_> {
-    fn frame_problem<'b>(
-        &'b self,
-        k: usize,
-        zero_au: &'b [f64],
-        zero_su: &'b [f64],
-    ) -> Problem<'b> {
-        Problem {
-            f: self.fitter,
-            obs: &self.frames[k],
-            aus: self.aus,
-            sus: self.sus,
-            fixed_au: zero_au,
-            fixed_su: zero_su,
-            inv_scale: 1.0 / (self.params[k].pose.scale as f64).max(1e-3),
-            temporal: None,
-            au_prior: self.fitter.settings.au_prior,
-            // Each frame carries its share of the SU prior.
-            su_prior: self.fitter.settings.su_prior / self.frames.len() as f64,
-        }
-    }
-}
-
-impl Residuals for JointSuProblem<'_> {
-    fn residual_count(&self) -> usize {
-        let zero_au = vec![0.0; self.fitter.n_au];
-        let zero_su = vec![0.0; self.fitter.n_su];
-        self.frame_problem(0, &zero_au, &zero_su).residual_count() * self.frames.len()
-    }
-
-    fn evaluate(&self, theta: &DVector<f64>, r: &mut DVector<f64>, jac: Option<&mut DMatrix<f64>>) {
-        let zero_au = vec![0.0; self.fitter.n_au];
-        let zero_su = vec![0.0; self.fitter.n_su];
-        let mut jac = jac;
-        let mut row = 0;
-        let first_su = POSE_LEN + self.aus.len();
-        for k in 0..self.frames.len() {
-            let prob = self.frame_problem(k, &zero_au, &zero_su);
-            let mut full = self.fitter.pack(&self.params[k], self.aus, self.sus);
-            for (i, v) in theta.iter().enumerate() {
-                full[first_su + i] = *v;
-            }
-            let m = prob.residual_count();
-            let mut rk = DVector::zeros(m);
-            match jac.as_deref_mut() {
-                Some(j) => {
-                    let mut jk = DMatrix::zeros(m, full.len());
-                    prob.evaluate(&full, &mut rk, Some(&mut jk));
-                    j.view_mut((row, 0), (m, theta.len()))
-                        .copy_from(&jk.view((0, first_su), (m, theta.len())));
-                }
-                None => prob.evaluate(&full, &mut rk, None),
-            }
-            r.rows_mut(row, m).copy_from(&rk);
-            row += m;
-        }
-    }
-
-    fn clamp(&self, theta: &mut DVector<f64>) {
-        for v in theta.iter_mut() {
-            *v = v.clamp(-1.0, 1.0);
-        }
-    }
-}
-
-/// The outline segment nearest to `o`: its index, the position `t ∈ [0, 1]` along it and
-/// its unit normal.
-fn nearest_segment(q: &[[f64; 2]], o: [f64; 2]) -> (usize, f64, [f64; 2]) {
-    let mut best = (f64::INFINITY, 0, 0.0, [0.0, 1.0]);
-    for i in 0..q.len() - 1 {
-        let (a, b) = (q[i], q[i + 1]);
-        let d = [b[0] - a[0], b[1] - a[1]];
-        let len2 = (d[0] * d[0] + d[1] * d[1]).max(1e-12);
-        let t = (((o[0] - a[0]) * d[0] + (o[1] - a[1]) * d[1]) / len2).clamp(0.0, 1.0);
-        let m = [a[0] + t * d[0], a[1] + t * d[1]];
-        let dist = (m[0] - o[0]).hypot(m[1] - o[1]);
-        if dist < best.0 {
-            let len = len2.sqrt();
-            best = (dist, i, t, [-d[1] / len, d[0] / len]);
-        }
-    }
-    (best.1, best.2, best.3)
-}
-
-fn check(points: &[[f64; 2]]) -> Result<f64, FitError> {
+pub(super) fn check(points: &[[f64; 2]]) -> Result<f64, FitError> {
     if points.len() != 68 {
         return Err(FitError::PointCount(points.len()));
     }
@@ -652,7 +318,7 @@ impl CandideFitter {
         })
     }
 
-    fn pack(&self, p: &Params, aus: &[usize], sus: &[usize]) -> DVector<f64> {
+    pub(super) fn pack(&self, p: &Params, aus: &[usize], sus: &[usize]) -> DVector<f64> {
         let mut v = pose_theta(p).to_vec();
         v.extend(
             aus.iter()
@@ -683,63 +349,6 @@ impl CandideFitter {
             *o = [a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])];
         }
         out
-    }
-
-    /// Estimates the SUs `sus` jointly over several frames of one person's neutral face:
-    /// alternately fits every frame's pose with the SUs held, then the SUs with every
-    /// frame's pose held (one least-squares problem over all frames), four rounds. The
-    /// AUs stay at 0 (the face is neutral; a free "Lip stretcher" would take the place of
-    /// "Mouth width"). Returns the full SU vector.
-    pub fn calibrate(&self, frames: &[Vec<[f64; 2]>], sus: &[usize]) -> Result<Vec<f32>, FitError> {
-        for f in frames {
-            check(f)?;
-        }
-        if !self.settings.driven_aus.is_empty() {
-            let mut pose_only = self.clone();
-            pose_only.settings.driven_aus.clear();
-            return pose_only.calibrate(frames, sus);
-        }
-        let mut su = vec![0f32; self.n_su];
-        if frames.is_empty() {
-            return Ok(su);
-        }
-        let aus = &self.settings.driven_aus;
-        let mut per_frame: Vec<Params> = Vec::with_capacity(frames.len());
-        for f in frames {
-            per_frame.push(self.fit(f, &su, None, None)?.params);
-        }
-        for _ in 0..4 {
-            let joint = JointSuProblem {
-                fitter: self,
-                frames,
-                params: &per_frame,
-                aus,
-                sus,
-            };
-            let mut theta = DVector::from_iterator(sus.len(), sus.iter().map(|&i| su[i] as f64));
-            solve(&joint, &mut theta, &self.settings.lm);
-            for (k, &i) in sus.iter().enumerate() {
-                su[i] = theta[k] as f32;
-            }
-            for (p, f) in per_frame.iter_mut().zip(frames) {
-                let warm = p.clone();
-                *p = self.fit(f, &su, Some(&warm), None)?.params;
-            }
-        }
-        Ok(su)
-    }
-
-    /// Projects the deformed model's vertices with the fitted pose (for drawing).
-    pub fn project_vertices(basis: &DeformBasis, params: &Params) -> Vec<[f64; 2]> {
-        let shape: Vec<[f64; 3]> = basis
-            .shape(&Params {
-                pose: Pose::default(),
-                ..params.clone()
-            })
-            .iter()
-            .map(|p| [p.x as f64, p.y as f64, p.z as f64])
-            .collect();
-        project(&DVector::from_vec(pose_theta(params).to_vec()), &shape)
     }
 
     /// The image points of the correspondences for given parameters (fixed landmarks

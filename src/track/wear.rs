@@ -48,7 +48,7 @@ pub fn face_texture(
     base: &RgbaImage,
 ) -> RgbaImage {
     let basis = DeformBasis::from_model(model);
-    let projected = CandideFitter::project_vertices(&basis, params);
+    let projected = crate::fit::project_vertices(&basis, params);
     let scale = params.pose.scale as f64;
     let mut img = base.clone();
     // Frontal image of the neutral model at the same scale: its winding is "facing".

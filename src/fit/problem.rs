@@ -1,0 +1,287 @@
+//! The least-squares problems the fitter solves: one frame (pose, AUs, SUs; landmark
+//! residuals, the jaw's distance to the projected outline, priors and the temporal pull)
+//! and the joint SU problem over several frames of a calibration.
+
+use glam::Vec3;
+use nalgebra::{DMatrix, DVector};
+
+use super::camera::{proj, project, rot};
+use super::lm::Residuals;
+use super::{CandideFitter, JAW_WEIGHT, POSE_LEN};
+use crate::candide::Params;
+
+/// A vertex blend's neutral position and its delta per unit (AUs then SUs).
+#[derive(Debug, Clone)]
+pub(super) struct Site {
+    pub(super) base: Vec3,
+    pub(super) deltas: Vec<Vec3>,
+}
+
+/// Which parameters one solve moves: pose always, some AUs, some SUs.
+pub(super) struct Problem<'a> {
+    pub(super) f: &'a CandideFitter,
+    pub(super) obs: &'a [[f64; 2]],
+    /// Parameter vector layout: pose (6), the active AUs, the active SUs.
+    pub(super) aus: &'a [usize],
+    pub(super) sus: &'a [usize],
+    /// Full AU and SU values for units not in the solve.
+    pub(super) fixed_au: &'a [f64],
+    pub(super) fixed_su: &'a [f64],
+    pub(super) inv_scale: f64,
+    /// Temporal target and its weights (`√λ/ρ`), full layout; `None` for no prior.
+    pub(super) temporal: Option<(&'a DVector<f64>, &'a DVector<f64>)>,
+    pub(super) au_prior: f64,
+    pub(super) su_prior: f64,
+}
+
+impl Problem<'_> {
+    pub(super) fn n(&self) -> usize {
+        POSE_LEN + self.aus.len() + self.sus.len()
+    }
+
+    /// Site positions (pre-pose) for `theta`, and the image projections.
+    pub(super) fn sites(&self, theta: &DVector<f64>) -> Vec<[f64; 3]> {
+        let f = self.f;
+        let mut au = self.fixed_au.to_vec();
+        let mut su = self.fixed_su.to_vec();
+        for (k, &i) in self.aus.iter().enumerate() {
+            au[i] = theta[POSE_LEN + k];
+        }
+        for (k, &i) in self.sus.iter().enumerate() {
+            su[i] = theta[POSE_LEN + self.aus.len() + k];
+        }
+        f.sites
+            .iter()
+            .map(|s| {
+                let mut p = s.base;
+                for (i, &w) in au.iter().enumerate() {
+                    if w != 0.0 {
+                        p += s.deltas[i] * w as f32;
+                    }
+                }
+                for (i, &w) in su.iter().enumerate() {
+                    if w != 0.0 {
+                        p += s.deltas[f.n_au + i] * w as f32;
+                    }
+                }
+                [p.x as f64, p.y as f64, p.z as f64]
+            })
+            .collect()
+    }
+}
+
+impl Residuals for Problem<'_> {
+    fn residual_count(&self) -> usize {
+        let fixed = 2 * self.f.fixed_landmarks.len() + 17;
+        let priors = self.aus.len() + self.sus.len();
+        fixed + priors + if self.temporal.is_some() { self.n() } else { 0 }
+    }
+
+    fn evaluate(&self, theta: &DVector<f64>, r: &mut DVector<f64>, jac: Option<&mut DMatrix<f64>>) {
+        let f = self.f;
+        let n = self.n();
+        let [rm, drx, dry, drz] = rot(theta[0], theta[1], theta[2]);
+        let s = theta[3];
+        let pts = self.sites(theta);
+        let q = project(theta, &pts);
+        // Jacobian rows of a site's projection: 2 × n.
+        let site_jac = |i: usize, out: &mut [[f64; 2]]| {
+            let p = pts[i];
+            let a = proj(&drx, p);
+            let b = proj(&dry, p);
+            let c = proj(&drz, p);
+            let v = proj(&rm, p);
+            out[0] = [s * a[0], s * a[1]];
+            out[1] = [s * b[0], s * b[1]];
+            out[2] = [s * c[0], s * c[1]];
+            out[3] = v;
+            out[4] = [1.0, 0.0];
+            out[5] = [0.0, 1.0];
+            let units = self
+                .aus
+                .iter()
+                .copied()
+                .chain(self.sus.iter().map(|&i| f.n_au + i));
+            for (k, u) in units.enumerate() {
+                let d = f.sites[i].deltas[u];
+                let dv = proj(&rm, [d.x as f64, d.y as f64, d.z as f64]);
+                out[POSE_LEN + k] = [s * dv[0], s * dv[1]];
+            }
+        };
+        let mut jac = jac;
+        if let Some(j) = jac.as_deref_mut() {
+            j.fill(0.0);
+        }
+        let mut row = 0;
+        let mut buf = vec![[0.0f64; 2]; n];
+        for (k, &lm) in f.fixed_landmarks.iter().enumerate() {
+            let w = f.fixed_weights[k].sqrt() * self.inv_scale;
+            r[row] = w * (q[k][0] - self.obs[lm][0]);
+            r[row + 1] = w * (q[k][1] - self.obs[lm][1]);
+            if let Some(j) = jac.as_deref_mut() {
+                site_jac(k, &mut buf);
+                for (c, d) in buf.iter().enumerate() {
+                    j[(row, c)] = w * d[0];
+                    j[(row + 1, c)] = w * d[1];
+                }
+            }
+            row += 2;
+        }
+        // Jaw landmarks: normal distance to the nearest outline segment.
+        let first = f.fixed_landmarks.len();
+        let w = (JAW_WEIGHT as f64).sqrt() * self.inv_scale;
+        let mut buf_b = vec![[0.0f64; 2]; n];
+        for lm in 0..17 {
+            let o = self.obs[lm];
+            let (seg, t, normal) = nearest_segment(&q[first..], o);
+            let (a, b) = (first + seg, first + seg + 1);
+            let m = [
+                q[a][0] + t * (q[b][0] - q[a][0]),
+                q[a][1] + t * (q[b][1] - q[a][1]),
+            ];
+            r[row] = w * (normal[0] * (m[0] - o[0]) + normal[1] * (m[1] - o[1]));
+            if let Some(j) = jac.as_deref_mut() {
+                site_jac(a, &mut buf);
+                site_jac(b, &mut buf_b);
+                for c in 0..n {
+                    let d0 = (1.0 - t) * buf[c][0] + t * buf_b[c][0];
+                    let d1 = (1.0 - t) * buf[c][1] + t * buf_b[c][1];
+                    j[(row, c)] = w * (normal[0] * d0 + normal[1] * d1);
+                }
+            }
+            row += 1;
+        }
+        // Pulls toward neutral.
+        for k in 0..self.aus.len() + self.sus.len() {
+            let lam = if k < self.aus.len() {
+                self.au_prior
+            } else {
+                self.su_prior
+            };
+            let w = lam.sqrt();
+            r[row] = w * theta[POSE_LEN + k];
+            if let Some(j) = jac.as_deref_mut() {
+                j[(row, POSE_LEN + k)] = w;
+            }
+            row += 1;
+        }
+        if let Some((target, weights)) = self.temporal {
+            for c in 0..n {
+                r[row] = weights[c] * (theta[c] - target[c]);
+                if let Some(j) = jac.as_deref_mut() {
+                    j[(row, c)] = weights[c];
+                }
+                row += 1;
+            }
+        }
+        debug_assert_eq!(row, r.len());
+    }
+
+    fn clamp(&self, theta: &mut DVector<f64>) {
+        theta[0] = theta[0].clamp(-1.3, 1.3);
+        theta[1] = theta[1].clamp(-1.3, 1.3);
+        theta[2] = theta[2].clamp(-std::f64::consts::PI, std::f64::consts::PI);
+        theta[3] = theta[3].max(1e-3);
+        for (k, &i) in self.aus.iter().enumerate() {
+            let (lo, hi) = self.f.au_bounds[i];
+            theta[POSE_LEN + k] = theta[POSE_LEN + k].clamp(lo, hi);
+        }
+        for k in 0..self.sus.len() {
+            let i = POSE_LEN + self.aus.len() + k;
+            theta[i] = theta[i].clamp(-1.0, 1.0);
+        }
+    }
+}
+
+/// The SUs alone, over several frames whose pose and AUs are held.
+pub(super) struct JointSuProblem<'a> {
+    pub(super) fitter: &'a CandideFitter,
+    pub(super) frames: &'a [Vec<[f64; 2]>],
+    pub(super) params: &'a [Params],
+    pub(super) aus: &'a [usize],
+    pub(super) sus: &'a [usize],
+}
+
+impl JointSuProblem<'_> {
+    pub(super) fn frame_problem<'b>(
+        &'b self,
+        k: usize,
+        zero_au: &'b [f64],
+        zero_su: &'b [f64],
+    ) -> Problem<'b> {
+        Problem {
+            f: self.fitter,
+            obs: &self.frames[k],
+            aus: self.aus,
+            sus: self.sus,
+            fixed_au: zero_au,
+            fixed_su: zero_su,
+            inv_scale: 1.0 / (self.params[k].pose.scale as f64).max(1e-3),
+            temporal: None,
+            au_prior: self.fitter.settings.au_prior,
+            // Each frame carries its share of the SU prior.
+            su_prior: self.fitter.settings.su_prior / self.frames.len() as f64,
+        }
+    }
+}
+
+impl Residuals for JointSuProblem<'_> {
+    fn residual_count(&self) -> usize {
+        let zero_au = vec![0.0; self.fitter.n_au];
+        let zero_su = vec![0.0; self.fitter.n_su];
+        self.frame_problem(0, &zero_au, &zero_su).residual_count() * self.frames.len()
+    }
+
+    fn evaluate(&self, theta: &DVector<f64>, r: &mut DVector<f64>, jac: Option<&mut DMatrix<f64>>) {
+        let zero_au = vec![0.0; self.fitter.n_au];
+        let zero_su = vec![0.0; self.fitter.n_su];
+        let mut jac = jac;
+        let mut row = 0;
+        let first_su = POSE_LEN + self.aus.len();
+        for k in 0..self.frames.len() {
+            let prob = self.frame_problem(k, &zero_au, &zero_su);
+            let mut full = self.fitter.pack(&self.params[k], self.aus, self.sus);
+            for (i, v) in theta.iter().enumerate() {
+                full[first_su + i] = *v;
+            }
+            let m = prob.residual_count();
+            let mut rk = DVector::zeros(m);
+            match jac.as_deref_mut() {
+                Some(j) => {
+                    let mut jk = DMatrix::zeros(m, full.len());
+                    prob.evaluate(&full, &mut rk, Some(&mut jk));
+                    j.view_mut((row, 0), (m, theta.len()))
+                        .copy_from(&jk.view((0, first_su), (m, theta.len())));
+                }
+                None => prob.evaluate(&full, &mut rk, None),
+            }
+            r.rows_mut(row, m).copy_from(&rk);
+            row += m;
+        }
+    }
+
+    fn clamp(&self, theta: &mut DVector<f64>) {
+        for v in theta.iter_mut() {
+            *v = v.clamp(-1.0, 1.0);
+        }
+    }
+}
+
+/// The outline segment nearest to `o`: its index, the position `t ∈ [0, 1]` along it and
+/// its unit normal.
+pub(super) fn nearest_segment(q: &[[f64; 2]], o: [f64; 2]) -> (usize, f64, [f64; 2]) {
+    let mut best = (f64::INFINITY, 0, 0.0, [0.0, 1.0]);
+    for i in 0..q.len() - 1 {
+        let (a, b) = (q[i], q[i + 1]);
+        let d = [b[0] - a[0], b[1] - a[1]];
+        let len2 = (d[0] * d[0] + d[1] * d[1]).max(1e-12);
+        let t = (((o[0] - a[0]) * d[0] + (o[1] - a[1]) * d[1]) / len2).clamp(0.0, 1.0);
+        let m = [a[0] + t * d[0], a[1] + t * d[1]];
+        let dist = (m[0] - o[0]).hypot(m[1] - o[1]);
+        if dist < best.0 {
+            let len = len2.sqrt();
+            best = (dist, i, t, [-d[1] / len, d[0] / len]);
+        }
+    }
+    (best.1, best.2, best.3)
+}
