@@ -7,6 +7,7 @@ use std::path::PathBuf;
 
 use serde_json::json;
 
+use crate::asm::N_POINTS;
 use crate::candide::{CandideModel, Params};
 use crate::capture::{open_input, CaptureError};
 use crate::data::DataDirs;
@@ -119,8 +120,8 @@ pub fn csv_header(model: &CandideModel) -> String {
     }
     cols.extend(model.aus.iter().map(|u| column_name("au", &u.name)));
     cols.extend(model.sus.iter().map(|u| column_name("su", &u.name)));
-    cols.extend((0..68).map(|i| format!("x_{i}")));
-    cols.extend((0..68).map(|i| format!("y_{i}")));
+    cols.extend((0..N_POINTS).map(|i| format!("x_{i}")));
+    cols.extend((0..N_POINTS).map(|i| format!("y_{i}")));
     cols.join(",")
 }
 
@@ -152,7 +153,7 @@ pub fn csv_row(r: &TrackResult) -> String {
             .map(|x| format!("{x:.4}")),
     );
     for c in 0..2 {
-        for i in 0..68 {
+        for i in 0..N_POINTS {
             v.push(
                 r.points
                     .get(i)

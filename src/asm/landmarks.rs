@@ -1,6 +1,12 @@
 //! The iBUG 68-point layout: which points form contours (for normals) and which point
 //! mirrors which (for training on flipped images).
 
+/// Points in the iBUG layout.
+pub const N_POINTS: usize = 68;
+
+/// The jaw's points, `0..JAW_POINTS`, from the image's left to its right.
+pub const JAW_POINTS: usize = 17;
+
 /// Contours as (first, last, closed): jaw, brows, nose bridge, lower nose, eyes, lips.
 pub const CONTOURS: [(usize, usize, bool); 9] = [
     (0, 16, false),
@@ -15,7 +21,7 @@ pub const CONTOURS: [(usize, usize, bool); 9] = [
 ];
 
 /// `MIRROR[i]` is the point that `i` becomes when the image is flipped left-right.
-pub const MIRROR: [usize; 68] = [
+pub const MIRROR: [usize; N_POINTS] = [
     16, 15, 14, 13, 12, 11, 10, 9, 8, 7, 6, 5, 4, 3, 2, 1, 0, // jaw
     26, 25, 24, 23, 22, 21, 20, 19, 18, 17, // brows
     27, 28, 29, 30, // nose bridge

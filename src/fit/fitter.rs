@@ -25,7 +25,7 @@ use super::camera::{pose_theta, project};
 use super::correspond::{FIXED_POINTS, JAW_CONTOUR};
 use super::lm::{solve, LmReport, LmSettings};
 use super::problem::{nearest_segment, Problem, Site};
-use crate::asm::align;
+use crate::asm::{align, JAW_POINTS, N_POINTS};
 use crate::candide::{CandideModel, DeformBasis, Params, Pose};
 
 /// Number of pose parameters: `rx, ry, rz, s, tx, ty`.
@@ -144,7 +144,7 @@ impl FitSettings {
 }
 
 pub(super) fn check(points: &[[f64; 2]]) -> Result<f64, FitError> {
-    if points.len() != 68 {
+    if points.len() != N_POINTS {
         return Err(FitError::PointCount(points.len()));
     }
     if let Some(i) = points
@@ -308,7 +308,7 @@ impl CandideFitter {
             .zip(points)
             .map(|(m, o)| (m[0] - o[0]).hypot(m[1] - o[1]))
             .sum::<f64>()
-            / 68.0;
+            / N_POINTS as f64;
         Ok(FitResult {
             params,
             model_points,
@@ -338,12 +338,12 @@ impl CandideFitter {
         obs: &[[f64; 2]],
     ) -> Vec<[f64; 2]> {
         let q = project(theta, &problem.sites(theta));
-        let mut out = vec![[0.0; 2]; 68];
+        let mut out = vec![[0.0; 2]; N_POINTS];
         for (k, &lm) in self.fixed_landmarks.iter().enumerate() {
             out[lm] = q[k];
         }
         let first = self.fixed_landmarks.len();
-        for (lm, o) in out.iter_mut().enumerate().take(17) {
+        for (lm, o) in out.iter_mut().enumerate().take(JAW_POINTS) {
             let (seg, t, _) = nearest_segment(&q[first..], obs[lm]);
             let (a, b) = (q[first + seg], q[first + seg + 1]);
             *o = [a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])];
@@ -373,7 +373,7 @@ impl CandideFitter {
             su_prior: 0.0,
         };
         let q = project(&theta, &problem.sites(&theta));
-        let mut out = vec![[0.0; 2]; 68];
+        let mut out = vec![[0.0; 2]; N_POINTS];
         for (k, &lm) in self.fixed_landmarks.iter().enumerate() {
             out[lm] = q[k];
         }
@@ -384,7 +384,7 @@ impl CandideFitter {
             .map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1]))
             .collect();
         let total: f64 = lens.iter().sum();
-        for (lm, o) in out.iter_mut().enumerate().take(17) {
+        for (lm, o) in out.iter_mut().enumerate().take(JAW_POINTS) {
             let mut at = total * lm as f64 / 16.0;
             let mut seg = 0;
             while seg < lens.len() - 1 && at > lens[seg] {

@@ -8,6 +8,7 @@ use nalgebra::{DMatrix, DVector};
 use super::camera::{proj, project, rot};
 use super::lm::Residuals;
 use super::{CandideFitter, JAW_WEIGHT, POSE_LEN};
+use crate::asm::JAW_POINTS;
 use crate::candide::Params;
 
 /// A vertex blend's neutral position and its delta per unit (AUs then SUs).
@@ -72,7 +73,7 @@ impl Problem<'_> {
 
 impl Residuals for Problem<'_> {
     fn residual_count(&self) -> usize {
-        let fixed = 2 * self.f.fixed_landmarks.len() + 17;
+        let fixed = 2 * self.f.fixed_landmarks.len() + JAW_POINTS;
         let priors = self.aus.len() + self.sus.len();
         fixed + priors + if self.temporal.is_some() { self.n() } else { 0 }
     }
@@ -131,7 +132,7 @@ impl Residuals for Problem<'_> {
         let first = f.fixed_landmarks.len();
         let w = (JAW_WEIGHT as f64).sqrt() * self.inv_scale;
         let mut buf_b = vec![[0.0f64; 2]; n];
-        for lm in 0..17 {
+        for lm in 0..JAW_POINTS {
             let o = self.obs[lm];
             let (seg, t, normal) = nearest_segment(&q[first..], o);
             let (a, b) = (first + seg, first + seg + 1);

@@ -64,7 +64,7 @@ fn gesture(frame: &FaceFrame, a: usize, b: usize) -> f32 {
 
 /// FaceOSC's messages for one frame: `/found 0` alone while no face is tracked.
 pub fn faceosc_messages(frame: &FaceFrame) -> Vec<OscPacket> {
-    let found = frame.tracked && frame.points.len() == 68;
+    let found = frame.tracked && frame.points.len() == crate::asm::N_POINTS;
     let mut out = vec![message("/found", vec![OscType::Int(found as i32)])];
     if !found {
         return out;
