@@ -127,9 +127,13 @@ fn benches(c: &mut Criterion) {
     pts_files.sort();
     let obs = facemirror::asm::read_pts(&pts_files[0]).expect("pts");
     let su = vec![0.0f32; model.sus.len()];
-    let cold = f.fit(&obs, &su, None, None).expect("fit");
+    let cold = f
+        .fit(&obs, &su, facemirror::fit::History::NONE)
+        .expect("fit");
     let next: Vec<[f64; 2]> = obs.iter().map(|p| [p[0] + 1.0, p[1] - 0.5]).collect();
-    let warm = f.fit(&next, &su, Some(&cold.params), None).expect("fit");
+    let warm = f
+        .fit(&next, &su, facemirror::fit::History::after(&cold.params))
+        .expect("fit");
     let (d1, d2) = dissertation_fit(&f, &model, &obs);
     eprintln!(
         "iterations: cold {}, warm {}, dissertation {} + {}",
@@ -137,10 +141,10 @@ fn benches(c: &mut Criterion) {
     );
     let mut group = c.benchmark_group("fit");
     group.bench_function("cold (pose + 8 AUs)", |b| {
-        b.iter(|| f.fit(&obs, &su, None, None))
+        b.iter(|| f.fit(&obs, &su, facemirror::fit::History::NONE))
     });
     group.bench_function("warm (next frame)", |b| {
-        b.iter(|| f.fit(&next, &su, Some(&cold.params), None))
+        b.iter(|| f.fit(&next, &su, facemirror::fit::History::after(&cold.params)))
     });
     group.bench_function("dissertation scheme (17 params, numeric, 2 rounds)", |b| {
         b.iter(|| dissertation_fit(&f, &model, &obs))

@@ -7,7 +7,7 @@ use serde_json::{json, Value};
 
 use crate::candide::{CandideModel, DeformBasis, WfmError};
 use crate::data::{DataDirs, DataNotFound};
-use crate::fit::{CandideFitter, FitResult, FitSettings};
+use crate::fit::{CandideFitter, FitResult, FitSettings, History};
 use crate::imageio::load_rgb;
 
 #[derive(Debug, Clone, clap::Args)]
@@ -184,8 +184,8 @@ pub fn run(args: &FitArgs, data: &DataDirs) -> Result<(), FitCmdError> {
     let mut failed = 0;
     for face in &faces {
         let result = match &calibrated {
-            Some(su) => fitter.fit(&face.points, su, None, None),
-            None => fitter.fit_units(&face.points, &[], &all_sus, None, None),
+            Some(su) => fitter.fit(&face.points, su, History::NONE),
+            None => fitter.fit_units(&face.points, &[], &all_sus, History::NONE),
         };
         let fit = match result {
             Ok(f) => f,

@@ -56,7 +56,9 @@ fn synthetic_pose_and_aus_are_recovered_from_noisy_points() {
             p[0] += r * (std::f64::consts::TAU * u2).cos();
             p[1] += r * (std::f64::consts::TAU * u2).sin();
         }
-        let fit = f.fit(&pts, &truth.su, None, None).unwrap();
+        let fit = f
+            .fit(&pts, &truth.su, facemirror::fit::History::NONE)
+            .unwrap();
         let rot_err = (fit.params.pose.rotation - truth.pose.rotation)
             .abs()
             .max_element()
@@ -85,17 +87,17 @@ fn degenerate_points_are_refused() {
     let f = fitter(&model);
     let su = vec![0.0; model.sus.len()];
     assert!(matches!(
-        f.fit(&[[1.0, 2.0]; 10], &su, None, None),
+        f.fit(&[[1.0, 2.0]; 10], &su, facemirror::fit::History::NONE),
         Err(FitError::PointCount(10))
     ));
     let mut nan = vec![[100.0, 100.0]; 68];
     nan[5][1] = f64::NAN;
     assert!(matches!(
-        f.fit(&nan, &su, None, None),
+        f.fit(&nan, &su, facemirror::fit::History::NONE),
         Err(FitError::NotFinite(5))
     ));
     assert!(matches!(
-        f.fit(&vec![[50.0, 50.0]; 68], &su, None, None),
+        f.fit(&vec![[50.0, 50.0]; 68], &su, facemirror::fit::History::NONE),
         Err(FitError::Degenerate(_))
     ));
 }
@@ -136,7 +138,9 @@ fn the_neutral_model_fits_the_mean_face_everywhere() {
     let f = CandideFitter::new(&model, settings);
     // Neutral: no AUs; the SUs adapt the model to the mean person.
     let sus: Vec<usize> = (0..model.sus.len()).collect();
-    let fit = f.fit_units(&mean, &[], &sus, None, None).unwrap();
+    let fit = f
+        .fit_units(&mean, &[], &sus, facemirror::fit::History::NONE)
+        .unwrap();
     let worst = fit
         .model_points
         .iter()
@@ -169,7 +173,9 @@ fn real_val_faces_fit_with_a_small_reprojection_error() {
     let faces = val_faces();
     let mut total = 0.0;
     for (_, pts) in &faces {
-        let fit = f.fit_units(pts, &[], &all_sus, None, None).unwrap();
+        let fit = f
+            .fit_units(pts, &[], &all_sus, facemirror::fit::History::NONE)
+            .unwrap();
         assert!(fit
             .params
             .au
@@ -254,8 +260,28 @@ fn the_temporal_prior_steadies_a_still_face() {
                 ]
             })
             .collect();
-        let a = free.fit(&pts, &su, prev_a.as_ref(), None).unwrap().params;
-        let b = steady.fit(&pts, &su, prev_b.as_ref(), None).unwrap().params;
+        let a = free
+            .fit(
+                &pts,
+                &su,
+                facemirror::fit::History {
+                    previous: prev_a.as_ref(),
+                    before_previous: None,
+                },
+            )
+            .unwrap()
+            .params;
+        let b = steady
+            .fit(
+                &pts,
+                &su,
+                facemirror::fit::History {
+                    previous: prev_b.as_ref(),
+                    before_previous: None,
+                },
+            )
+            .unwrap()
+            .params;
         if let (Some(la), Some(lb)) = (last_a, last_b) {
             jitter_a += (a.au[jaw] - la).abs();
             jitter_b += (b.au[jaw] - lb).abs();

@@ -137,7 +137,12 @@ fn tracked_parameters_are_a_fresh_fit_of_the_reported_points() {
     let mut worst = 0f32;
     for t in &r[5..] {
         let fresh = fitter
-            .fit_units(&t.points, &model.neutral_params().su, &all, None, None)
+            .fit_units(
+                &t.points,
+                &model.neutral_params().su,
+                &all,
+                facemirror::fit::History::NONE,
+            )
             .unwrap();
         for au in [jaw, eyes] {
             worst = worst.max((fresh.params.au[au] - t.params.au[au]).abs());

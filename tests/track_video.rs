@@ -35,7 +35,7 @@ fn clip(model: &CandideModel, lm: &FaceLandmarker, name: &str) -> (ClipReport, f
         |t, r| {
             if r.success && r.frame % 10 == 0 {
                 let fresh = fitter
-                    .fit_units(&r.points, &t.su, &all, None, None)
+                    .fit_units(&r.points, &t.su, &all, facemirror::fit::History::NONE)
                     .unwrap();
                 for au in ["Jaw drop", "Eyes closed"] {
                     let i = model.au_index(au).unwrap();

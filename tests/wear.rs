@@ -18,7 +18,12 @@ fn the_worn_texture_shows_the_photo_under_each_visible_vertex() {
     let fitter = CandideFitter::new(&model, FitSettings::new(&model));
     let all: Vec<usize> = (0..model.sus.len()).collect();
     let params = fitter
-        .fit_units(&truth, &model.neutral_params().su, &all, None, None)
+        .fit_units(
+            &truth,
+            &model.neutral_params().su,
+            &all,
+            facemirror::fit::History::NONE,
+        )
         .unwrap()
         .params;
     let base = paint_default_texture(&model, 512);

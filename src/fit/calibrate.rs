@@ -5,7 +5,7 @@ use nalgebra::DVector;
 use super::fitter::check;
 use super::lm::solve;
 use super::problem::JointSuProblem;
-use super::{CandideFitter, FitError};
+use super::{CandideFitter, FitError, History};
 use crate::candide::Params;
 
 impl CandideFitter {
@@ -30,7 +30,7 @@ impl CandideFitter {
         let aus = &self.settings.driven_aus;
         let mut per_frame: Vec<Params> = Vec::with_capacity(frames.len());
         for f in frames {
-            per_frame.push(self.fit(f, &su, None, None)?.params);
+            per_frame.push(self.fit(f, &su, History::NONE)?.params);
         }
         for _ in 0..4 {
             let joint = JointSuProblem {
@@ -47,7 +47,7 @@ impl CandideFitter {
             }
             for (p, f) in per_frame.iter_mut().zip(frames) {
                 let warm = p.clone();
-                *p = self.fit(f, &su, Some(&warm), None)?.params;
+                *p = self.fit(f, &su, History::after(&warm))?.params;
             }
         }
         Ok(su)

@@ -42,6 +42,30 @@ pub enum FitError {
     Degenerate(f64),
 }
 
+/// The frames before this one, for the temporal prior and the warm start: none (a cold
+/// fit), the last one (held), or the last two (extrapolated when `FitSettings::predict`).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct History<'a> {
+    pub previous: Option<&'a Params>,
+    pub before_previous: Option<&'a Params>,
+}
+
+impl<'a> History<'a> {
+    /// A cold fit: no frame before.
+    pub const NONE: History<'static> = History {
+        previous: None,
+        before_previous: None,
+    };
+
+    /// After one frame.
+    pub fn after(previous: &'a Params) -> History<'a> {
+        History {
+            previous: Some(previous),
+            before_previous: None,
+        }
+    }
+}
+
 /// Settings of the fit.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FitSettings {
@@ -203,27 +227,31 @@ impl CandideFitter {
         [0.0, 0.0, (-t.b).atan2(t.a), t.scale(), t.t[0], t.t[1]]
     }
 
-    /// Fits pose and the driven AUs with the SUs held at `su`; `previous` (and the frame
-    /// before it, for prediction) warm-starts the solve and feeds the temporal prior.
+    /// Fits pose and the driven AUs with the SUs held at `su`; the `history`'s last frame
+    /// (and the one before it, for prediction) warm-starts the solve and feeds the
+    /// temporal prior.
     pub fn fit(
         &self,
         points: &[[f64; 2]],
         su: &[f32],
-        previous: Option<&Params>,
-        before_previous: Option<&Params>,
+        history: History,
     ) -> Result<FitResult, FitError> {
-        self.fit_units(points, su, &[], previous, before_previous)
+        self.fit_units(points, su, &[], history)
     }
 
-    /// Fits pose, the driven AUs and the SUs `free_sus` (the others held at `su`).
+    /// Fits pose, the driven AUs and the SUs `free_sus` (the others held at `su`; an
+    /// empty `su` holds them at 0).
     pub fn fit_units(
         &self,
         points: &[[f64; 2]],
         su: &[f32],
         free_sus: &[usize],
-        previous: Option<&Params>,
-        before_previous: Option<&Params>,
+        history: History,
     ) -> Result<FitResult, FitError> {
+        let History {
+            previous,
+            before_previous,
+        } = history;
         let iod = check(points)?;
         let aus = &self.settings.driven_aus;
         let n = POSE_LEN + aus.len() + free_sus.len();

@@ -11,7 +11,7 @@ mod problem;
 pub use camera::project_vertices;
 pub use correspond::{FixedPoint, FIXED_POINTS, JAW_CONTOUR, JAW_WEIGHT};
 pub use fitter::{
-    default_driven_aus, CandideFitter, FitError, FitResult, FitSettings, DEFAULT_DRIVEN_AUS,
-    POSE_LEN,
+    default_driven_aus, CandideFitter, FitError, FitResult, FitSettings, History,
+    DEFAULT_DRIVEN_AUS, POSE_LEN,
 };
 pub use lm::{solve, LmReport, LmSettings, Residuals};

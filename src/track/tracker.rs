@@ -23,7 +23,7 @@ use super::one_euro::{OneEuroFilter, OneEuroSettings};
 use crate::asm::{align, AsmFit, ImagePyramid};
 use crate::candide::Params;
 use crate::detect::{detect, equalize_hist, DetectParams, Rect, UprightView};
-use crate::fit::CandideFitter;
+use crate::fit::{CandideFitter, History};
 
 /// Where the tracker stands.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -459,9 +459,15 @@ impl<'a> Tracker<'a> {
                 } else {
                     (0..self.su.len()).collect()
                 };
-                let result =
-                    self.fitter
-                        .fit_units(&points, &self.su, &free, self.fitted.as_ref(), None);
+                let result = self.fitter.fit_units(
+                    &points,
+                    &self.su,
+                    &free,
+                    History {
+                        previous: self.fitted.as_ref(),
+                        ..History::NONE
+                    },
+                );
                 ms.fit += t.elapsed().as_secs_f64() * 1e3;
                 match result {
                     Ok(res) => {

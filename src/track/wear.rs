@@ -10,7 +10,7 @@ use glam::Vec2;
 use image::{RgbImage, Rgba, RgbaImage};
 
 use crate::candide::{rasterize_mask, uv_to_texel, CandideModel, DeformBasis, Params};
-use crate::fit::CandideFitter;
+use crate::fit::{CandideFitter, History};
 
 /// A triangle whose projection covers less than this share of its frontal area is
 /// seen too obliquely to give a useful texture.
@@ -100,8 +100,7 @@ pub fn fit_photo(
         &face.fit.points,
         &model.neutral_params().su,
         &all,
-        None,
-        None,
+        History::NONE,
     )?;
     Ok(Some((face.clone(), fit.params)))
 }
