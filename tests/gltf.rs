@@ -97,7 +97,7 @@ fn the_exported_head_is_valid_gltf_whose_morph_targets_are_the_aus() {
     let (errors, warnings, messages) = validate(&glb);
     assert_eq!((errors, warnings), (0, 0), "{messages:#}");
     // The same as .gltf + .bin, and with a texture of the user's.
-    let gltf_path = dir.join("gltf_head_text.gltf");
+    let gltf_path = dir.join("gltf head text.gltf");
     let photo = common::data()
         .find("photos/codait_luciano.jpg", "")
         .unwrap();

@@ -489,6 +489,19 @@ fn animate(b: &mut Builder, a: &Performance, node: json::Index<json::Node>, n_au
     });
 }
 
+/// A file name as a relative URI: every byte but RFC 3986's unreserved ones
+/// percent-encoded (`my head.bin` → `my%20head.bin`).
+fn uri_component(name: &str) -> String {
+    name.bytes()
+        .map(|b| match b {
+            b'A'..=b'Z' | b'a'..=b'z' | b'0'..=b'9' | b'-' | b'.' | b'_' | b'~' => {
+                (b as char).to_string()
+            }
+            _ => format!("%{b:02X}"),
+        })
+        .collect()
+}
+
 /// Writes `path`: a `.glb`, or a `.gltf` with its buffer in a `.bin` beside it. Both are
 /// written to temporary names and renamed into place.
 pub fn write_gltf(path: &Path, head: &GltfHead) -> Result<(), GltfError> {
@@ -529,7 +542,7 @@ pub fn write_gltf(path: &Path, head: &GltfHead) -> Result<(), GltfError> {
                 .map(|n| n.to_string_lossy().into_owned())
                 .unwrap_or_default();
             if let Some(buffer) = root.buffers.first_mut() {
-                buffer.uri = Some(name);
+                buffer.uri = Some(uri_component(&name));
             }
             let text = json::serialize::to_string_pretty(&root).map_err(GltfError::Json)?;
             write(&bin_path, &bin)?;
