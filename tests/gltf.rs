@@ -89,11 +89,7 @@ fn the_exported_head_is_valid_gltf_whose_morph_targets_are_the_aus() {
         "--au",
         "Jaw drop=0.4",
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::assert_success(&out);
     let (errors, warnings, messages) = validate(&glb);
     assert_eq!((errors, warnings), (0, 0), "{messages:#}");
     // The same as .gltf + .bin, and with a texture of the user's.
@@ -108,11 +104,7 @@ fn the_exported_head_is_valid_gltf_whose_morph_targets_are_the_aus() {
         "--texture",
         s(&photo),
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::assert_success(&out);
     assert!(gltf_path.with_extension("bin").exists());
     let (errors, warnings, messages) = validate(&gltf_path);
     assert_eq!((errors, warnings), (0, 0), "{messages:#}");
@@ -189,11 +181,7 @@ fn a_tracked_clip_becomes_an_animation_with_its_duration_and_weights() {
         "--gltf",
         s(&glb),
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::assert_success(&out);
     let (errors, warnings, messages) = validate(&glb);
     assert_eq!((errors, warnings), (0, 0), "{messages:#}");
 
@@ -343,11 +331,7 @@ fn the_imported_gltf_renders_as_the_head_does() {
     use facemirror::render::{render_image, Gpu, OrbitCamera, SnapshotOptions};
     let glb = common::output_dir().join("gltf_render.glb");
     let out = facemirror(&["export-gltf", "--out", s(&glb), "--su", "Head height=0.3"]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::assert_success(&out);
     let imported = head_from_gltf(&glb);
     let original = facemirror::scene::HeadScene::load(&common::data(), None, None).unwrap();
     let gpu = Gpu::headless().unwrap();
@@ -405,11 +389,7 @@ fn a_worn_face_is_embedded_as_the_texture() {
         let mut args = vec!["export-gltf", "--out", s(path)];
         args.extend(extra);
         let out = facemirror(&args);
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
+        common::assert_success(&out);
     }
     let (errors, warnings, messages) = validate(&worn);
     assert_eq!((errors, warnings), (0, 0), "{messages:#}");

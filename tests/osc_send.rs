@@ -346,29 +346,9 @@ fn vmc_and_faceosc_from_a_tracked_clip_reach_a_real_receiver() {
     assert!(found * 10 >= n * 9, "{found} found of {n}");
 }
 
-/// A short folder of the talking clip's frames (made once per run, whichever test asks
-/// first).
+/// A short folder of the talking clip's frames.
 fn frames() -> PathBuf {
-    static FRAMES: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
-    FRAMES.get_or_init(extract_frames).clone()
-}
-
-fn extract_frames() -> PathBuf {
-    let dir = common::output_dir().join("osc_send_frames");
-    {
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
-        let clip = common::data().find("video/talking_cap12.mp4", "").unwrap();
-        let status = Command::new("ffmpeg")
-            .args(["-loglevel", "error", "-y", "-i"])
-            .arg(&clip)
-            .args(["-frames:v", "30", "-start_number", "1"])
-            .arg(dir.join("f%02d.png"))
-            .status()
-            .unwrap();
-        assert!(status.success());
-    }
-    dir
+    common::talking_frames("osc_send_frames")
 }
 
 #[test]
@@ -427,11 +407,7 @@ fn when_the_face_is_lost_vmc_says_so_and_the_blendshapes_ease_to_neutral() {
     let csv = common::output_dir().join("osc_send_lost.csv");
     let target = format!("127.0.0.1:{}", dump.port);
     let out = track(&["--vmc", &target, "--blendshapes", "arkit"], &dir, &csv);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::assert_success(&out);
     let (msgs, _) = dump.finish();
     let all = bundles(msgs);
     assert_eq!(all.len(), 37, "one bundle per frame");
@@ -528,11 +504,7 @@ fn the_native_form_names_every_unit() {
         &frames(),
         &csv,
     );
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::assert_success(&out);
     let (msgs, _) = dump.finish();
     let all = bundles(msgs);
     assert_eq!(all.len(), 30);

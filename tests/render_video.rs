@@ -11,27 +11,9 @@ fn s(p: &Path) -> &str {
     p.to_str().unwrap()
 }
 
-/// 30 frames of the talking clip (400×300) as PNGs, made once whichever test asks first.
+/// 30 frames of the talking clip (400×300) as PNGs.
 fn frames() -> PathBuf {
-    static FRAMES: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
-    FRAMES.get_or_init(extract_frames).clone()
-}
-
-fn extract_frames() -> PathBuf {
-    let dir = common::output_dir().join("render_video_frames");
-    if !dir.join("f30.png").exists() {
-        std::fs::create_dir_all(&dir).unwrap();
-        let clip = common::data().find("video/talking_cap12.mp4", "").unwrap();
-        let status = Command::new("ffmpeg")
-            .args(["-loglevel", "error", "-y", "-i"])
-            .arg(&clip)
-            .args(["-frames:v", "30", "-start_number", "1"])
-            .arg(dir.join("f%02d.png"))
-            .status()
-            .unwrap();
-        assert!(status.success());
-    }
-    dir
+    common::talking_frames("render_video_frames")
 }
 
 fn track(args: &[&str], path: Option<&str>) -> std::process::Output {
@@ -74,11 +56,7 @@ fn the_video_has_every_frame_at_the_input_rate_and_shows_the_tracked_head() {
         ],
         None,
     );
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::assert_success(&out);
     let probe = Command::new("ffprobe")
         .args(["-v", "error", "-select_streams", "v", "-count_frames"])
         .args([
@@ -125,11 +103,7 @@ fn the_video_has_every_frame_at_the_input_rate_and_shows_the_tracked_head() {
         ])
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::assert_success(&out);
     let got = image::open(&first).unwrap().to_rgb8();
     let want = image::open(&reference).unwrap().to_rgb8();
     let mut sum = 0u64;

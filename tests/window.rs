@@ -81,6 +81,30 @@ fn photo_frames(name: &str) -> std::path::PathBuf {
     dir
 }
 
+/// Runs the live window on the frame folder `dir` for 25 drawn results, saving `shot`,
+/// with `display` choosing the display server; asserts a clean exit (`what` says which
+/// run) and returns its standard output and error.
+fn live_on_frames(
+    dir: &Path,
+    shot: &Path,
+    what: &str,
+    display: impl FnOnce(&mut Command),
+) -> (String, String) {
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_facemirror"));
+    cmd.args(["live", "--input"])
+        .arg(dir)
+        .args(["--exit-after", "25", "--screenshot-on-exit"])
+        .arg(shot);
+    display(&mut cmd);
+    let (code, stdout, stderr) = run_with_limit(cmd, Duration::from_secs(240));
+    assert_eq!(
+        code,
+        Some(0),
+        "facemirror live {what}\nstdout: {stdout}\nstderr: {stderr}"
+    );
+    (stdout, stderr)
+}
+
 /// The same window natively on Wayland: a headless Weston compositor (Debian `weston`),
 /// no X server at all.
 #[test]
@@ -89,20 +113,11 @@ fn the_live_window_runs_natively_under_wayland() {
     let dir = photo_frames("wayland_frames");
     let shot = common::output_dir().join("window_wayland.png");
     let _ = std::fs::remove_file(&shot);
-    let mut cmd = Command::new(env!("CARGO_BIN_EXE_facemirror"));
-    cmd.args(["live", "--input"])
-        .arg(&dir)
-        .args(["--exit-after", "25", "--screenshot-on-exit"])
-        .arg(&shot)
-        .env_remove("DISPLAY")
-        .env("WAYLAND_DISPLAY", &weston.socket)
-        .env("XDG_RUNTIME_DIR", &weston.runtime_dir);
-    let (code, stdout, stderr) = run_with_limit(cmd, Duration::from_secs(240));
-    assert_eq!(
-        code,
-        Some(0),
-        "facemirror live on Wayland\nstdout: {stdout}\nstderr: {stderr}"
-    );
+    let (_, stderr) = live_on_frames(&dir, &shot, "on Wayland", |cmd| {
+        cmd.env_remove("DISPLAY")
+            .env("WAYLAND_DISPLAY", &weston.socket)
+            .env("XDG_RUNTIME_DIR", &weston.runtime_dir);
+    });
     assert!(!stderr.contains("panicked"), "{stderr}");
     check_live_screenshot(&shot);
 }
@@ -114,20 +129,11 @@ fn the_live_window_shows_the_tracked_head_and_closes_cleanly() {
     let shot = common::output_dir().join("window.png");
     let _ = std::fs::remove_file(&shot);
     let xdg = runtime_dir();
-    let mut cmd = Command::new(env!("CARGO_BIN_EXE_facemirror"));
-    cmd.args(["live", "--input"])
-        .arg(&dir)
-        .args(["--exit-after", "25", "--screenshot-on-exit"])
-        .arg(&shot)
-        .env("DISPLAY", &xvfb.display)
-        .env_remove("WAYLAND_DISPLAY")
-        .env("XDG_RUNTIME_DIR", &xdg);
-    let (code, stdout, stderr) = run_with_limit(cmd, Duration::from_secs(240));
-    assert_eq!(
-        code,
-        Some(0),
-        "facemirror live exits cleanly\nstdout: {stdout}\nstderr: {stderr}"
-    );
+    let (stdout, stderr) = live_on_frames(&dir, &shot, "exits cleanly", |cmd| {
+        cmd.env("DISPLAY", &xvfb.display)
+            .env_remove("WAYLAND_DISPLAY")
+            .env("XDG_RUNTIME_DIR", &xdg);
+    });
     assert!(!stderr.contains("panicked"), "{stderr}");
     assert!(stdout.contains("saved"), "{stdout}");
 

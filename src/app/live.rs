@@ -19,7 +19,7 @@ use winit::window::{Window, WindowId};
 
 use super::orbit_input::OrbitInput;
 use super::panel::{self, PanelAction, PanelState, SendView, WindowRates};
-use super::panel_layer::{split_panel, PanelLayer};
+use super::panel_layer::{egui_pass, split_panel, PanelLayer};
 use super::pipeline::{
     CaptureStatus, CountRate, LiveResult, Pipeline, RateMeter, SourceChoice, TrackerCommand, Waker,
 };
@@ -201,7 +201,6 @@ pub fn run_live(data: &DataDirs, args: &LiveArgs) -> Result<(), LiveError> {
         render_fps: RateMeter::new(),
         send_rates: senders.senders.iter().map(|_| CountRate::new()).collect(),
         senders,
-        latency_ms: 0.0,
         drawn_results: 0,
         stats: LiveStats::new(),
         adapter: None,
@@ -271,7 +270,6 @@ struct Live {
     /// Where the tracked face is sent, and each sender's packet rate.
     senders: Arc<Senders>,
     send_rates: Vec<CountRate>,
-    latency_ms: f32,
     drawn_results: u64,
     /// The run's rates, latencies and stage times (`--stats`, the panel).
     stats: LiveStats,
@@ -441,7 +439,8 @@ impl Live {
         }
         let rates = WindowRates {
             render_fps: self.render_fps.rate,
-            latency_ms: self.latency_ms,
+            // The stages add up to the whole way from capture to screen.
+            latency_ms: self.stats.last.iter().sum(),
             dropped_results: self.pipeline.dropped_results(),
             stages_ms: self.stats.last,
         };
@@ -650,24 +649,7 @@ impl Live {
             layer.copy_onto(&mut encoder, target, jobs.panel_px);
         }
         {
-            let mut pass = encoder
-                .begin_render_pass(&wgpu::RenderPassDescriptor {
-                    label: Some("egui pass"),
-                    color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                        view: &view,
-                        depth_slice: None,
-                        resolve_target: None,
-                        ops: wgpu::Operations {
-                            load: wgpu::LoadOp::Load,
-                            store: wgpu::StoreOp::Store,
-                        },
-                    })],
-                    depth_stencil_attachment: None,
-                    timestamp_writes: None,
-                    occlusion_query_set: None,
-                    multiview_mask: None,
-                })
-                .forget_lifetime();
+            let mut pass = egui_pass(&mut encoder, &view, wgpu::LoadOp::Load, "egui pass");
             egui_renderer.render(&mut pass, &jobs.overlay, &jobs.screen);
         }
         buffers.push(encoder.finish());
@@ -696,7 +678,6 @@ impl Live {
                         self.set_level(&mut st, level);
                     }
                     self.drawn_results += 1;
-                    self.latency_ms = r.captured.elapsed().as_secs_f32() * 1e3;
                     let times = FrameTimes {
                         captured: r.captured,
                         tracked: r.tracked,

@@ -91,24 +91,12 @@ impl PanelLayer {
         let buffers = self
             .renderer
             .update_buffers(&gpu.device, &gpu.queue, encoder, prims, screen);
-        let mut pass = encoder
-            .begin_render_pass(&wgpu::RenderPassDescriptor {
-                label: Some("panel layer pass"),
-                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                    view: &self.view,
-                    depth_slice: None,
-                    resolve_target: None,
-                    ops: wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(background),
-                        store: wgpu::StoreOp::Store,
-                    },
-                })],
-                depth_stencil_attachment: None,
-                timestamp_writes: None,
-                occlusion_query_set: None,
-                multiview_mask: None,
-            })
-            .forget_lifetime();
+        let mut pass = egui_pass(
+            encoder,
+            &self.view,
+            wgpu::LoadOp::Clear(background),
+            "panel layer pass",
+        );
         self.renderer.render(&mut pass, prims, screen);
         drop(pass);
         self.painted_at = Some(Instant::now());
@@ -153,6 +141,34 @@ impl PanelLayer {
             },
         );
     }
+}
+
+/// A render pass over `view` for egui's primitives (no depth), loading or clearing what
+/// is there; detached from the encoder's borrow as egui-wgpu's `render` wants.
+pub fn egui_pass(
+    encoder: &mut wgpu::CommandEncoder,
+    view: &wgpu::TextureView,
+    load: wgpu::LoadOp<wgpu::Color>,
+    label: &str,
+) -> wgpu::RenderPass<'static> {
+    encoder
+        .begin_render_pass(&wgpu::RenderPassDescriptor {
+            label: Some(label),
+            color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                view,
+                depth_slice: None,
+                resolve_target: None,
+                ops: wgpu::Operations {
+                    load,
+                    store: wgpu::StoreOp::Store,
+                },
+            })],
+            depth_stencil_attachment: None,
+            timestamp_writes: None,
+            occlusion_query_set: None,
+            multiview_mask: None,
+        })
+        .forget_lifetime()
 }
 
 /// Splits egui's primitives into the panel's (clipped to the right of `panel_left`,

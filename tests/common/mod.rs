@@ -103,3 +103,44 @@ pub fn assert_golden(name: &str, actual: &RgbaImage) {
         );
     }
 }
+
+/// Fails the test, with the command's standard error, unless it exited 0.
+pub fn assert_success(out: &std::process::Output) {
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+/// The first 30 frames of the talking clip (400×300) as `f01.png`…`f30.png` in
+/// `tests/output/NAME`. Extracted into a folder of its own and renamed into place, so
+/// tests asking at the same time never see a half-written folder.
+pub fn talking_frames(name: &str) -> PathBuf {
+    let dir = output_dir().join(name);
+    if dir.join("f30.png").exists() {
+        return dir;
+    }
+    let tmp = output_dir().join(format!(
+        "{name}.{}.{:?}",
+        std::process::id(),
+        std::thread::current().id()
+    ));
+    let _ = std::fs::remove_dir_all(&tmp);
+    std::fs::create_dir_all(&tmp).unwrap();
+    let clip = data().find("video/talking_cap12.mp4", "").unwrap();
+    let status = std::process::Command::new("ffmpeg")
+        .args(["-loglevel", "error", "-y", "-i"])
+        .arg(&clip)
+        .args(["-frames:v", "30", "-start_number", "1"])
+        .arg(tmp.join("f%02d.png"))
+        .status()
+        .unwrap();
+    assert!(status.success(), "ffmpeg extracts the clip's frames");
+    let _ = std::fs::remove_dir_all(&dir);
+    if std::fs::rename(&tmp, &dir).is_err() {
+        // Another test renamed its copy first.
+        let _ = std::fs::remove_dir_all(&tmp);
+    }
+    dir
+}

@@ -36,15 +36,7 @@ impl Xvfb {
             .trim()
             .parse()
             .expect("Xvfb started (a display number)");
-        let socket = PathBuf::from(format!("/tmp/.X11-unix/X{n}"));
-        let start = Instant::now();
-        while !socket.exists() {
-            assert!(
-                start.elapsed() < Duration::from_secs(20),
-                "Xvfb did not start"
-            );
-            std::thread::sleep(Duration::from_millis(50));
-        }
+        wait_for_socket(&PathBuf::from(format!("/tmp/.X11-unix/X{n}")), "Xvfb");
         Xvfb {
             child,
             display: format!(":{n}"),
@@ -56,6 +48,18 @@ impl Drop for Xvfb {
     fn drop(&mut self) {
         let _ = self.child.kill();
         let _ = self.child.wait();
+    }
+}
+
+/// Waits (up to 20 s) for a display server's socket to appear.
+fn wait_for_socket(socket: &std::path::Path, server: &str) {
+    let start = Instant::now();
+    while !socket.exists() {
+        assert!(
+            start.elapsed() < Duration::from_secs(20),
+            "{server} did not start"
+        );
+        std::thread::sleep(Duration::from_millis(50));
     }
 }
 
@@ -81,15 +85,7 @@ impl Weston {
             .stderr(Stdio::null())
             .spawn()
             .expect("weston runs (Debian package weston; .ci/run installs it)");
-        let path = runtime_dir.join(&socket);
-        let start = Instant::now();
-        while !path.exists() {
-            assert!(
-                start.elapsed() < Duration::from_secs(20),
-                "weston did not start"
-            );
-            std::thread::sleep(Duration::from_millis(50));
-        }
+        wait_for_socket(&runtime_dir.join(&socket), "weston");
         Weston {
             child,
             socket,
