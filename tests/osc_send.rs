@@ -188,6 +188,13 @@ fn vmc_layout(blendshapes: usize) -> Vec<(&'static str, &'static str)> {
     v
 }
 
+/// A bundle's messages as (address, type tags), in order.
+fn addresses_and_types(b: &[Dumped]) -> Vec<(&str, &str)> {
+    b.iter()
+        .map(|m| (m.addr.as_str(), m.types.as_str()))
+        .collect()
+}
+
 fn quat(m: &Dumped) -> glam::Quat {
     glam::Quat::from_xyzw(
         m.float(4) as f32,
@@ -229,10 +236,7 @@ fn vmc_and_faceosc_from_a_tracked_clip_reach_a_real_receiver() {
     );
     let layout = vmc_layout(64);
     for b in &vmc_bundles {
-        let got: Vec<(&str, &str)> = b
-            .iter()
-            .map(|m| (m.addr.as_str(), m.types.as_str()))
-            .collect();
+        let got = addresses_and_types(b);
         assert_eq!(got, layout, "a VMC bundle as oscdump read it");
         assert_eq!(b[2].args[0], "root");
         assert_eq!(
@@ -317,10 +321,7 @@ fn vmc_and_faceosc_from_a_tracked_clip_reach_a_real_receiver() {
             continue;
         }
         found += 1;
-        let got: Vec<(&str, &str)> = b
-            .iter()
-            .map(|m| (m.addr.as_str(), m.types.as_str()))
-            .collect();
+        let got = addresses_and_types(b);
         let raw = "f".repeat(136);
         let expected = vec![
             ("/found", "i"),
@@ -420,10 +421,7 @@ fn when_the_face_is_lost_vmc_says_so_and_the_blendshapes_ease_to_neutral() {
     };
     let tracking = |b: &[Dumped]| b[0].args[3].as_str() == "1";
     for b in &all {
-        let got: Vec<(&str, &str)> = b
-            .iter()
-            .map(|m| (m.addr.as_str(), m.types.as_str()))
-            .collect();
+        let got = addresses_and_types(b);
         assert_eq!(got, layout);
     }
     assert!(
@@ -480,10 +478,7 @@ fn the_live_window_sends_vmc_from_its_tracker() {
     assert!(all.len() >= 60, "{} bundles in 8 s", all.len());
     let layout = vmc_layout(64);
     for b in &all {
-        let got: Vec<(&str, &str)> = b
-            .iter()
-            .map(|m| (m.addr.as_str(), m.types.as_str()))
-            .collect();
+        let got = addresses_and_types(b);
         assert_eq!(got, layout);
     }
     let tracked = all.iter().filter(|b| b[0].args[3] == "1").count();
