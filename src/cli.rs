@@ -87,6 +87,18 @@ pub fn parse_msaa(s: &str) -> Result<u32, String> {
     }
 }
 
+/// The most Loop subdivision steps `--smooth` takes.
+pub const MAX_SMOOTH: u32 = 2;
+
+pub fn parse_smooth(s: &str) -> Result<u32, String> {
+    match s.trim().parse::<u32>() {
+        Ok(l) if l <= MAX_SMOOTH => Ok(l),
+        _ => Err(format!(
+            "`{s}`: the smoothing level must be 0 (CANDIDE-3's own triangles) to {MAX_SMOOTH}"
+        )),
+    }
+}
+
 /// Model parameters from the command line: a params file, then single units over it.
 #[derive(Debug, Clone, Args, Default)]
 pub struct ParamArgs {
@@ -118,7 +130,7 @@ impl ParamArgs {
 }
 
 /// The head's look: mesh and texture replacements.
-#[derive(Debug, Clone, Args, Default)]
+#[derive(Debug, Clone, Args)]
 pub struct LookArgs {
     /// Face texture image in the CANDIDE-3 UV layout (default: painted by facemirror).
     #[arg(long, value_name = "IMAGE")]
@@ -126,6 +138,19 @@ pub struct LookArgs {
     /// Neutral mesh OBJ with the model's vertex order (e.g. edited from export-obj).
     #[arg(long, value_name = "FILE.obj")]
     pub mesh: Option<PathBuf>,
+    /// Smooth the head by this many steps of Loop subdivision (0: CANDIDE-3's own triangles).
+    #[arg(long, default_value_t = MAX_SMOOTH, value_parser = parse_smooth, value_name = "0|1|2")]
+    pub smooth: u32,
+}
+
+impl Default for LookArgs {
+    fn default() -> Self {
+        LookArgs {
+            texture: None,
+            mesh: None,
+            smooth: MAX_SMOOTH,
+        }
+    }
 }
 
 /// Which blendshape names `--vmc` sends.

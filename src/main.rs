@@ -120,6 +120,9 @@ struct ExportGltfArgs {
     /// --params/--su say otherwise, the shape fitted to it.
     #[arg(long, value_name = "PHOTO")]
     wear: Option<PathBuf>,
+    /// Smooth the head by this many steps of Loop subdivision (0: CANDIDE-3's own triangles).
+    #[arg(long, default_value_t = facemirror::cli::MAX_SMOOTH, value_parser = facemirror::cli::parse_smooth, value_name = "0|1|2")]
+    smooth: u32,
 }
 
 #[derive(clap::Args)]
@@ -127,6 +130,10 @@ struct ExportArgs {
     /// Output OBJ (the .mtl is written beside it).
     #[arg(long, value_name = "FILE.obj")]
     out: PathBuf,
+    /// Smooth the head by this many steps of Loop subdivision (0: CANDIDE-3's own triangles).
+    #[arg(long, default_value_t = facemirror::cli::MAX_SMOOTH, value_parser = facemirror::cli::parse_smooth, value_name = "0|1|2")]
+    smooth: u32,
+
     #[command(flatten)]
     params: ParamArgs,
     /// Neutral mesh OBJ with the model's vertex order.
@@ -191,7 +198,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::View(args) => facemirror::app::run_viewer(&data, &args)?,
         Command::Render(args) => render(&data, &args)?,
         Command::ExportObj(args) => {
-            let scene = HeadScene::load(&data, args.mesh.as_deref(), None)?;
+            let scene = HeadScene::load(&data, args.mesh.as_deref(), None)?.smoothed(args.smooth);
             let params = args.params.resolve(&scene.model)?;
             export_obj(
                 &scene.head,
@@ -208,7 +215,8 @@ fn run(cli: Cli) -> Result<()> {
             )?;
         }
         Command::ExportGltf(args) => {
-            let mut scene = HeadScene::load(&data, args.mesh.as_deref(), args.texture.as_deref())?;
+            let mut scene = HeadScene::load(&data, args.mesh.as_deref(), args.texture.as_deref())?
+                .smoothed(args.smooth);
             let mut params = args.params.resolve(&scene.model)?;
             if let Some(photo) = &args.wear {
                 let img = facemirror::imageio::load_rgb(photo)?;
@@ -273,7 +281,8 @@ fn render(data: &DataDirs, args: &RenderArgs) -> Result<()> {
         data,
         args.look.mesh.as_deref(),
         args.look.texture.as_deref(),
-    )?;
+    )?
+    .smoothed(args.look.smooth);
     let params = args.params.resolve(&scene.model)?;
     let mut camera = OrbitCamera {
         yaw_deg: args.yaw,

@@ -56,6 +56,12 @@ impl HeadScene {
         Ok(Self::from_parts(model, texture))
     }
 
+    /// The same scene with the head smoothed by `levels` steps of subdivision.
+    pub fn smoothed(mut self, levels: u32) -> Self {
+        self.head = self.head.subdivided(levels);
+        self
+    }
+
     pub fn from_parts(model: CandideModel, texture: RgbaImage) -> Self {
         let head = HeadMesh::build(&model);
         let skin = skin_tone(&model, &texture);

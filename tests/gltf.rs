@@ -315,6 +315,8 @@ fn head_from_gltf(path: &Path) -> facemirror::scene::HeadScene {
         mask_triangles: 0,
         n_model_vertices: 0,
         parts: vec![MeshPart::Mask; n],
+        creases: Vec::new(),
+        smooth_levels: 0,
         triangles,
     };
     let skin = skin_tone(&model, &texture);

@@ -125,7 +125,8 @@ pub fn run_live(data: &DataDirs, args: &LiveArgs) -> Result<(), LiveError> {
         data,
         args.look.mesh.as_deref(),
         args.look.texture.as_deref(),
-    )?;
+    )?
+    .smoothed(args.look.smooth);
     let landmarker = FaceLandmarker::new(args.model.as_deref())?;
     if let Some(path) = &args.input {
         // A file that cannot be read will not become readable: say so now rather than

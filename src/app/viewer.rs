@@ -64,7 +64,8 @@ pub fn run_viewer(data: &DataDirs, args: &ViewArgs) -> Result<(), ViewerError> {
         data,
         args.look.mesh.as_deref(),
         args.look.texture.as_deref(),
-    )?;
+    )?
+    .smoothed(args.look.smooth);
     let fixed =
         if args.params.params.is_some() || !args.params.au.is_empty() || !args.params.su.is_empty()
         {

@@ -15,9 +15,10 @@
 
 use std::collections::HashMap;
 
-use glam::{Vec2, Vec3};
+use glam::{Vec2, Vec3, Vec4};
 
-use super::{CandideModel, DeformBasis, VertexFans};
+use super::texture::{LEFT_EYE_OPENING, RIGHT_EYE_OPENING};
+use super::{CandideModel, DeformBasis, Subdivision, VertexFans};
 
 /// Which part of the head a vertex or triangle belongs to.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -43,6 +44,11 @@ pub struct HeadMesh {
     pub n_model_vertices: usize,
     pub fans: VertexFans,
     pub parts: Vec<MeshPart>,
+    /// Edges that subdivision keeps sharp: the lip line, the eyelid lines and the mouth
+    /// pocket's rim.
+    pub creases: Vec<[u32; 2]>,
+    /// Loop subdivision steps from the CANDIDE-3 triangles (0: the model's own mesh).
+    pub smooth_levels: u32,
 }
 
 /// Linear RGB of the hair on the shell (the renderer's and the exports').
@@ -65,6 +71,7 @@ struct Builder {
     surface: Vec<[f32; 4]>,
     parts: Vec<MeshPart>,
     triangles: Vec<[u32; 3]>,
+    creases: Vec<[u32; 2]>,
 }
 
 impl Builder {
@@ -110,6 +117,7 @@ impl HeadMesh {
             surface: vec![[0.0; 4]; n],
             parts: vec![MeshPart::Mask; n],
             triangles: Vec::new(),
+            creases: Vec::new(),
         };
 
         // The .wfm lists its triangles clockwise seen from the front; draw them the other
@@ -127,6 +135,7 @@ impl HeadMesh {
             b.triangles.push(if flip { [f[0], f[2], f[1]] } else { *f });
         }
         let mask_triangles = b.triangles.len();
+        b.creases = eyelid_lines(&b.triangles);
 
         let loops = boundary_loops(&b.triangles);
         // The longest rim (by length) is the outer one; the others are openings.
@@ -178,11 +187,61 @@ impl HeadMesh {
             n_model_vertices: n,
             fans,
             parts: b.parts,
+            creases: b.creases,
+            smooth_levels: 0,
         }
     }
 
     pub fn n_vertices(&self) -> usize {
         self.basis.n_vertices()
+    }
+
+    /// The head after `levels` more steps of Loop subdivision (see [`Subdivision`]):
+    /// positions and every unit's deltas through the same smoothing stencils, so the
+    /// parameters drive the dense head exactly as the coarse one; texture coordinates and
+    /// surface weights interpolated linearly, so the texture stays where it was painted.
+    pub fn subdivided(&self, levels: u32) -> HeadMesh {
+        if levels == 0 {
+            return self.clone();
+        }
+        let s = Subdivision::new(self.n_vertices(), &self.triangles, &self.creases, levels);
+        let n = self.n_vertices();
+        let total = s.n_vertices();
+        let mut deltas = Vec::with_capacity(self.basis.n_units() * total);
+        for u in 0..self.basis.n_units() {
+            deltas.extend(s.smooth(&self.basis.deltas[u * n..(u + 1) * n]));
+        }
+        let basis = DeformBasis {
+            base: s.smooth(&self.basis.base),
+            deltas,
+            n_au: self.basis.n_au,
+            n_su: self.basis.n_su,
+        };
+        let surface: Vec<Vec4> = self.surface.iter().map(|&w| Vec4::from(w)).collect();
+        let parts = (0..total)
+            .map(|v| {
+                // A new vertex belongs to the part its stencil's ends do, the mask only
+                // when both ends are on it.
+                let row = s.linear.row(v);
+                row.iter()
+                    .map(|&(c, _)| self.parts[c as usize])
+                    .find(|&p| p != MeshPart::Mask)
+                    .unwrap_or(MeshPart::Mask)
+            })
+            .collect();
+        let scale = 4usize.pow(levels);
+        HeadMesh {
+            fans: VertexFans::new(total, &s.triangles),
+            basis,
+            uvs: s.interpolate(&self.uvs),
+            surface: s.interpolate(&surface).iter().map(|w| w.to_array()).collect(),
+            mask_triangles: self.mask_triangles * scale,
+            n_model_vertices: self.n_model_vertices,
+            parts,
+            triangles: s.triangles,
+            creases: s.creases,
+            smooth_levels: self.smooth_levels + levels,
+        }
     }
 
     /// The mask's edges, each once, for the wireframe.
@@ -196,6 +255,21 @@ impl HeadMesh {
         edges.dedup();
         edges
     }
+}
+
+/// The edges of the mask that run along the eye openings' contours.
+fn eyelid_lines(mask: &[[u32; 3]]) -> Vec<[u32; 2]> {
+    let edges: std::collections::HashSet<(u32, u32)> = mask
+        .iter()
+        .flat_map(|&[a, b, c]| [(a, b), (b, c), (c, a)])
+        .map(|(a, b)| (a.min(b), a.max(b)))
+        .collect();
+    [LEFT_EYE_OPENING, RIGHT_EYE_OPENING]
+        .iter()
+        .flat_map(|eye| (0..eye.len()).map(move |i| [eye[i], eye[(i + 1) % eye.len()]]))
+        .map(|[a, b]| [a as u32, b as u32])
+        .filter(|&[a, b]| edges.contains(&(a.min(b), a.max(b))))
+        .collect()
 }
 
 /// Closed loops of edges that only one triangle uses, following the triangles' direction.
@@ -410,6 +484,8 @@ fn add_mouth_pocket(b: &mut Builder, opening: &[u32], lower_lip: &dyn Fn(u32) ->
     let n = opening.len();
     for i in 0..n {
         let j = (i + 1) % n;
+        // The lip line and the pocket's rim stay sharp under subdivision.
+        b.creases.extend([[opening[i], opening[j]], [rim[i], rim[j]]]);
         b.outward([opening[i], rim[i], rim[j]], outside);
         b.outward([opening[i], rim[j], opening[j]], outside);
         b.outward([rim[i], bottom, rim[j]], outside);

@@ -17,6 +17,7 @@ mod gltf;
 mod head;
 mod obj;
 mod params;
+mod subdivide;
 mod texture;
 mod wfm;
 
@@ -25,6 +26,7 @@ pub use gltf::{head_rotation, write_gltf, GltfError, GltfHead, Performance, METR
 pub use head::{HeadMesh, MeshPart, HAIR_COLOUR};
 pub use obj::{export_obj, import_neutral_obj, ObjError};
 pub use params::{Params, ParamsError, Pose, UnitKind};
+pub use subdivide::{Stencils, Subdivision};
 pub use texture::{paint_default_texture, rasterize_mask, skin_tone, uv_to_texel};
 pub use wfm::{parse_wfm, read_wfm, WfmError};
 
