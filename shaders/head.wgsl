@@ -20,6 +20,11 @@ struct Uniforms {
     // x: vertices, y: active units, z: 1 to draw the wireframe only, w unused.
     counts: vec4<u32>,
     wire_colour: vec4<f32>,
+    // The hair/skin border (see `candide::Hairline`): centre and softness, knot angles,
+    // knot heights.
+    hair_centre: vec4<f32>,
+    hair_angles: vec4<f32>,
+    hair_heights: vec4<f32>,
 };
 
 struct ActiveUnit {
@@ -92,6 +97,8 @@ struct VsOut {
     @location(1) normal: vec3<f32>,
     @location(2) uv: vec2<f32>,
     @location(3) surface: vec4<f32>,
+    // The neutral surface point, where the hairline is decided per pixel.
+    @location(4) neutral: vec3<f32>,
 };
 
 @vertex
@@ -107,7 +114,28 @@ fn vs_main(
     out.normal = d.normal;
     out.uv = uv;
     out.surface = surface;
+    out.neutral = base[v].xyz;
     return out;
+}
+
+// `Hairline::coverage`: the border's height eased between knots over |φ| around the
+// skull's vertical axis, then a soft step across it.
+fn hair_coverage(p: vec3<f32>) -> f32 {
+    let d = p - u.hair_centre.xyz;
+    let phi = atan2(abs(d.x), d.z);
+    let a = u.hair_angles;
+    let y = u.hair_heights;
+    var h: f32;
+    if phi <= a.y {
+        h = mix(y.x, y.y, smoothstep(a.x, a.y, phi));
+    } else if phi <= a.z {
+        h = mix(y.y, y.z, smoothstep(a.y, a.z, phi));
+    } else {
+        // smoothstep clamps: past the last knot the height stays.
+        h = mix(y.z, y.w, smoothstep(a.z, a.w, phi));
+    }
+    let w = u.hair_centre.w;
+    return smoothstep(-w, w, p.y - h);
 }
 
 const MOUTH: vec3<f32> = vec3<f32>(0.09, 0.015, 0.02);
@@ -116,7 +144,8 @@ const TEETH: vec3<f32> = vec3<f32>(0.42, 0.39, 0.32);
 @fragment
 fn fs_main(in: VsOut) -> @location(0) vec4<f32> {
     let tex = textureSample(face_texture, face_sampler, in.uv).rgb;
-    var material = mix(u.skin.rgb, u.hair.rgb, in.surface.y);
+    let hair = in.surface.y * hair_coverage(in.neutral);
+    var material = mix(u.skin.rgb, u.hair.rgb, hair);
     material = mix(material, MOUTH, in.surface.z);
     material = mix(material, TEETH, in.surface.w);
     let albedo = mix(tex, material, in.surface.x);
@@ -130,7 +159,7 @@ fn fs_main(in: VsOut) -> @location(0) vec4<f32> {
     let ambient = mix(0.10, 0.22, n.y * 0.5 + 0.5);
     let half_vec = normalize(key + view);
     // Skin is only a little glossy; hair and the mouth's inside less so.
-    let gloss = 0.22 * (1.0 - 0.7 * in.surface.y) * (1.0 - in.surface.z);
+    let gloss = 0.22 * (1.0 - 0.7 * hair * in.surface.x) * (1.0 - in.surface.z);
     let specular = gloss * pow(max(dot(n, half_vec), 0.0), 32.0);
     let colour = albedo * (ambient + diffuse) + vec3<f32>(specular);
     return vec4<f32>(colour, 1.0);

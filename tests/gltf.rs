@@ -317,6 +317,8 @@ fn head_from_gltf(path: &Path) -> facemirror::scene::HeadScene {
         parts: vec![MeshPart::Mask; n],
         creases: Vec::new(),
         smooth_levels: 0,
+        // The file carries each vertex's hair already.
+        hairline: facemirror::candide::Hairline::everywhere(),
         triangles,
     };
     let skin = skin_tone(&model, &texture);

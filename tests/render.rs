@@ -10,8 +10,14 @@ use facemirror::render::{
 use facemirror::scene::HeadScene;
 use glam::Vec3;
 
+/// The head with CANDIDE-3's own triangles (`--smooth 0`).
 fn scene() -> HeadScene {
     HeadScene::load(&common::data(), None, None).expect("the head loads")
+}
+
+/// The head as `render`, `view` and `live` draw it by default (`--smooth 2`).
+fn smooth_scene() -> HeadScene {
+    scene().smoothed(facemirror::cli::MAX_SMOOTH)
 }
 
 fn gpu() -> Gpu {
@@ -22,30 +28,35 @@ const SIZE: u32 = 320;
 
 #[test]
 fn golden_images() {
+    golden_set(&scene(), "");
+}
+
+/// The smooth head from the same views: front, turned with an open jaw, back, wireframe.
+#[test]
+fn golden_images_of_the_smooth_head() {
+    let scene = smooth_scene();
+    assert_eq!(scene.head.smooth_levels, 2);
+    golden_set(&scene, "smooth_");
+}
+
+fn golden_set(scene: &HeadScene, prefix: &str) {
     let gpu = gpu();
-    let scene = scene();
     let m = &scene.model;
-    let shaded = Snapshotter::new(
-        &gpu,
-        &scene,
-        SnapshotOptions {
-            width: SIZE,
-            height: SIZE,
-            ..Default::default()
-        },
-    )
-    .unwrap();
-    let wire = Snapshotter::new(
-        &gpu,
-        &scene,
-        SnapshotOptions {
-            width: SIZE,
-            height: SIZE,
-            wireframe: Wireframe::Overlay,
-            ..Default::default()
-        },
-    )
-    .unwrap();
+    let snapshotter = |wireframe| {
+        Snapshotter::new(
+            &gpu,
+            scene,
+            SnapshotOptions {
+                width: SIZE,
+                height: SIZE,
+                wireframe,
+                ..Default::default()
+            },
+        )
+        .unwrap()
+    };
+    let shaded = snapshotter(Wireframe::Off);
+    let wire = snapshotter(Wireframe::Overlay);
     let neutral = m.neutral_params();
     let mut expression = neutral.clone();
     expression.set(m, UnitKind::Au, "Jaw drop", 0.8).unwrap();
@@ -56,33 +67,23 @@ fn golden_images() {
         .set(m, UnitKind::Au, "Inner brows raiser", 0.8)
         .unwrap();
     let front = OrbitCamera::default();
-    let side = OrbitCamera {
-        yaw_deg: 60.0,
-        ..front
-    };
+    let turned = |yaw_deg| OrbitCamera { yaw_deg, ..front };
     let back = OrbitCamera {
         yaw_deg: 180.0,
         pitch_deg: 15.0,
         ..front
     };
-    let cases: [(&str, &Snapshotter, &Params, OrbitCamera); 5] = [
+    let cases: [(&str, &Snapshotter, &Params, OrbitCamera); 6] = [
         ("neutral_front", &shaded, &neutral, front),
         ("jaw_drop_brow_raise", &shaded, &expression, front),
-        ("yaw_60", &shaded, &neutral, side),
-        (
-            "wireframe",
-            &wire,
-            &neutral,
-            OrbitCamera {
-                yaw_deg: 25.0,
-                ..front
-            },
-        ),
+        ("yaw_60", &shaded, &neutral, turned(60.0)),
+        ("yaw_50_open_jaw", &shaded, &expression, turned(50.0)),
+        ("wireframe", &wire, &neutral, turned(25.0)),
         ("back_of_head", &shaded, &neutral, back),
     ];
     for (name, s, p, cam) in cases {
         let img = s.frame(&gpu, p, &cam, true).unwrap().unwrap();
-        common::assert_golden(name, &img);
+        common::assert_golden(&format!("{prefix}{name}"), &img);
     }
 }
 
@@ -97,11 +98,20 @@ fn coverage(img: &image::RgbaImage) -> f64 {
 
 #[test]
 fn the_head_is_closed_from_every_side() {
+    assert_closed(&scene());
+}
+
+#[test]
+fn the_smooth_head_is_closed_from_every_side() {
+    assert_closed(&smooth_scene());
+}
+
+/// 24 views round the head (8 yaws × 3 pitches) show no background inside its outline.
+fn assert_closed(scene: &HeadScene) {
     let gpu = gpu();
-    let scene = scene();
     let s = Snapshotter::new(
         &gpu,
-        &scene,
+        scene,
         SnapshotOptions {
             width: 160,
             height: 160,
@@ -162,8 +172,19 @@ fn the_head_is_closed_from_every_side() {
 
 #[test]
 fn gpu_deformation_equals_the_cpu_reference() {
+    assert_gpu_equals_cpu(&scene());
+}
+
+/// The existing agreement test on the subdivided mesh: 16× the triangles, the same units.
+#[test]
+fn gpu_deformation_of_the_smooth_head_equals_the_cpu_reference() {
+    let scene = smooth_scene();
+    assert!(scene.head.n_vertices() > 10 * scene.model.vertices.len());
+    assert_gpu_equals_cpu(&scene);
+}
+
+fn assert_gpu_equals_cpu(scene: &HeadScene) {
     let gpu = gpu();
-    let scene = scene();
     let renderer = HeadRenderer::new(
         &gpu,
         &scene.head,

@@ -181,7 +181,8 @@ pub fn run_live(data: &DataDirs, args: &LiveArgs) -> Result<(), LiveError> {
         send_enabled: senders.senders.iter().map(|s| s.is_enabled()).collect(),
         quality: args.quality,
     };
-    let edges = scene.head.mask_edges();
+    // The camera view draws the fitted model's own triangles.
+    let edges = scene.model.edges();
     let mut app = Live {
         scene,
         edges,

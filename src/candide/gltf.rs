@@ -306,6 +306,7 @@ fn build(h: &GltfHead) -> Result<(json::Root, Vec<u8>), GltfError> {
         .triangles
         .iter()
         .partition(|t| t.iter().all(|&v| head.surface[v as usize][0] < 0.5));
+    let hair = head.hair();
     let mut primitives = Vec::new();
     for (tris, material, coloured) in [(face, face_material, false), (flat, flat_material, true)] {
         if tris.is_empty() {
@@ -324,8 +325,8 @@ fn build(h: &GltfHead) -> Result<(json::Root, Vec<u8>), GltfError> {
         attributes.insert(Valid(json::mesh::Semantic::Positions), position);
         attributes.insert(Valid(json::mesh::Semantic::Normals), normal);
         // Both carry the texture coordinates and facemirror's own surface weights
-        // (`_SURFACE`: material, hair, mouth, teeth), so a reader can rebuild the head
-        // exactly as the renderer draws it.
+        // (`_SURFACE`: material, hair, mouth, teeth; the hair as the hairline covers each
+        // vertex), so a reader can rebuild the head as the renderer draws it.
         let uv: Vec<[f32; 2]> = s
             .vertices
             .iter()
@@ -336,7 +337,10 @@ fn build(h: &GltfHead) -> Result<(json::Root, Vec<u8>), GltfError> {
         let surface: Vec<[f32; 4]> = s
             .vertices
             .iter()
-            .map(|&v| head.surface[v as usize])
+            .map(|&v| {
+                let [material, _, mouth, teeth] = head.surface[v as usize];
+                [material, hair[v as usize], mouth, teeth]
+            })
             .collect();
         let surface = b.floats(&surface, false, Some(ArrayBuffer));
         attributes.insert(
@@ -348,10 +352,10 @@ fn build(h: &GltfHead) -> Result<(json::Root, Vec<u8>), GltfError> {
                 .vertices
                 .iter()
                 .map(|&v| {
-                    let [_, hair, mouth, teeth] = head.surface[v as usize];
+                    let [_, _, mouth, teeth] = head.surface[v as usize];
                     let c = h
                         .skin
-                        .lerp(h.hair, hair)
+                        .lerp(h.hair, hair[v as usize])
                         .lerp(MOUTH, mouth)
                         .lerp(TEETH, teeth);
                     c.clamp(Vec3::ZERO, Vec3::ONE).to_array()

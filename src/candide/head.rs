@@ -18,7 +18,7 @@ use std::collections::HashMap;
 use glam::{Vec2, Vec3, Vec4};
 
 use super::texture::{LEFT_EYE_OPENING, RIGHT_EYE_OPENING};
-use super::{CandideModel, DeformBasis, Subdivision, VertexFans};
+use super::{CandideModel, DeformBasis, Hairline, Subdivision, VertexFans};
 
 /// Which part of the head a vertex or triangle belongs to.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -37,7 +37,11 @@ pub struct HeadMesh {
     pub uvs: Vec<Vec2>,
     /// Per vertex: `[material, hair, mouth, teeth]` weights. `material` blends from the
     /// texture (0) to the flat material colour (1); the other three pick that colour.
+    /// `hair` says where hair may grow; how much does is the [`Hairline`]'s coverage of
+    /// the point (see [`HeadMesh::hair`]).
     pub surface: Vec<[f32; 4]>,
+    /// The border between hair and skin on the shell.
+    pub hairline: Hairline,
     /// Counter-clockwise seen from outside. The first `mask_triangles` are the model's.
     pub triangles: Vec<[u32; 3]>,
     pub mask_triangles: usize,
@@ -49,18 +53,24 @@ pub struct HeadMesh {
     pub creases: Vec<[u32; 2]>,
     /// Loop subdivision steps from the CANDIDE-3 triangles (0: the model's own mesh).
     pub smooth_levels: u32,
+    /// The mask's CANDIDE-3 edges, each once, for the wireframe: on a subdivided head,
+    /// the chains of dense edges that run along them.
+    pub wire_edges: Vec<[u32; 2]>,
 }
 
 /// Linear RGB of the hair on the shell (the renderer's and the exports').
 pub const HAIR_COLOUR: glam::Vec3 = glam::Vec3::new(0.035, 0.018, 0.01);
 
 /// Centre and radii of the ellipsoid the skull shell settles onto, in model units.
-const SKULL_CENTRE: Vec3 = Vec3::new(0.0, 0.15, -0.55);
+pub(super) const SKULL_CENTRE: Vec3 = Vec3::new(0.0, 0.15, -0.55);
 const SKULL_RADIUS_X: f32 = 0.68;
 const SKULL_RADIUS_UP: f32 = 0.98;
 const SKULL_RADIUS_DOWN: f32 = 0.8;
 const SKULL_RADIUS_BACK: f32 = 0.95;
 const SHELL_RINGS: usize = 8;
+/// The neck's half width and half depth: about 0.7 of the skull's width, as people's.
+const NECK_RADIUS_X: f32 = 0.47;
+const NECK_RADIUS_Z: f32 = 0.45;
 const SHELL_SLOTS_PER_EDGE: usize = 3;
 
 struct Builder {
@@ -178,7 +188,9 @@ impl HeadMesh {
             n_su: model_basis.n_su,
         };
         let fans = VertexFans::new(total, &b.triangles);
+        let wire_edges = unique_edges(&b.triangles[..mask_triangles]);
         HeadMesh {
+            wire_edges,
             basis,
             uvs: b.uvs,
             surface: b.surface,
@@ -189,6 +201,7 @@ impl HeadMesh {
             parts: b.parts,
             creases: b.creases,
             smooth_levels: 0,
+            hairline: Hairline::for_model(model),
         }
     }
 
@@ -230,31 +243,68 @@ impl HeadMesh {
             })
             .collect();
         let scale = 4usize.pow(levels);
+        let mask_triangles = self.mask_triangles * scale;
+        // A dense edge runs along a coarse one when both its ends interpolate only that
+        // coarse edge's two vertices.
+        let coarse: std::collections::HashSet<[u32; 2]> = self.wire_edges.iter().copied().collect();
+        let wire_edges = unique_edges(&s.triangles[..mask_triangles])
+            .into_iter()
+            .filter(|&[a, b]| {
+                let mut ends: Vec<u32> = (s.linear.row(a as usize).iter())
+                    .chain(s.linear.row(b as usize))
+                    .map(|&(v, _)| v)
+                    .collect();
+                ends.sort_unstable();
+                ends.dedup();
+                ends.len() == 2 && coarse.contains(&[ends[0], ends[1]])
+            })
+            .collect();
         HeadMesh {
+            wire_edges,
             fans: VertexFans::new(total, &s.triangles),
             basis,
             uvs: s.interpolate(&self.uvs),
-            surface: s.interpolate(&surface).iter().map(|w| w.to_array()).collect(),
-            mask_triangles: self.mask_triangles * scale,
+            surface: s
+                .interpolate(&surface)
+                .iter()
+                .map(|w| w.to_array())
+                .collect(),
+            mask_triangles,
             n_model_vertices: self.n_model_vertices,
             parts,
             triangles: s.triangles,
             creases: s.creases,
             smooth_levels: self.smooth_levels + levels,
+            hairline: self.hairline,
         }
     }
 
-    /// The mask's edges, each once, for the wireframe.
+    /// The edges of the wireframe: the CANDIDE-3 mask's own.
     pub fn mask_edges(&self) -> Vec<[u32; 2]> {
-        let mut edges: Vec<[u32; 2]> = self.triangles[..self.mask_triangles]
-            .iter()
-            .flat_map(|&[a, b, c]| [[a, b], [b, c], [c, a]])
-            .map(|[a, b]| [a.min(b), a.max(b)])
-            .collect();
-        edges.sort_unstable();
-        edges.dedup();
-        edges
+        self.wire_edges.clone()
     }
+
+    /// Per vertex, how much hair covers it (for exports, which colour per vertex; the
+    /// renderer evaluates the same per pixel).
+    pub fn hair(&self) -> Vec<f32> {
+        self.surface
+            .iter()
+            .zip(&self.basis.base)
+            .map(|(s, &p)| s[1] * self.hairline.coverage(p))
+            .collect()
+    }
+}
+
+/// The edges of `triangles`, each once, as `[low, high]`.
+pub(super) fn unique_edges(triangles: &[[u32; 3]]) -> Vec<[u32; 2]> {
+    let mut edges: Vec<[u32; 2]> = triangles
+        .iter()
+        .flat_map(|&[a, b, c]| [[a, b], [b, c], [c, a]])
+        .map(|[a, b]| [a.min(b), a.max(b)])
+        .collect();
+    edges.sort_unstable();
+    edges.dedup();
+    edges
 }
 
 /// The edges of the mask that run along the eye openings' contours.
@@ -384,12 +434,6 @@ fn slerp(a: Vec3, b: Vec3, t: f32) -> Vec3 {
     ((a * ((1.0 - t) * angle).sin() + b * (t * angle).sin()) / angle.sin()).normalize()
 }
 
-/// How much of a direction from the skull centre is covered by hair.
-fn hair_weight(dir: Vec3) -> f32 {
-    let back = (-dir.z).max(0.0);
-    smoothstep(0.0, 0.45, dir.y - 0.2 + 0.75 * back)
-}
-
 fn add_shell(b: &mut Builder, rim: &[u32]) {
     let m = rim.len();
     let slots = m * SHELL_SLOTS_PER_EDGE;
@@ -415,7 +459,7 @@ fn add_shell(b: &mut Builder, rim: &[u32]) {
             let carries = vec![(va, fade * (1.0 - f)), (vb, fade * f)];
             let uv = b.uvs[va as usize].lerp(b.uvs[vb as usize], f);
             let material = smoothstep(0.0, 0.3, t);
-            let surface = [material, hair_weight(dir), 0.0, 0.0];
+            let surface = [material, 1.0, 0.0, 0.0];
             ring.push(b.vertex(p, carries, uv, surface, MeshPart::Shell));
         }
         rings.push(ring);
@@ -424,7 +468,7 @@ fn add_shell(b: &mut Builder, rim: &[u32]) {
         pole_point,
         vec![],
         b.uvs[rim[0] as usize],
-        [1.0, hair_weight(back), 0.0, 0.0],
+        [1.0, 1.0, 0.0, 0.0],
         MeshPart::Shell,
     );
 
@@ -485,7 +529,8 @@ fn add_mouth_pocket(b: &mut Builder, opening: &[u32], lower_lip: &dyn Fn(u32) ->
     for i in 0..n {
         let j = (i + 1) % n;
         // The lip line and the pocket's rim stay sharp under subdivision.
-        b.creases.extend([[opening[i], opening[j]], [rim[i], rim[j]]]);
+        b.creases
+            .extend([[opening[i], opening[j]], [rim[i], rim[j]]]);
         b.outward([opening[i], rim[i], rim[j]], outside);
         b.outward([opening[i], rim[j], opening[j]], outside);
         b.outward([rim[i], bottom, rim[j]], outside);
@@ -494,19 +539,23 @@ fn add_mouth_pocket(b: &mut Builder, opening: &[u32], lower_lip: &dyn Fn(u32) ->
 
 fn add_neck(b: &mut Builder) {
     const SEGMENTS: usize = 24;
-    const TOP: f32 = -0.3;
-    const BOTTOM: f32 = -1.75;
+    const TOP: f32 = -0.2;
+    const BOTTOM: f32 = -1.55;
     const RINGS: usize = 4;
     let centre = Vec3::new(0.0, 0.0, SKULL_CENTRE.z + 0.05);
     let mut rings = Vec::new();
     for r in 0..=RINGS {
         let y = TOP + (BOTTOM - TOP) * r as f32 / RINGS as f32;
-        // A little wider at the base, where the neck meets the shoulders.
-        let widen = 1.0 + 0.25 * smoothstep(0.6, 1.0, r as f32 / RINGS as f32);
+        // Wider at the base, where the neck meets the shoulders.
+        let widen = 1.0 + 0.22 * smoothstep(0.5, 1.0, r as f32 / RINGS as f32);
         let ring: Vec<u32> = (0..SEGMENTS)
             .map(|s| {
                 let a = s as f32 / SEGMENTS as f32 * std::f32::consts::TAU;
-                let p = Vec3::new(0.4 * widen * a.cos(), y, centre.z + 0.42 * widen * a.sin());
+                let p = Vec3::new(
+                    NECK_RADIUS_X * widen * a.cos(),
+                    y,
+                    centre.z + NECK_RADIUS_Z * widen * a.sin(),
+                );
                 b.vertex(
                     p,
                     vec![],

@@ -14,6 +14,7 @@
 
 mod deform;
 mod gltf;
+mod hair;
 mod head;
 mod obj;
 mod params;
@@ -23,6 +24,7 @@ mod wfm;
 
 pub use deform::{rotation_matrix, vertex_normals, DeformBasis, VertexFans};
 pub use gltf::{head_rotation, write_gltf, GltfError, GltfHead, Performance, METRES_PER_UNIT};
+pub use hair::Hairline;
 pub use head::{HeadMesh, MeshPart, HAIR_COLOUR};
 pub use obj::{export_obj, import_neutral_obj, ObjError};
 pub use params::{Params, ParamsError, Pose, UnitKind};
@@ -83,6 +85,11 @@ impl CandideModel {
 
     pub fn su_names(&self) -> impl Iterator<Item = &str> {
         self.sus.iter().map(|u| u.name.as_str())
+    }
+
+    /// The model's triangle edges, each once, as `[low, high]` vertex indices.
+    pub fn edges(&self) -> Vec<[u32; 2]> {
+        head::unique_edges(&self.faces)
     }
 
     /// Identity pose, unit scale, and the parameter values stored in the file.

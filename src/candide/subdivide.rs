@@ -306,7 +306,12 @@ mod tests {
     #[test]
     fn a_crease_stays_on_its_line() {
         // Two triangles folded along the edge 0–1; the fold is a crease.
-        let v = [Vec3::ZERO, Vec3::X, Vec3::new(0.5, 1.0, 0.0), Vec3::new(0.5, 0.0, 1.0)];
+        let v = [
+            Vec3::ZERO,
+            Vec3::X,
+            Vec3::new(0.5, 1.0, 0.0),
+            Vec3::new(0.5, 0.0, 1.0),
+        ];
         let t = [[0, 1, 2], [1, 0, 3]];
         let s = Subdivision::new(4, &t, &[[0, 1]], 3);
         let dense = s.smooth(&v);

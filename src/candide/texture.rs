@@ -10,7 +10,7 @@
 use glam::{Vec2, Vec3};
 use image::{Rgba, RgbaImage};
 
-use super::CandideModel;
+use super::{CandideModel, Hairline};
 
 // Feature vertices of CANDIDE-3 (report, appendix A); "left" is the model's +x side.
 const LEFT_BROW: [usize; 3] = [15, 16, 17];
@@ -25,8 +25,6 @@ const OUTER_LIPS: [usize; 10] = [31, 79, 33, 7, 66, 80, 64, 86, 8, 85];
 const LIP_LINE: [usize; 7] = [31, 88, 81, 87, 82, 89, 64];
 const NOSTRILS: [[usize; 2]; 2] = [[111, 26], [112, 59]];
 const CHEEKS: [usize; 2] = [90, 91];
-/// The hairline across the forehead: left border, middle, right border.
-const HAIRLINE: [usize; 3] = [13, 1, 46];
 /// Vertices whose texels show plain skin, for [`skin_tone`].
 const SKIN_SAMPLES: [usize; 6] = [2, 27, 60, 13, 46, 9];
 
@@ -85,7 +83,7 @@ struct Features {
     lip_line: Vec<Vec2>,
     nostrils: Vec<Vec2>,
     cheeks: Vec<Vec2>,
-    hairline: Vec<Vec2>,
+    hairline: Hairline,
 }
 
 impl Features {
@@ -122,7 +120,7 @@ impl Features {
                 .map(|&[a, b]| (xy(m, a) + xy(m, b)) * 0.5)
                 .collect(),
             cheeks: pts(&CHEEKS),
-            hairline: pts(&HAIRLINE),
+            hairline: Hairline::for_model(m),
         }
     }
 
@@ -132,16 +130,8 @@ impl Features {
         let mut c = SKIN;
         // Forehead slightly lighter, cheeks slightly redder.
         c *= 1.0 + 0.04 * (q.y - 0.3).clamp(0.0, 0.6);
-        // Hair above the hairline, continued beyond its ends.
-        let h = &self.hairline;
-        let side =
-            |a: Vec2, b: Vec2| a.y + (b.y - a.y) * ((q.x - a.x) / (b.x - a.x)).clamp(-0.5, 1.0);
-        let line_y = if (q.x - h[1].x) * (h[0].x - h[1].x) >= 0.0 {
-            side(h[1], h[0])
-        } else {
-            side(h[1], h[2])
-        };
-        let hair = coverage(line_y + 0.03 - q.y, 0.05);
+        // Hair above the hairline, the same border the shell's shader draws.
+        let hair = self.hairline.coverage(p);
         c = c.lerp(HAIR, hair);
         for &ch in &self.cheeks {
             let w = (1.0 - q.distance(ch + Vec2::new(0.0, 0.2)) / 0.18).clamp(0.0, 1.0);

@@ -51,6 +51,8 @@ struct Uniforms {
     hair: [f32; 4],
     counts: [u32; 4],
     wire_colour: [f32; 4],
+    /// [`crate::candide::Hairline::uniforms`].
+    hairline: [[f32; 4]; 3],
 }
 
 #[repr(C)]
@@ -184,6 +186,7 @@ pub struct HeadRenderer {
     pub skin: Vec3,
     pub hair: Vec3,
     pub wire_colour: Vec4,
+    hairline: crate::candide::Hairline,
 }
 
 #[repr(C)]
@@ -504,6 +507,7 @@ impl HeadRenderer {
             skin,
             hair: crate::candide::HAIR_COLOUR,
             wire_colour: Vec4::new(0.02, 0.35, 0.12, 1.0),
+            hairline: head.hairline,
         }
     }
 
@@ -591,6 +595,7 @@ impl HeadRenderer {
             hair: self.hair.extend(1.0).to_array(),
             counts: [self.n_vertices, active.len() as u32, wire_only as u32, 0],
             wire_colour: self.wire_colour.to_array(),
+            hairline: self.hairline.uniforms(),
         };
         gpu.queue
             .write_buffer(&self.uniforms, 0, bytemuck::bytes_of(&u));
