@@ -55,6 +55,10 @@ pub struct TrackArgs {
     /// morph targets, their weights and the head's rotation keyed at every frame.
     #[arg(long, value_name = "FILE.glb")]
     pub gltf: Option<PathBuf>,
+    /// Smooth the head of --screenshots, --render-video and --gltf by this many steps of
+    /// Loop subdivision (0: CANDIDE-3's own triangles).
+    #[arg(long, default_value_t = crate::cli::MAX_SMOOTH, value_parser = crate::cli::parse_smooth, value_name = "0|1|2")]
+    pub smooth: u32,
     /// Landmark model (default: assets/asm68.bin).
     #[arg(long, value_name = "FILE")]
     pub model: Option<PathBuf>,
@@ -190,7 +194,10 @@ pub fn run(args: &TrackArgs, data: &DataDirs) -> Result<(), TrackCmdError> {
     } else {
         source.len_hint()
     };
-    let scene = HeadScene::load(data, None, None)?;
+    let mut scene = HeadScene::load(data, None, None)?;
+    if args.screenshots.is_some() || args.render_video.is_some() || args.gltf.is_some() {
+        scene = scene.smoothed(args.smooth);
+    }
     let model = &scene.model;
     let landmarker = FaceLandmarker::new(args.model.as_deref())?;
     let fitter = CandideFitter::new(model, FitSettings::tracking(model));

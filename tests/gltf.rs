@@ -126,7 +126,8 @@ fn the_exported_head_is_valid_gltf_whose_morph_targets_are_the_aus() {
         (mesh.weights().unwrap()[3] - 0.4).abs() < 1e-6,
         "Jaw drop starts at 0.4"
     );
-    let head = HeadMesh::build(&model);
+    // export-gltf writes the smooth head by default.
+    let head = HeadMesh::build(&model).subdivided(facemirror::cli::MAX_SMOOTH);
     let basis: &DeformBasis = &head.basis;
     let mut params = model.neutral_params();
     params
@@ -317,6 +318,7 @@ fn head_from_gltf(path: &Path) -> facemirror::scene::HeadScene {
         parts: vec![MeshPart::Mask; n],
         creases: Vec::new(),
         smooth_levels: 0,
+        wire_edges: Vec::new(),
         // The file carries each vertex's hair already.
         hairline: facemirror::candide::Hairline::everywhere(),
         triangles,
@@ -337,7 +339,9 @@ fn the_imported_gltf_renders_as_the_head_does() {
     let out = facemirror(&["export-gltf", "--out", s(&glb), "--su", "Head height=0.3"]);
     common::assert_success(&out);
     let imported = head_from_gltf(&glb);
-    let original = facemirror::scene::HeadScene::load(&common::data(), None, None).unwrap();
+    let original = facemirror::scene::HeadScene::load(&common::data(), None, None)
+        .unwrap()
+        .smoothed(facemirror::cli::MAX_SMOOTH);
     let gpu = Gpu::headless().unwrap();
     let mut params = original.model.neutral_params();
     params

@@ -37,11 +37,19 @@ pub fn export_obj(
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
     let mut s = String::new();
-    let _ = writeln!(
-        s,
-        "# facemirror CANDIDE-3 head: {} mask vertices first, in model order",
-        head.n_model_vertices
-    );
+    if head.smooth_levels == 0 {
+        let _ = writeln!(
+            s,
+            "# facemirror CANDIDE-3 head: {} mask vertices first, in model order",
+            head.n_model_vertices
+        );
+    } else {
+        let _ = writeln!(
+            s,
+            "# facemirror CANDIDE-3 head, {SMOOTHED} {} steps of Loop subdivision",
+            head.smooth_levels
+        );
+    }
     let _ = writeln!(s, "mtllib {mtl_name}\no head\nusemtl face");
     for p in &positions {
         let _ = writeln!(s, "v {:.6} {:.6} {:.6}", p.x, p.y, p.z);
@@ -71,6 +79,9 @@ pub fn export_obj(
     write(&mtl_path, &m)
 }
 
+/// What the first line of a smoothed head's OBJ says, which `--mesh` refuses.
+const SMOOTHED: &str = "smoothed by";
+
 /// Replaces `model`'s neutral vertices and texture coordinates by those of an OBJ with
 /// the same vertex order (one written by [`export_obj`] and edited, say): its first
 /// triangles must join the model's vertices as the model's triangles do. Vertices no
@@ -96,6 +107,17 @@ pub fn import_neutral_obj(model: &CandideModel, path: &Path) -> Result<CandideMo
         path: path.to_path_buf(),
         message,
     };
+    let first_line = std::fs::read_to_string(path)
+        .ok()
+        .and_then(|t| t.lines().next().map(str::to_owned))
+        .unwrap_or_default();
+    if first_line.starts_with('#') && first_line.contains(SMOOTHED) {
+        return Err(mismatch(
+            "it is a smoothed head (export-obj --smooth 1 or 2), whose vertices are not the \
+             model's; edit an export made with --smooth 0"
+                .into(),
+        ));
+    }
     let mesh = &models
         .first()
         .ok_or_else(|| mismatch("it holds no object".into()))?
