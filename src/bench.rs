@@ -1,10 +1,11 @@
 //! `facemirror bench`: one head frame against an empty frame of the same size, on the
-//! same adapter, in one run, each timed from submit to GPU completion.
+//! same adapter, in one run, each timed from submit to GPU completion, for every
+//! smoothing level of the head and both MSAA settings.
 
 use std::time::Instant;
 
 use crate::candide::UnitKind;
-use crate::cli::parse_size;
+use crate::cli::{parse_size, MAX_SMOOTH};
 use crate::data::DataDirs;
 use crate::render::{Gpu, OrbitCamera, RenderError, SnapshotOptions, Snapshotter};
 use crate::scene::{HeadScene, SceneError};
@@ -32,24 +33,31 @@ pub enum BenchError {
 pub use crate::summary::median;
 
 pub fn run(data: &DataDirs, args: &BenchArgs) -> Result<(), BenchError> {
-    let scene = HeadScene::load(data, None, None)?;
+    let coarse = HeadScene::load(data, None, None)?;
     let gpu = Gpu::headless()?;
     let (width, height) = args.size;
-    let mut params = scene.model.neutral_params();
-    let _ = params.set(&scene.model, UnitKind::Au, "Jaw drop", 0.5);
-    let _ = params.set(&scene.model, UnitKind::Au, "Outer brow raiser", 0.5);
+    let model = &coarse.model;
+    let mut params = model.neutral_params();
+    let _ = params.set(model, UnitKind::Au, "Jaw drop", 0.5);
+    let _ = params.set(model, UnitKind::Au, "Outer brow raiser", 0.5);
     params.pose.rotation.y = 0.3;
     let camera = OrbitCamera::default();
-    let variants = [("head, 4x MSAA", 4), ("head, no MSAA", 1)];
+    let mut variants = Vec::new();
     let mut shots = Vec::new();
-    for (_, msaa) in variants {
-        let options = SnapshotOptions {
-            width,
-            height,
-            msaa,
-            ..Default::default()
-        };
-        shots.push(Snapshotter::new(&gpu, &scene, options)?);
+    for level in 0..=MAX_SMOOTH {
+        let scene = HeadScene::from_parts(coarse.model.clone(), coarse.texture.clone())
+            .smoothed(level);
+        for msaa in [4, 1] {
+            let options = SnapshotOptions {
+                width,
+                height,
+                msaa,
+                ..Default::default()
+            };
+            shots.push(Snapshotter::new(&gpu, &scene, options)?);
+            let aa = if msaa > 1 { "4x MSAA" } else { "no MSAA" };
+            variants.push((format!("smooth {level}, {aa}"), level, msaa));
+        }
     }
     crate::say!("adapter: {}", gpu.describe())?;
     crate::say!(
@@ -76,16 +84,33 @@ pub fn run(data: &DataDirs, args: &BenchArgs) -> Result<(), BenchError> {
         }
     }
     crate::say!(
-        "{:<16} {:>12} {:>13} {:>7}",
+        "{:<22} {:>9} {:>9} {:>7}",
         "variant",
         "head ms",
         "empty ms",
         "ratio"
     )?;
-    for (i, (name, _)) in variants.iter().enumerate() {
+    let mut heads = Vec::new();
+    for (i, (name, _, _)) in variants.iter().enumerate() {
         let h = median(&mut times[i]);
         let e = median(&mut empties[i]);
-        crate::say!("{name:<16} {h:>12.3} {e:>13.3} {:>7.2}", h / e)?;
+        heads.push(h);
+        crate::say!("{name:<22} {h:>9.3} {e:>9.3} {:>7.2}", h / e)?;
+    }
+    // What smoothing costs: each level's head frame over level 0's, MSAA alike.
+    for (i, &(_, level, msaa)) in variants.iter().enumerate() {
+        if level == 0 {
+            continue;
+        }
+        let base = variants
+            .iter()
+            .position(|&(_, l, m)| l == 0 && m == msaa)
+            .map_or(f64::NAN, |j| heads[j]);
+        let aa = if msaa > 1 { "4x MSAA" } else { "no MSAA" };
+        crate::say!(
+            "smooth {level} / smooth 0, {aa}: {:.2}",
+            heads[i] / base
+        )?;
     }
     Ok(())
 }
