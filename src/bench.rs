@@ -45,8 +45,8 @@ pub fn run(data: &DataDirs, args: &BenchArgs) -> Result<(), BenchError> {
     let mut variants = Vec::new();
     let mut shots = Vec::new();
     for level in 0..=MAX_SMOOTH {
-        let scene = HeadScene::from_parts(coarse.model.clone(), coarse.texture.clone())
-            .smoothed(level);
+        let scene =
+            HeadScene::from_parts(coarse.model.clone(), coarse.texture.clone()).smoothed(level);
         for msaa in [4, 1] {
             let options = SnapshotOptions {
                 width,
@@ -107,10 +107,7 @@ pub fn run(data: &DataDirs, args: &BenchArgs) -> Result<(), BenchError> {
             .position(|&(_, l, m)| l == 0 && m == msaa)
             .map_or(f64::NAN, |j| heads[j]);
         let aa = if msaa > 1 { "4x MSAA" } else { "no MSAA" };
-        crate::say!(
-            "smooth {level} / smooth 0, {aa}: {:.2}",
-            heads[i] / base
-        )?;
+        crate::say!("smooth {level} / smooth 0, {aa}: {:.2}", heads[i] / base)?;
     }
     Ok(())
 }

@@ -130,7 +130,7 @@ impl ParamArgs {
 }
 
 /// The head's look: mesh and texture replacements.
-#[derive(Debug, Clone, Args)]
+#[derive(Debug, Clone, Args, Default)]
 pub struct LookArgs {
     /// Face texture image in the CANDIDE-3 UV layout (default: painted by facemirror).
     #[arg(long, value_name = "IMAGE")]
@@ -138,18 +138,17 @@ pub struct LookArgs {
     /// Neutral mesh OBJ with the model's vertex order (e.g. edited from export-obj).
     #[arg(long, value_name = "FILE.obj")]
     pub mesh: Option<PathBuf>,
-    /// Smooth the head by this many steps of Loop subdivision (0: CANDIDE-3's own triangles).
-    #[arg(long, default_value_t = MAX_SMOOTH, value_parser = parse_smooth, value_name = "0|1|2")]
-    pub smooth: u32,
+    /// Smooth the head by this many steps of Loop subdivision (0: CANDIDE-3's own
+    /// triangles) [default: 2; the live window on a CPU adapter lowers it while frames
+    /// run over their time].
+    #[arg(long, value_parser = parse_smooth, value_name = "0|1|2")]
+    pub smooth: Option<u32>,
 }
 
-impl Default for LookArgs {
-    fn default() -> Self {
-        LookArgs {
-            texture: None,
-            mesh: None,
-            smooth: MAX_SMOOTH,
-        }
+impl LookArgs {
+    /// The smoothing level asked for, or the default.
+    pub fn smooth(&self) -> u32 {
+        self.smooth.unwrap_or(MAX_SMOOTH)
     }
 }
 

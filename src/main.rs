@@ -282,7 +282,7 @@ fn render(data: &DataDirs, args: &RenderArgs) -> Result<()> {
         args.look.mesh.as_deref(),
         args.look.texture.as_deref(),
     )?
-    .smoothed(args.look.smooth);
+    .smoothed(args.look.smooth());
     let params = args.params.resolve(&scene.model)?;
     let mut camera = OrbitCamera {
         yaw_deg: args.yaw,

@@ -23,7 +23,7 @@ use super::panel_layer::{egui_pass, split_panel, PanelLayer};
 use super::pipeline::{
     CaptureStatus, CountRate, LiveResult, Pipeline, RateMeter, SourceChoice, TrackerCommand, Waker,
 };
-use super::quality::{Level, Quality, QualityChoice};
+use super::quality::{Quality, QualityChoice};
 use super::stats::{FrameTimes, LiveStats};
 use crate::candide::{skin_tone, Params};
 use crate::capture::{list_cameras, CameraRequest};
@@ -125,8 +125,7 @@ pub fn run_live(data: &DataDirs, args: &LiveArgs) -> Result<(), LiveError> {
         data,
         args.look.mesh.as_deref(),
         args.look.texture.as_deref(),
-    )?
-    .smoothed(args.look.smooth);
+    )?;
     let landmarker = FaceLandmarker::new(args.model.as_deref())?;
     if let Some(path) = &args.input {
         // A file that cannot be read will not become readable: say so now rather than
@@ -135,7 +134,10 @@ pub fn run_live(data: &DataDirs, args: &LiveArgs) -> Result<(), LiveError> {
     }
     let event_loop = match super::open_event_loop(|| EventLoop::<()>::with_user_event().build()) {
         Ok(l) => l,
-        Err(why) => return super::headless::fallback(data, &scene, &landmarker, args, &why),
+        Err(why) => {
+            let scene = scene.smoothed(args.look.smooth());
+            return super::headless::fallback(data, &scene, &landmarker, args, &why);
+        }
     };
     let source = match &args.input {
         Some(path) => SourceChoice::File {
@@ -184,6 +186,8 @@ pub fn run_live(data: &DataDirs, args: &LiveArgs) -> Result<(), LiveError> {
     // The camera view draws the fitted model's own triangles.
     let edges = scene.model.edges();
     let mut app = Live {
+        coarse_head: scene.head.clone(),
+        smooth: args.look.smooth,
         scene,
         edges,
         pipeline,
@@ -254,7 +258,12 @@ struct WindowState {
 }
 
 struct Live {
+    /// The head as drawn, smoothed as the quality choice says.
     scene: HeadScene,
+    /// CANDIDE-3's own head, smoothed again when the choice changes.
+    coarse_head: crate::candide::HeadMesh,
+    /// `--smooth`, when the user fixed it.
+    smooth: Option<u32>,
     edges: Vec<[u32; 2]>,
     pipeline: Pipeline,
     waker: Waker,
@@ -326,6 +335,7 @@ impl Live {
             serde_json::json!({
                 "quality": self.ui.quality.name(),
                 "level": st.quality.level.name(),
+                "smooth": st.quality.smooth,
                 "reason": st.quality.reason,
                 "panel_layer": st.panel.is_some(),
                 "msaa": st.screen.samples,
@@ -360,11 +370,14 @@ impl Live {
                 .create_window(attrs)
                 .map_err(|e| LiveError::Window(e.to_string()))?,
         );
-        let wanted = self.ui.quality;
-        let screen = WindowSurface::new(window, |a| QualityChoice::new(wanted, a).level.msaa())?;
+        let (wanted, smooth) = (self.ui.quality, self.smooth);
+        let screen = WindowSurface::new(window, |a| {
+            QualityChoice::new(wanted, a, smooth).level.msaa()
+        })?;
         let info = screen.gpu.adapter.get_info();
-        let quality = QualityChoice::new(wanted, &info);
+        let quality = QualityChoice::new(wanted, &info, smooth);
         self.adapter = Some(info);
+        self.scene.head = self.coarse_head.subdivided(quality.smooth);
         let (gpu, format) = (&screen.gpu, screen.format());
         let renderer = HeadRenderer::new(
             gpu,
@@ -446,7 +459,7 @@ impl Live {
             dropped_results: self.pipeline.dropped_results(),
             stages_ms: self.stats.last,
         };
-        let quality_text = format!("drawing {}: {}", st.quality.level.name(), st.quality.reason);
+        let quality_text = format!("drawing {}", st.quality.describe());
         for p in self.senders.new_problems() {
             eprintln!("facemirror: {p}");
         }
@@ -672,13 +685,12 @@ impl Live {
             sc.gpu.queue.submit(buffers);
             let submitted = Instant::now();
             sc.present(frame);
+            let mut moved = false;
             let shown = match (&self.latest, std::mem::take(&mut self.new_frame)) {
                 (Some(r), true) => {
                     let interval = 1e3 / r.capture_fps.max(1.0);
                     let spent = start.elapsed().as_secs_f32() * 1e3;
-                    if let Some(level) = st.quality.observe(spent, interval) {
-                        self.set_level(&mut st, level);
-                    }
+                    moved = st.quality.observe(spent, interval);
                     self.drawn_results += 1;
                     let times = FrameTimes {
                         captured: r.captured,
@@ -691,6 +703,9 @@ impl Live {
                 _ => None,
             };
             self.stats.presented(shown);
+            if moved {
+                self.apply_quality(&mut st);
+            }
         }
         self.render_fps.tick();
         self.window = Some(st);
@@ -773,9 +788,8 @@ impl Live {
             PanelAction::ResetView => self.camera = OrbitCamera::default(),
             PanelAction::Quality => {
                 if let (Some(mut st), Some(adapter)) = (self.window.take(), &self.adapter) {
-                    st.quality = QualityChoice::new(self.ui.quality, adapter);
-                    let level = st.quality.level;
-                    self.set_level(&mut st, level);
+                    st.quality = QualityChoice::new(self.ui.quality, adapter, self.smooth);
+                    self.apply_quality(&mut st);
                     self.window = Some(st);
                 }
             }
@@ -788,10 +802,16 @@ impl Live {
         }
     }
 
-    /// Draws at `level` from now on: the head's targets and pipelines for its MSAA, the
-    /// panel's repaint interval.
-    fn set_level(&self, st: &mut WindowState, level: Level) {
-        if st.screen.samples != level.msaa() {
+    /// Draws at the quality choice's level from now on: the head smoothed as it says, its
+    /// targets and pipelines for its MSAA, the panel's repaint interval.
+    fn apply_quality(&mut self, st: &mut WindowState) {
+        let level = st.quality.level;
+        let smooth = st.quality.smooth;
+        let resmooth = self.scene.head.smooth_levels != smooth;
+        if resmooth {
+            self.scene.head = self.coarse_head.subdivided(smooth);
+        }
+        if st.screen.samples != level.msaa() || resmooth {
             st.screen.set_samples(level.msaa());
             st.renderer = HeadRenderer::new(
                 &st.screen.gpu,
@@ -808,11 +828,7 @@ impl Live {
         if let Some(layer) = &mut st.panel {
             layer.interval = level.panel_interval();
         }
-        eprintln!(
-            "facemirror: drawing quality {}: {}",
-            level.name(),
-            st.quality.reason
-        );
+        eprintln!("facemirror: drawing quality {}", st.quality.describe());
     }
 
     fn wear_face(&mut self) {

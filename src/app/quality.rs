@@ -8,8 +8,20 @@
 //! the frame interval free, and lowers it again, for good, when they stop leaving 40 %.
 //! Repainting the panel every frame (high) is never chosen on a CPU adapter. A GPU
 //! draws everything every frame at 4×.
+//!
+//! The head's smoothing (Loop subdivision steps, `--smooth`) is 2 on a GPU. On a CPU
+//! adapter `auto` starts at 1: with the tracker on the same two cores, level 2 took the
+//! whole frame interval under Xvfb on lavapipe (render 27–28 fps, latency p50 50 ms,
+//! 11–12 % of results dropped), level 1 kept 30 fps. Where the frames at the low level
+//! take 90 % of the frame interval or more (no room left for a hiccup), `auto` smooths one
+//! step less, down to none, unless `--smooth` fixed the level.
 
 use std::time::Duration;
+
+use crate::cli::MAX_SMOOTH;
+
+/// Where `auto` starts the smoothing on a CPU adapter.
+const CPU_SMOOTH: u32 = 1;
 
 /// What the user asks for.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
@@ -81,21 +93,28 @@ const WINDOW: usize = 60;
 pub struct QualityChoice {
     pub quality: Quality,
     pub level: Level,
+    /// Loop subdivision steps of the head.
+    pub smooth: u32,
     pub reason: String,
-    /// `auto` on a CPU adapter may still try the high level.
+    /// `auto` on a CPU adapter: the level follows the frame times.
+    adaptive: bool,
+    /// `auto` on a CPU adapter may still try the medium level.
     probing: bool,
+    /// The user fixed the smoothing (`--smooth`).
+    smooth_fixed: bool,
     /// Recent draw times (ms) at the current level; a fixed ring.
     draws: [f32; WINDOW],
     filled: usize,
 }
 
 impl QualityChoice {
-    pub fn new(quality: Quality, adapter: &wgpu::AdapterInfo) -> Self {
-        Self::for_adapter(quality, is_cpu(adapter), &adapter.name)
+    /// The choice for `adapter`; `smooth` is the user's `--smooth`, if given.
+    pub fn new(quality: Quality, adapter: &wgpu::AdapterInfo, smooth: Option<u32>) -> Self {
+        Self::for_adapter(quality, is_cpu(adapter), &adapter.name, smooth)
     }
 
     /// The choice for an adapter named `name` that draws on the CPU or not.
-    pub fn for_adapter(quality: Quality, cpu: bool, name: &str) -> Self {
+    pub fn for_adapter(quality: Quality, cpu: bool, name: &str, smooth: Option<u32>) -> Self {
         let (level, reason, probing) = match (quality, cpu) {
             (Quality::Low, _) => (Level::Low, "set to low".to_string(), false),
             (Quality::High, _) => (Level::High, "set to high".to_string(), false),
@@ -111,48 +130,67 @@ impl QualityChoice {
         QualityChoice {
             quality,
             level,
+            smooth: smooth.unwrap_or(if probing { CPU_SMOOTH } else { MAX_SMOOTH }),
             reason,
+            adaptive: probing,
             probing,
+            smooth_fixed: smooth.is_some(),
             draws: [0.0; WINDOW],
             filled: 0,
         }
     }
 
+    /// The level and smoothing in words, for the panel and the log.
+    pub fn describe(&self) -> String {
+        format!(
+            "{}, smooth {}: {}",
+            self.level.name(),
+            self.smooth,
+            self.reason
+        )
+    }
+
     /// Takes one drawn frame's time from the tracker's result to the screen, against the
-    /// source's frame interval; returns the new level when `auto` moves.
-    pub fn observe(&mut self, draw_ms: f32, frame_interval_ms: f32) -> Option<Level> {
-        if !self.probing
+    /// source's frame interval; true when `auto` moved the level or the smoothing.
+    pub fn observe(&mut self, draw_ms: f32, frame_interval_ms: f32) -> bool {
+        if !self.adaptive
             || !draw_ms.is_finite()
             || frame_interval_ms.partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater)
         {
-            return None;
+            return false;
         }
         self.draws[self.filled % WINDOW] = draw_ms;
         self.filled += 1;
         if self.filled < WINDOW {
-            return None;
+            return false;
         }
         let mut sorted = self.draws;
         sorted.sort_by(f32::total_cmp);
         let median = sorted[WINDOW / 2];
         self.filled = 0;
+        let took = format!("frames took {median:.0} ms of {frame_interval_ms:.0}");
+        let over = median > frame_interval_ms * 0.6;
+        let full = median >= frame_interval_ms * 0.9;
         match self.level {
             // Room for MSAA: a quarter of the interval is used.
-            Level::Low if median < frame_interval_ms / 4.0 => {
+            Level::Low if self.probing && median < frame_interval_ms / 4.0 => {
                 self.level = Level::Medium;
-                self.reason =
-                    format!("raised: frames took {median:.0} ms of {frame_interval_ms:.0}");
-                Some(Level::Medium)
+                self.reason = format!("raised: {took}");
+                true
             }
-            Level::Medium if median > frame_interval_ms * 0.6 => {
+            Level::Medium if over => {
                 self.level = Level::Low;
                 self.probing = false;
-                self.reason = format!(
-                    "lowered for good: frames took {median:.0} ms of {frame_interval_ms:.0}"
-                );
-                Some(Level::Low)
+                self.reason = format!("lowered for good: {took}");
+                true
             }
-            _ => None,
+            Level::Low if full && !self.smooth_fixed && self.smooth > 0 => {
+                self.smooth -= 1;
+                self.probing = false;
+                self.reason = format!("smoothed one step less: {took}");
+                true
+            }
+            _ => false,
         }
     }
 }
@@ -162,7 +200,7 @@ mod tests {
     use super::*;
 
     fn choice(quality: Quality, cpu: bool) -> QualityChoice {
-        QualityChoice::for_adapter(quality, cpu, "test")
+        QualityChoice::for_adapter(quality, cpu, "test", None)
     }
 
     #[test]
@@ -171,22 +209,57 @@ mod tests {
         assert_eq!(choice(Quality::Auto, false).level, Level::High);
         assert_eq!(choice(Quality::High, true).level, Level::High);
         assert_eq!(choice(Quality::Low, false).level, Level::Low);
+        assert_eq!(choice(Quality::Auto, true).smooth, CPU_SMOOTH);
+        assert_eq!(choice(Quality::Auto, false).smooth, MAX_SMOOTH);
         // Only auto on a CPU adapter moves.
         let mut gpu = choice(Quality::Auto, false);
-        assert!((0..3 * WINDOW).all(|_| gpu.observe(30.0, 33.3).is_none()));
+        assert!((0..3 * WINDOW).all(|_| !gpu.observe(30.0, 33.3)));
+        assert_eq!(gpu.smooth, MAX_SMOOTH);
     }
 
     #[test]
     fn auto_rises_with_room_and_falls_back_for_good_without() {
         let mut q = choice(Quality::Auto, true);
         // Frames taking 12 of 33 ms: not enough room, stays low.
-        assert!((0..3 * WINDOW).all(|_| q.observe(12.0, 33.3).is_none()));
+        assert!((0..3 * WINDOW).all(|_| !q.observe(12.0, 33.3)));
         // 5 ms: room; raised once a window is seen, to MSAA with the panel still cached.
-        let moves: Vec<_> = (0..WINDOW).filter_map(|_| q.observe(5.0, 33.3)).collect();
-        assert_eq!(moves, vec![Level::Medium]);
+        let moves = (0..WINDOW).filter(|_| q.observe(5.0, 33.3)).count();
+        assert_eq!((moves, q.level), (1, Level::Medium));
         // The medium level takes 25 ms: back to low, and no more tries.
-        let moves: Vec<_> = (0..WINDOW).filter_map(|_| q.observe(25.0, 33.3)).collect();
-        assert_eq!(moves, vec![Level::Low]);
-        assert!((0..3 * WINDOW).all(|_| q.observe(1.0, 33.3).is_none()));
+        let moves = (0..WINDOW).filter(|_| q.observe(25.0, 33.3)).count();
+        assert_eq!((moves, q.level), (1, Level::Low));
+        assert!((0..3 * WINDOW).all(|_| !q.observe(1.0, 33.3)));
+        assert_eq!(q.smooth, CPU_SMOOTH, "the smoothing was never too much");
+    }
+
+    #[test]
+    fn auto_smooths_less_while_the_low_level_is_too_slow() {
+        let mut q = QualityChoice::for_adapter(Quality::Auto, true, "test", None);
+        q.smooth = 2;
+        // 31 of 33 ms at the low level: one step less per window, down to none.
+        let mut seen = Vec::new();
+        for _ in 0..4 * WINDOW {
+            if q.observe(31.0, 33.3) {
+                seen.push(q.smooth);
+            }
+        }
+        assert_eq!(seen, vec![1, 0]);
+        assert_eq!(q.level, Level::Low);
+        // Fixed by the user, or on a GPU, the smoothing stays.
+        for mut fixed in [
+            QualityChoice::for_adapter(Quality::Auto, true, "test", Some(2)),
+            choice(Quality::Auto, false),
+        ] {
+            (0..4 * WINDOW).for_each(|_| {
+                fixed.observe(31.0, 33.3);
+            });
+            assert_eq!(fixed.smooth, 2);
+        }
+        // A frame budget that fits keeps it too.
+        let mut fits = choice(Quality::Auto, true);
+        (0..4 * WINDOW).for_each(|_| {
+            fits.observe(25.0, 33.3);
+        });
+        assert_eq!(fits.smooth, CPU_SMOOTH);
     }
 }
