@@ -21,10 +21,11 @@ struct Uniforms {
     counts: vec4<u32>,
     wire_colour: vec4<f32>,
     // The hair/skin border (see `candide::Hairline`): centre and softness, knot angles,
-    // knot heights.
+    // heights and slopes.
     hair_centre: vec4<f32>,
     hair_angles: vec4<f32>,
     hair_heights: vec4<f32>,
+    hair_slopes: vec4<f32>,
 };
 
 struct ActiveUnit {
@@ -97,7 +98,8 @@ struct VsOut {
     @location(1) normal: vec3<f32>,
     @location(2) uv: vec2<f32>,
     @location(3) surface: vec4<f32>,
-    // The neutral surface point, where the hairline is decided per pixel.
+    // The neutral point on the unsmoothed triangles, where the hairline is decided per
+    // pixel (as the painted texture decides it on the mask).
     @location(4) neutral: vec3<f32>,
 };
 
@@ -106,6 +108,7 @@ fn vs_main(
     @builtin(vertex_index) v: u32,
     @location(0) uv: vec2<f32>,
     @location(1) surface: vec4<f32>,
+    @location(2) flat: vec3<f32>,
 ) -> VsOut {
     let d = deform(v);
     var out: VsOut;
@@ -114,25 +117,33 @@ fn vs_main(
     out.normal = d.normal;
     out.uv = uv;
     out.surface = surface;
-    out.neutral = base[v].xyz;
+    out.neutral = flat;
     return out;
 }
 
-// `Hairline::coverage`: the border's height eased between knots over |φ| around the
-// skull's vertical axis, then a soft step across it.
+// `Hairline::coverage`: the border's height, a monotone cubic Hermite curve over |φ|
+// around the skull's vertical axis through the knots, then a soft step across it.
 fn hair_coverage(p: vec3<f32>) -> f32 {
     let d = p - u.hair_centre.xyz;
     let phi = atan2(abs(d.x), d.z);
     let a = u.hair_angles;
     let y = u.hair_heights;
-    var h: f32;
-    if phi <= a.y {
-        h = mix(y.x, y.y, smoothstep(a.x, a.y, phi));
-    } else if phi <= a.z {
-        h = mix(y.y, y.z, smoothstep(a.y, a.z, phi));
-    } else {
-        // smoothstep clamps: past the last knot the height stays.
-        h = mix(y.z, y.w, smoothstep(a.z, a.w, phi));
+    let m = u.hair_slopes;
+    var h = y.w;
+    if phi <= a.w {
+        var i = 0u;
+        if phi > a.y {
+            i = 1u;
+        }
+        if phi > a.z {
+            i = 2u;
+        }
+        let dx = a[i + 1u] - a[i];
+        let s = clamp((phi - a[i]) / dx, 0.0, 1.0);
+        let s2 = s * s;
+        let s3 = s2 * s;
+        h = (2.0 * s3 - 3.0 * s2 + 1.0) * y[i] + (s3 - 2.0 * s2 + s) * dx * m[i]
+            + (3.0 * s2 - 2.0 * s3) * y[i + 1u] + (s3 - s2) * dx * m[i + 1u];
     }
     let w = u.hair_centre.w;
     return smoothstep(-w, w, p.y - h);
@@ -144,6 +155,9 @@ const TEETH: vec3<f32> = vec3<f32>(0.42, 0.39, 0.32);
 @fragment
 fn fs_main(in: VsOut) -> @location(0) vec4<f32> {
     let tex = textureSample(face_texture, face_sampler, in.uv).rgb;
+    // Hair may grow on the mask and the shell (surface.y); the border decides where it
+    // does. On the mask the texture shows it, painted from the same border, but it still
+    // shines as hair.
     let hair = in.surface.y * hair_coverage(in.neutral);
     var material = mix(u.skin.rgb, u.hair.rgb, hair);
     material = mix(material, MOUTH, in.surface.z);
@@ -159,7 +173,7 @@ fn fs_main(in: VsOut) -> @location(0) vec4<f32> {
     let ambient = mix(0.10, 0.22, n.y * 0.5 + 0.5);
     let half_vec = normalize(key + view);
     // Skin is only a little glossy; hair and the mouth's inside less so.
-    let gloss = 0.22 * (1.0 - 0.7 * hair * in.surface.x) * (1.0 - in.surface.z);
+    let gloss = 0.22 * (1.0 - 0.8 * hair) * (1.0 - in.surface.z);
     let specular = gloss * pow(max(dot(n, half_vec), 0.0), 32.0);
     let colour = albedo * (ambient + diffuse) + vec3<f32>(specular);
     return vec4<f32>(colour, 1.0);

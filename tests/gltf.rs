@@ -303,6 +303,7 @@ fn head_from_gltf(path: &Path) -> facemirror::scene::HeadScene {
     let image = &images[0];
     let texture = image::RgbaImage::from_raw(image.width, image.height, image.pixels.clone())
         .expect("an RGBA texture");
+    let base_positions = base.clone();
     let head = HeadMesh {
         basis: DeformBasis {
             base,
@@ -321,6 +322,7 @@ fn head_from_gltf(path: &Path) -> facemirror::scene::HeadScene {
         wire_edges: Vec::new(),
         // The file carries each vertex's hair already.
         hairline: facemirror::candide::Hairline::everywhere(),
+        flat: base_positions,
         triangles,
     };
     let skin = skin_tone(&model, &texture);

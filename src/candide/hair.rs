@@ -2,14 +2,20 @@
 //! shared by the painted face texture and the shader that colours the skull shell.
 //!
 //! The border is a height over the angle `φ` around the vertical axis through the skull
-//! centre (`φ = 0` straight ahead, `±π` behind), given at a few knots and eased between
-//! them with smoothstep, so it is smooth (C¹) everywhere:
+//! centre (`φ = 0` straight ahead, `±π` behind), given at a few knots and joined by a
+//! monotone cubic Hermite curve (Fritsch–Carlson slopes), so it is smooth (C¹) and never
+//! overshoots a knot:
 //!
 //! ```text
-//! h(φ) = yᵢ + (yᵢ₊₁ − yᵢ) · smoothstep(φᵢ, φᵢ₊₁, |φ|)      for φᵢ ≤ |φ| ≤ φᵢ₊₁
+//! s = (|φ| − φᵢ) / (φᵢ₊₁ − φᵢ),  Δ = φᵢ₊₁ − φᵢ                for φᵢ ≤ |φ| ≤ φᵢ₊₁
+//! h(φ) = h₀₀(s) yᵢ + h₁₀(s) Δ mᵢ + h₀₁(s) yᵢ₊₁ + h₁₁(s) Δ mᵢ₊₁
 //! h(φ) = y₃                                                beyond the last knot
 //! hair(p) = smoothstep(−w, w, p.y − h(φ(p)))
 //! ```
+//!
+//! with the Hermite basis `h₀₀ = 2s³ − 3s² + 1`, `h₁₀ = s³ − 2s² + s`, `h₀₁ = −2s³ + 3s²`,
+//! `h₁₁ = s³ − s²`, slope 0 at both ends (the border is symmetric ahead and level behind)
+//! and at a knot where the border turns, the harmonic mean of the two secants elsewhere.
 //!
 //! Because the shader evaluates `hair(p)` per pixel at the neutral surface point (not per
 //! vertex), the border stays a clean curve at every angle and every smoothing level.
@@ -97,10 +103,33 @@ impl Hairline {
     pub fn height(&self, p: Vec3) -> f32 {
         let phi = self.angle(p);
         let (a, y) = (&self.angles, &self.heights);
+        let m = self.slopes();
         match (0..3).find(|&i| phi <= a[i + 1]) {
-            Some(i) => y[i] + (y[i + 1] - y[i]) * smoothstep(a[i], a[i + 1], phi),
+            Some(i) => {
+                let d = a[i + 1] - a[i];
+                let s = ((phi - a[i]) / d).clamp(0.0, 1.0);
+                let (s2, s3) = (s * s, s * s * s);
+                (2.0 * s3 - 3.0 * s2 + 1.0) * y[i]
+                    + (s3 - 2.0 * s2 + s) * d * m[i]
+                    + (3.0 * s2 - 2.0 * s3) * y[i + 1]
+                    + (s3 - s2) * d * m[i + 1]
+            }
             None => y[3],
         }
+    }
+
+    /// The curve's slope at each knot (Fritsch–Carlson: monotone between knots).
+    pub fn slopes(&self) -> [f32; 4] {
+        let (a, y) = (&self.angles, &self.heights);
+        let secant = |i: usize| (y[i + 1] - y[i]) / (a[i + 1] - a[i]).max(1e-6);
+        let mut m = [0.0; 4];
+        for (i, slope) in m.iter_mut().enumerate().take(3).skip(1) {
+            let (l, r) = (secant(i - 1), secant(i));
+            if l * r > 0.0 {
+                *slope = 2.0 / (1.0 / l + 1.0 / r);
+            }
+        }
+        m
     }
 
     /// How much hair covers the neutral surface point `p`, 0 to 1.
@@ -108,12 +137,13 @@ impl Hairline {
         smoothstep(-self.softness, self.softness, p.y - self.height(p))
     }
 
-    /// The shader's uniforms: centre and softness, the knot angles, the heights.
-    pub fn uniforms(&self) -> [[f32; 4]; 3] {
+    /// The shader's uniforms: centre and softness, the knot angles, heights and slopes.
+    pub fn uniforms(&self) -> [[f32; 4]; 4] {
         [
             self.centre.extend(self.softness).to_array(),
             self.angles,
             self.heights,
+            self.slopes(),
         ]
     }
 
@@ -146,6 +176,9 @@ mod tests {
             prop_assert!((h.height(at(phi)) - h.height(at(phi + step))).abs() < 0.01);
             // Left and right mirror each other.
             prop_assert!((h.height(at(phi)) - h.height(at(-phi))).abs() < 1e-5);
+            // Never above the forehead's knot nor below the nape's.
+            let y = h.height(at(phi));
+            prop_assert!(y <= h.heights[0] + 1e-5 && y >= h.heights[3] - 1e-5);
         }
     }
 

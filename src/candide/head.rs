@@ -37,11 +37,15 @@ pub struct HeadMesh {
     pub uvs: Vec<Vec2>,
     /// Per vertex: `[material, hair, mouth, teeth]` weights. `material` blends from the
     /// texture (0) to the flat material colour (1); the other three pick that colour.
-    /// `hair` says where hair may grow; how much does is the [`Hairline`]'s coverage of
-    /// the point (see [`HeadMesh::hair`]).
+    /// `hair` says where hair may grow (the mask and the shell); how much does is the
+    /// [`Hairline`]'s coverage of the point (see [`HeadMesh::hair`]).
     pub surface: Vec<[f32; 4]>,
     /// The border between hair and skin on the shell.
     pub hairline: Hairline,
+    /// Each vertex's neutral point on CANDIDE's own, unsmoothed triangles (the base
+    /// itself at level 0): where the hairline is decided, as the painted texture decides
+    /// it on the flat mask, so the two meet at the shell's rim.
+    pub flat: Vec<Vec3>,
     /// Counter-clockwise seen from outside. The first `mask_triangles` are the model's.
     pub triangles: Vec<[u32; 3]>,
     pub mask_triangles: usize,
@@ -124,7 +128,9 @@ impl HeadMesh {
             base: model.vertices.clone(),
             carries: (0..n as u32).map(|v| vec![(v, 1.0)]).collect(),
             uvs,
-            surface: vec![[0.0; 4]; n],
+            // Hair may grow on the mask too: the texture shows there, but where the shell
+            // blends from the rim's texture into flat colour the hair must not fade out.
+            surface: vec![[0.0, 1.0, 0.0, 0.0]; n],
             parts: vec![MeshPart::Mask; n],
             triangles: Vec::new(),
             creases: Vec::new(),
@@ -189,6 +195,7 @@ impl HeadMesh {
         };
         let fans = VertexFans::new(total, &b.triangles);
         let wire_edges = unique_edges(&b.triangles[..mask_triangles]);
+        let flat = basis.base.clone();
         HeadMesh {
             wire_edges,
             basis,
@@ -202,6 +209,7 @@ impl HeadMesh {
             creases: b.creases,
             smooth_levels: 0,
             hairline: Hairline::for_model(model),
+            flat,
         }
     }
 
@@ -243,6 +251,7 @@ impl HeadMesh {
             })
             .collect();
         let scale = 4usize.pow(levels);
+        let flat = s.interpolate(&self.flat);
         let mask_triangles = self.mask_triangles * scale;
         // A dense edge runs along a coarse one when both its ends interpolate only that
         // coarse edge's two vertices.
@@ -276,6 +285,7 @@ impl HeadMesh {
             creases: s.creases,
             smooth_levels: self.smooth_levels + levels,
             hairline: self.hairline,
+            flat,
         }
     }
 
@@ -289,7 +299,7 @@ impl HeadMesh {
     pub fn hair(&self) -> Vec<f32> {
         self.surface
             .iter()
-            .zip(&self.basis.base)
+            .zip(&self.flat)
             .map(|(s, &p)| s[1] * self.hairline.coverage(p))
             .collect()
     }
@@ -363,7 +373,7 @@ fn boundary_loops(triangles: &[[u32; 3]]) -> Vec<Vec<u32>> {
 
 /// Texture coordinates for every vertex; untextured ones get the affine map from (x, y)
 /// to (u, v) fitted to the textured ones, so nothing samples the texture's corner.
-fn complete_uvs(model: &CandideModel) -> Vec<Vec2> {
+pub(super) fn complete_uvs(model: &CandideModel) -> Vec<Vec2> {
     let fit = affine_uv_map(model);
     (0..model.vertices.len())
         .map(|i| {
@@ -458,7 +468,7 @@ fn add_shell(b: &mut Builder, rim: &[u32]) {
             let fade = (1.0 - t) * (1.0 - t);
             let carries = vec![(va, fade * (1.0 - f)), (vb, fade * f)];
             let uv = b.uvs[va as usize].lerp(b.uvs[vb as usize], f);
-            let material = smoothstep(0.0, 0.3, t);
+            let material = smoothstep(0.0, 0.2, t);
             let surface = [material, 1.0, 0.0, 0.0];
             ring.push(b.vertex(p, carries, uv, surface, MeshPart::Shell));
         }

@@ -185,12 +185,27 @@ impl Features {
 pub fn paint_default_texture(model: &CandideModel, size: u32) -> RgbaImage {
     let features = Features::new(model);
     let mut img = RgbaImage::from_pixel(size, size, to_rgba(SKIN));
-    rasterize_mask(model, &mut img, |face, w| {
+    let shade = |face: usize, w: [f32; 3]| {
         let p = model.faces[face].map(|i| model.vertices[i as usize]);
         Some(to_rgba(
             features.colour(p[0] * w[0] + p[1] * w[1] + p[2] * w[2]),
         ))
-    });
+    };
+    // The triangles with a vertex the .wfm leaves untextured (the rim over the temples
+    // and jaw) are drawn with the texture coordinates the head completes for them: paint
+    // those first, so the face's own triangles win where they overlap in the layout.
+    let uvs = super::head::complete_uvs(model);
+    let textured = |i: u32| model.textured.get(i as usize).copied().unwrap_or(false);
+    let completed = model
+        .faces
+        .iter()
+        .enumerate()
+        .filter(|(_, f)| !f.iter().all(|&i| textured(i)))
+        .map(|(face, f)| (face, f.map(|i| uvs[i as usize])));
+    rasterize_triangles(&mut img, completed, PAINT_MARGIN, shade);
+    // The colour is a function of the 3-D point, so it extends past the mask's border:
+    // wide enough that the mip levels the shell's edge samples hold no plain fill.
+    rasterize_mask(model, &mut img, PAINT_MARGIN, shade);
     img
 }
 
@@ -202,30 +217,46 @@ pub fn uv_to_texel(uv: Vec2, size: Vec2) -> Vec2 {
 
 /// Rasterises every textured mask triangle of `model` into `img` in texture space
 /// (texel centre `uv · size − ½`): `shade(face, [w0, w1, w2])` gets the barycentric
-/// coordinates of each texel and gives its colour, or `None` to leave it. One texel of
-/// margin is shaded outside each triangle (where no triangle covers it) so that
-/// bilinear filtering never reaches unshaded texels.
+/// coordinates of each texel and gives its colour, or `None` to leave it. `margin`
+/// texels (at least one and a half) are shaded outside each triangle, with its
+/// barycentric coordinates extrapolated, where no triangle covers them, so that
+/// filtering never reaches unshaded texels.
 pub fn rasterize_mask(
     model: &CandideModel,
     img: &mut RgbaImage,
+    margin: f32,
+    shade: impl FnMut(usize, [f32; 3]) -> Option<Rgba<u8>>,
+) {
+    let textured = |i: u32| model.textured.get(i as usize).copied().unwrap_or(false);
+    let faces = model
+        .faces
+        .iter()
+        .enumerate()
+        .filter(|(_, f)| f.iter().all(|&i| textured(i)))
+        .map(|(face, f)| (face, f.map(|i| model.uvs[i as usize])));
+    rasterize_triangles(img, faces, margin, shade);
+}
+
+/// Rasterises triangles given in texture coordinates, as [`rasterize_mask`] does.
+fn rasterize_triangles(
+    img: &mut RgbaImage,
+    triangles: impl Iterator<Item = (usize, [Vec2; 3])>,
+    margin: f32,
     mut shade: impl FnMut(usize, [f32; 3]) -> Option<Rgba<u8>>,
 ) {
     let (width, height) = img.dimensions();
     let mut covered = vec![false; (width * height) as usize];
     let size = Vec2::new(width as f32, height as f32);
-    let textured = |i: u32| model.textured.get(i as usize).copied().unwrap_or(false);
-    for (face, f) in model.faces.iter().enumerate() {
-        if !f.iter().all(|&i| textured(i)) {
-            continue;
-        }
-        let uv = f.map(|i| uv_to_texel(model.uvs[i as usize], size));
+    for (face, uv) in triangles {
+        let uv = uv.map(|t| uv_to_texel(t, size));
         let area = (uv[1] - uv[0]).perp_dot(uv[2] - uv[0]);
         if area.abs() < 1e-9 {
             continue;
         }
-        let lo = uv[0].min(uv[1]).min(uv[2]).floor() - Vec2::ONE;
-        let hi = uv[0].max(uv[1]).max(uv[2]).ceil() + Vec2::ONE;
-        let margin = 1.5 / area.abs().sqrt();
+        let reach = margin.max(1.5);
+        let lo = uv[0].min(uv[1]).min(uv[2]).floor() - Vec2::splat(reach.ceil());
+        let hi = uv[0].max(uv[1]).max(uv[2]).ceil() + Vec2::splat(reach.ceil());
+        let margin = reach / area.abs().sqrt();
         for y in lo.y.max(0.0) as u32..=(hi.y.min(size.y - 1.0)) as u32 {
             for x in lo.x.max(0.0) as u32..=(hi.x.min(size.x - 1.0)) as u32 {
                 let q = Vec2::new(x as f32, y as f32);
@@ -245,6 +276,9 @@ pub fn rasterize_mask(
         }
     }
 }
+
+/// Texels painted past the mask's border by [`paint_default_texture`].
+const PAINT_MARGIN: f32 = 16.0;
 
 fn to_rgba(c: Vec3) -> Rgba<u8> {
     let c = (c.clamp(Vec3::ZERO, Vec3::ONE) * 255.0).round();

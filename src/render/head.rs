@@ -52,7 +52,7 @@ struct Uniforms {
     counts: [u32; 4],
     wire_colour: [f32; 4],
     /// [`crate::candide::Hairline::uniforms`].
-    hairline: [[f32; 4]; 3],
+    hairline: [[f32; 4]; 4],
 }
 
 #[repr(C)]
@@ -194,6 +194,7 @@ pub struct HeadRenderer {
 struct VertexAttrs {
     uv: [f32; 2],
     surface: [f32; 4],
+    flat: [f32; 3],
 }
 
 const SHADER: &str = include_str!("../../shaders/head.wgsl");
@@ -253,9 +254,11 @@ impl HeadRenderer {
             .uvs
             .iter()
             .zip(&head.surface)
-            .map(|(uv, s)| VertexAttrs {
+            .zip(&head.flat)
+            .map(|((uv, s), flat)| VertexAttrs {
                 uv: uv.to_array(),
                 surface: *s,
+                flat: flat.to_array(),
             })
             .collect();
         let vertex_attrs = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
@@ -402,7 +405,7 @@ impl HeadRenderer {
         };
         let write_positions = positions_group(&write_layout, 0);
         let read_positions = positions_group(&read_layout, 1);
-        let attributes = wgpu::vertex_attr_array![0 => Float32x2, 1 => Float32x4];
+        let attributes = wgpu::vertex_attr_array![0 => Float32x2, 1 => Float32x4, 2 => Float32x3];
         let vertex_layout = wgpu::VertexBufferLayout {
             array_stride: std::mem::size_of::<VertexAttrs>() as u64,
             step_mode: wgpu::VertexStepMode::Vertex,

@@ -65,7 +65,7 @@ pub fn face_texture(
             front.abs() > 1e-9 && seen / front > MIN_FORESHORTENING
         })
         .collect();
-    rasterize_mask(model, &mut img, |face, w| {
+    rasterize_mask(model, &mut img, 1.5, |face, w| {
         if !visible[face] {
             return None;
         }
