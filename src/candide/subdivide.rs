@@ -21,13 +21,17 @@
 //!
 //! ```
 //! use facemirror::candide::Subdivision;
-//! // One triangle, all of it border: old vertices stay corners, edges get midpoints.
+//! // One triangle, all of it border: each old vertex lies on two border edges, so it
+//! // moves along the border (¾ v + ⅛ (a + b)); the edges (0, 1), (0, 2), (1, 2) get
+//! // their midpoints.
 //! let s = Subdivision::new(3, &[[0, 1, 2]], &[], 1);
 //! assert_eq!(s.n_vertices(), 6);
 //! assert_eq!(s.triangles.len(), 4);
 //! let x = s.smooth(&[0.0f32, 1.0, 2.0]);
-//! assert_eq!(&x[..3], &[0.0, 1.0, 2.0]);
-//! assert_eq!(&x[3..], &[0.5, 1.5, 1.0]);
+//! assert_eq!(&x[..3], &[0.375, 1.0, 1.625]);
+//! assert_eq!(&x[3..], &[0.5, 1.0, 1.5]);
+//! // Attributes that must not slide keep the old values and take midpoints.
+//! assert_eq!(s.interpolate(&[0.0f32, 1.0, 2.0]), vec![0.0, 1.0, 2.0, 0.5, 1.0, 1.5]);
 //! ```
 
 use std::collections::{BTreeMap, HashMap};
