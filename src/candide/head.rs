@@ -74,7 +74,8 @@ const SKULL_RADIUS_BACK: f32 = 0.95;
 const SHELL_RINGS: usize = 8;
 /// The neck's half width and half depth: about 0.7 of the skull's width, as people's.
 const NECK_RADIUS_X: f32 = 0.47;
-const NECK_RADIUS_Z: f32 = 0.45;
+const NECK_RADIUS_Z: f32 = 0.4;
+const NECK_CENTRE_Z: f32 = -0.75;
 const SHELL_SLOTS_PER_EDGE: usize = 3;
 
 struct Builder {
@@ -552,7 +553,9 @@ fn add_neck(b: &mut Builder) {
     const TOP: f32 = -0.2;
     const BOTTOM: f32 = -1.55;
     const RINGS: usize = 4;
-    let centre = Vec3::new(0.0, 0.0, SKULL_CENTRE.z + 0.05);
+    // Set back under the skull as a throat is behind the chin: its front stays behind the
+    // mouth pocket, which would otherwise show the neck through a wide-open mouth.
+    let centre = Vec3::new(0.0, 0.0, NECK_CENTRE_Z);
     let mut rings = Vec::new();
     for r in 0..=RINGS {
         let y = TOP + (BOTTOM - TOP) * r as f32 / RINGS as f32;
