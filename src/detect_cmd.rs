@@ -55,12 +55,30 @@ pub enum DetectCmdError {
     Stdout(#[from] crate::fileio::StdoutError),
     #[error(transparent)]
     Cascade(#[from] CascadeError),
-    #[error("{path}: {message}")]
-    Input { path: PathBuf, message: String },
-    #[error("{failed} of {total} images could not be processed")]
-    SomeFailed { failed: usize, total: usize },
-    #[error("cannot start {0} threads: {1}")]
-    Threads(u32, String),
+    #[error("{path}: cannot read the folder")]
+    ReadFolder {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{path}: the folder holds no JPEG or PNG images")]
+    NoImages { path: PathBuf },
+    #[error("{path}: cannot create the folder")]
+    CreateFolder {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{path}: cannot write the drawing")]
+    Drawing {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error(transparent)]
+    SomeFailed(#[from] crate::fileio::SomeFailed),
+    #[error("cannot start {0} threads")]
+    Threads(u32, #[source] rayon::ThreadPoolBuildError),
     #[error("--max-size {max} is below --min-size {min}: no face could be found")]
     Sizes { min: u32, max: u32 },
 }
@@ -70,15 +88,12 @@ pub fn expand_inputs(inputs: &[PathBuf]) -> Result<Vec<PathBuf>, DetectCmdError>
     let mut out = Vec::new();
     for p in inputs {
         if p.is_dir() {
-            let files = list_images(p).map_err(|e| DetectCmdError::Input {
+            let files = list_images(p).map_err(|source| DetectCmdError::ReadFolder {
                 path: p.clone(),
-                message: e.to_string(),
+                source,
             })?;
             if files.is_empty() {
-                return Err(DetectCmdError::Input {
-                    path: p.clone(),
-                    message: "the folder holds no JPEG or PNG images".into(),
-                });
+                return Err(DetectCmdError::NoImages { path: p.clone() });
             }
             out.extend(files);
         } else {
@@ -107,11 +122,11 @@ pub fn run(args: &DetectArgs) -> Result<(), DetectCmdError> {
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(args.threads as usize)
         .build()
-        .map_err(|e| DetectCmdError::Threads(args.threads, e.to_string()))?;
+        .map_err(|e| DetectCmdError::Threads(args.threads, e))?;
     if let Some(d) = &args.draw {
-        std::fs::create_dir_all(d).map_err(|e| DetectCmdError::Input {
+        std::fs::create_dir_all(d).map_err(|source| DetectCmdError::CreateFolder {
             path: d.clone(),
-            message: e.to_string(),
+            source,
         })?;
     }
     let names = DrawnNames::new(&files);
@@ -130,17 +145,18 @@ pub fn run(args: &DetectArgs) -> Result<(), DetectCmdError> {
     });
     match failed? {
         0 => Ok(()),
-        failed => Err(DetectCmdError::SomeFailed {
+        failed => Err(DetectCmdError::SomeFailed(crate::fileio::SomeFailed {
             failed,
             total: files.len(),
-        }),
+            what: "images",
+        })),
     }
 }
 
 /// Runs `per_image` on every readable image of `files` and prints the line it returns;
 /// an unreadable image, or a drawing `per_image` could not write, is reported on stderr
 /// and counted. Returns the count; a failed write to standard output ends the loop.
-pub fn for_each_image<E: std::fmt::Display>(
+pub fn for_each_image<E: std::error::Error + 'static>(
     files: &[PathBuf],
     mut per_image: impl FnMut(&Path, &image::RgbImage) -> (String, Result<(), E>),
 ) -> Result<usize, crate::fileio::StdoutError> {
@@ -149,7 +165,7 @@ pub fn for_each_image<E: std::fmt::Display>(
         let rgb = match load_rgb(f) {
             Ok(i) => i,
             Err(e) => {
-                eprintln!("facemirror: {e}");
+                eprintln!("facemirror: {}", crate::fileio::error_line(&e));
                 failed += 1;
                 continue;
             }
@@ -157,7 +173,7 @@ pub fn for_each_image<E: std::fmt::Display>(
         let (line, drawn) = per_image(f, &rgb);
         crate::fileio::print_line(&line)?;
         if let Err(e) = drawn {
-            eprintln!("facemirror: {e}");
+            eprintln!("facemirror: {}", crate::fileio::error_line(&e));
             failed += 1;
         }
     }
@@ -236,8 +252,8 @@ pub fn draw_boxes(rgb: &image::RgbImage, faces: &[Rect], out: &Path) -> Result<(
             }
         }
     }
-    crate::fileio::save_image(&img.into(), out).map_err(|e| DetectCmdError::Input {
+    crate::fileio::save_image(&img.into(), out).map_err(|source| DetectCmdError::Drawing {
         path: out.to_path_buf(),
-        message: format!("cannot write the drawing: {e}"),
+        source,
     })
 }

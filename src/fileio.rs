@@ -165,6 +165,44 @@ pub fn save_image(image: &image::DynamicImage, path: &Path) -> io::Result<()> {
     write_atomic(path, &bytes)
 }
 
+/// An error and its causes on one line, each said once: a message that already quotes its
+/// cause (as many of the libraries' do) is not followed by it again.
+///
+/// ```
+/// use facemirror::fileio::error_line;
+/// #[derive(Debug, thiserror::Error)]
+/// #[error("a.png: cannot read the image")]
+/// struct Outer(#[source] std::io::Error);
+/// let e = Outer(std::io::Error::other("it is a folder, not a file"));
+/// assert_eq!(error_line(&e), "a.png: cannot read the image: it is a folder, not a file");
+/// ```
+pub fn error_line(err: &(dyn std::error::Error + 'static)) -> String {
+    let mut line = String::new();
+    let mut cur = Some(err);
+    while let Some(e) = cur {
+        let text = e.to_string();
+        if !line.contains(&text) {
+            if !line.is_empty() {
+                line.push_str(": ");
+            }
+            line.push_str(&text);
+        }
+        cur = e.source();
+    }
+    line.replace('\n', " ")
+}
+
+/// A command over many inputs (images, faces, frames) that could not process some of
+/// them: it still wrote everything it could, and ends with this error (exit status 1).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[error("{failed} of {total} {what} could not be processed")]
+pub struct SomeFailed {
+    pub failed: usize,
+    pub total: usize,
+    /// What the inputs are, in the plural ("images", "faces", "frames").
+    pub what: &'static str,
+}
+
 /// A write to standard output failed ([`is_closed_pipe`] tells a reader that went away).
 #[derive(Debug, thiserror::Error)]
 #[error("cannot write to standard output")]

@@ -39,16 +39,40 @@ pub enum FitCmdError {
     Data(#[from] DataNotFound),
     #[error(transparent)]
     Wfm(#[from] WfmError),
-    #[error("{path}: {message}")]
-    File { path: PathBuf, message: String },
+    #[error("{path}: cannot read")]
+    Read {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{path}: cannot write")]
+    Write {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{path}: cannot create the folder")]
+    CreateFolder {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{path}: cannot write the drawing")]
+    Drawing {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error(transparent)]
+    Image(#[from] crate::imageio::ImageLoadError),
     #[error("{path}:{line}: {message}")]
     Line {
         path: PathBuf,
         line: usize,
         message: String,
     },
-    #[error("{failed} of {total} faces could not be fitted")]
-    SomeFailed { failed: usize, total: usize },
+    #[error(transparent)]
+    SomeFailed(#[from] crate::fileio::SomeFailed),
 }
 
 /// One face read from a landmarks file.
@@ -65,9 +89,9 @@ pub struct InputFace {
 pub fn read_landmarks(path: &Path) -> Result<Vec<InputFace>, FitCmdError> {
     let file = crate::fileio::check_regular(path, crate::fileio::MAX_TEXT_BYTES)
         .and_then(|_| std::fs::File::open(path))
-        .map_err(|e| FitCmdError::File {
+        .map_err(|source| FitCmdError::Read {
             path: path.to_path_buf(),
-            message: format!("cannot read: {e}"),
+            source,
         })?;
     let mut out = Vec::new();
     for (i, line) in std::io::BufReader::new(file).lines().enumerate() {
@@ -151,15 +175,15 @@ pub fn run(args: &FitArgs, data: &DataDirs) -> Result<(), FitCmdError> {
     let fitter = CandideFitter::new(&model, FitSettings::new(&model));
     let faces = read_landmarks(&args.landmarks)?;
     let all_sus: Vec<usize> = (0..model.sus.len()).collect();
-    let out_err = |e: std::io::Error| FitCmdError::File {
+    let out_err = |source: std::io::Error| FitCmdError::Write {
         path: args.out.clone(),
-        message: format!("cannot write: {e}"),
+        source,
     };
     let mut out = std::io::BufWriter::new(std::fs::File::create(&args.out).map_err(out_err)?);
     if let Some(d) = &args.draw {
-        std::fs::create_dir_all(d).map_err(|e| FitCmdError::File {
+        std::fs::create_dir_all(d).map_err(|source| FitCmdError::CreateFolder {
             path: d.clone(),
-            message: e.to_string(),
+            source,
         })?;
     }
     let calibrated = if args.calibrate > 0 {
@@ -204,17 +228,18 @@ pub fn run(args: &FitArgs, data: &DataDirs) -> Result<(), FitCmdError> {
         writeln!(out, "{}", result_json(&model, face, &fit, size)).map_err(out_err)?;
         if let Some(d) = &args.draw {
             if let Err(e) = draw_mesh(&model, &basis, &fit, face, d) {
-                eprintln!("facemirror: {e}");
+                eprintln!("facemirror: {}", crate::fileio::error_line(&e));
                 failed += 1;
             }
         }
     }
     out.flush().map_err(out_err)?;
     if failed > 0 {
-        return Err(FitCmdError::SomeFailed {
+        return Err(FitCmdError::SomeFailed(crate::fileio::SomeFailed {
             failed,
             total: faces.len(),
-        });
+            what: "faces",
+        }));
     }
     Ok(())
 }
@@ -228,10 +253,7 @@ fn draw_mesh(
     dir: &Path,
 ) -> Result<(), FitCmdError> {
     let path = PathBuf::from(&face.image);
-    let mut img = load_rgb(&path).map_err(|e| FitCmdError::File {
-        path: path.clone(),
-        message: e.to_string(),
-    })?;
+    let mut img = load_rgb(&path)?;
     let verts = crate::fit::project_vertices(basis, &fit.params);
     draw_overlay(
         &mut img,
@@ -244,9 +266,9 @@ fn draw_mesh(
         .file_stem()
         .map_or("face".into(), |s| s.to_string_lossy().into_owned());
     let out = dir.join(format!("{stem}.png"));
-    crate::fileio::save_image(&img.into(), &out).map_err(|e| FitCmdError::File {
+    crate::fileio::save_image(&img.into(), &out).map_err(|source| FitCmdError::Drawing {
         path: out.clone(),
-        message: format!("cannot write the drawing: {e}"),
+        source,
     })
 }
 

@@ -8,10 +8,31 @@ use image::{ImageDecoder, RgbImage};
 
 /// An image that could not be read.
 #[derive(Debug, thiserror::Error)]
-#[error("{path}: cannot read the image: {message}")]
+#[error("{path}: cannot read the image")]
 pub struct ImageLoadError {
     pub path: PathBuf,
-    pub message: String,
+    #[source]
+    pub source: DecodeError,
+}
+
+/// Why image bytes did not become an image.
+#[derive(Debug, thiserror::Error)]
+pub enum DecodeError {
+    #[error(transparent)]
+    Io(#[from] std::io::Error),
+    #[error(transparent)]
+    Image(#[from] image::ImageError),
+    #[error(transparent)]
+    Jpeg(#[from] turbojpeg::Error),
+    #[error("the image is empty")]
+    Empty,
+    #[error(
+        "the image is {width}x{height}, more than the {limit}-pixel limit \
+         (FACEMIRROR_MAX_PIXELS sets another)"
+    )]
+    TooLarge { width: u64, height: u64, limit: u64 },
+    #[error("the JPEG decoder returned a short image")]
+    Short,
 }
 
 /// The most pixels an image may have before it is decoded (width × height read from its
@@ -27,15 +48,16 @@ pub fn max_pixels() -> u64 {
         .unwrap_or(DEFAULT_MAX_PIXELS)
 }
 
-fn check_budget(width: u64, height: u64, limit: u64) -> Result<(), String> {
+fn check_budget(width: u64, height: u64, limit: u64) -> Result<(), DecodeError> {
     if width == 0 || height == 0 {
-        return Err("the image is empty".into());
+        return Err(DecodeError::Empty);
     }
     if width.saturating_mul(height) > limit {
-        return Err(format!(
-            "the image is {width}x{height}, more than the {limit}-pixel limit \
-             (FACEMIRROR_MAX_PIXELS sets another)"
-        ));
+        return Err(DecodeError::TooLarge {
+            width,
+            height,
+            limit,
+        });
     }
     Ok(())
 }
@@ -43,28 +65,26 @@ fn check_budget(width: u64, height: u64, limit: u64) -> Result<(), String> {
 /// Decodes image bytes (JPEG, PNG) to 8-bit RGB, upright by its EXIF orientation as
 /// OpenCV's `imread` turns it; CMYK JPEGs are converted as `imread` converts them. An image
 /// whose header claims more than [`max_pixels`] is refused before anything is decoded.
-pub fn decode_rgb(bytes: &[u8]) -> Result<RgbImage, String> {
+pub fn decode_rgb(bytes: &[u8]) -> Result<RgbImage, DecodeError> {
     decode_rgb_within(bytes, max_pixels())
 }
 
 /// [`decode_rgb`] with an explicit pixel budget.
-pub fn decode_rgb_within(bytes: &[u8], max_pixels: u64) -> Result<RgbImage, String> {
+pub fn decode_rgb_within(bytes: &[u8], max_pixels: u64) -> Result<RgbImage, DecodeError> {
     let img = if bytes.starts_with(&[0xFF, 0xD8, 0xFF]) {
         decode_jpeg(bytes, max_pixels)?
     } else {
-        let mut reader = image::ImageReader::new(std::io::Cursor::new(bytes))
-            .with_guessed_format()
-            .map_err(|e| e.to_string())?;
+        let mut reader =
+            image::ImageReader::new(std::io::Cursor::new(bytes)).with_guessed_format()?;
         reader.limits(limits_for(max_pixels));
-        let (w, h) = reader.into_dimensions().map_err(|e| e.to_string())?;
+        let (w, h) = reader.into_dimensions()?;
         check_budget(w as u64, h as u64, max_pixels)?;
-        let mut reader = image::ImageReader::new(std::io::Cursor::new(bytes))
-            .with_guessed_format()
-            .map_err(|e| e.to_string())?;
+        let mut reader =
+            image::ImageReader::new(std::io::Cursor::new(bytes)).with_guessed_format()?;
         reader.limits(limits_for(max_pixels));
-        let mut decoder = reader.into_decoder().map_err(|e| e.to_string())?;
+        let mut decoder = reader.into_decoder()?;
         let orientation = decoder.orientation().unwrap_or(Orientation::NoTransforms);
-        let mut img = image::DynamicImage::from_decoder(decoder).map_err(|e| e.to_string())?;
+        let mut img = image::DynamicImage::from_decoder(decoder)?;
         img.apply_orientation(orientation);
         return Ok(img.to_rgb8());
     };
@@ -79,8 +99,8 @@ fn limits_for(max_pixels: u64) -> image::Limits {
 }
 
 /// libjpeg-turbo, as OpenCV decodes JPEGs (so detector input matches OpenCV's).
-fn decode_jpeg(bytes: &[u8], max_pixels: u64) -> Result<RgbImage, String> {
-    let header = turbojpeg::read_header(bytes).map_err(|e| e.to_string())?;
+fn decode_jpeg(bytes: &[u8], max_pixels: u64) -> Result<RgbImage, DecodeError> {
+    let header = turbojpeg::read_header(bytes)?;
     check_budget(header.width as u64, header.height as u64, max_pixels)?;
     let cmyk = matches!(
         header.colorspace,
@@ -91,7 +111,7 @@ fn decode_jpeg(bytes: &[u8], max_pixels: u64) -> Result<RgbImage, String> {
     } else {
         turbojpeg::PixelFormat::RGB
     };
-    let img = turbojpeg::decompress(bytes, format).map_err(|e| e.to_string())?;
+    let img = turbojpeg::decompress(bytes, format)?;
     let channels = if cmyk { 4 } else { 3 };
     let mut data = Vec::with_capacity(img.width * img.height * 3);
     for row in img.pixels.chunks_exact(img.pitch).take(img.height) {
@@ -107,8 +127,8 @@ fn decode_jpeg(bytes: &[u8], max_pixels: u64) -> Result<RgbImage, String> {
             data.extend_from_slice(row);
         }
     }
-    let img = RgbImage::from_raw(img.width as u32, img.height as u32, data)
-        .ok_or_else(|| "short image".to_string())?;
+    let img =
+        RgbImage::from_raw(img.width as u32, img.height as u32, data).ok_or(DecodeError::Short)?;
     Ok(apply_exif_orientation(bytes, img))
 }
 
@@ -127,12 +147,12 @@ fn apply_exif_orientation(bytes: &[u8], img: RgbImage) -> RgbImage {
 
 /// Reads an image file as 8-bit RGB (see [`decode_rgb`]).
 pub fn load_rgb(path: &Path) -> Result<RgbImage, ImageLoadError> {
-    let err = |message: String| ImageLoadError {
+    let err = |source: DecodeError| ImageLoadError {
         path: path.to_path_buf(),
-        message,
+        source,
     };
     let bytes = crate::fileio::read_bytes(path, crate::fileio::MAX_BINARY_BYTES)
-        .map_err(|e| err(e.to_string()))?;
+        .map_err(|e| err(e.into()))?;
     decode_rgb(&bytes).map_err(err)
 }
 
@@ -242,7 +262,11 @@ mod tests {
         let small = jpeg(&[128; 16 * 8 * 3], 16, 8, turbojpeg::PixelFormat::RGB);
         assert!(decode_rgb_within(&small, 128).is_ok());
         let e = decode_rgb_within(&small, 127).unwrap_err();
-        assert!(e.contains("16x8, more than the 127-pixel limit"), "{e}");
+        assert!(
+            e.to_string()
+                .contains("16x8, more than the 127-pixel limit"),
+            "{e}"
+        );
         let png = {
             let mut b = Vec::new();
             RgbImage::new(20, 10)
@@ -251,7 +275,10 @@ mod tests {
             b
         };
         assert!(decode_rgb_within(&png, 200).is_ok());
-        assert!(decode_rgb_within(&png, 199).unwrap_err().contains("20x10"));
+        assert!(decode_rgb_within(&png, 199)
+            .unwrap_err()
+            .to_string()
+            .contains("20x10"));
     }
 
     #[test]

@@ -116,17 +116,25 @@ pub enum LandmarksCmdError {
     Image(#[from] ImageLoadError),
     #[error(transparent)]
     Pts(#[from] PtsError),
-    #[error("{path}: {message}")]
-    Path { path: PathBuf, message: String },
-    #[error("{failed} of {total} images could not be processed")]
-    SomeFailed { failed: usize, total: usize },
+    #[error("{path}: cannot create the folder")]
+    CreateFolder {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{path}: no images with .pts files beside them")]
+    NoAnnotated { path: PathBuf },
+    #[error(transparent)]
+    Data(#[from] crate::data::DataNotFound),
+    #[error(transparent)]
+    SomeFailed(#[from] crate::fileio::SomeFailed),
 }
 
-fn path_err(path: &Path, message: impl std::fmt::Display) -> LandmarksCmdError {
-    LandmarksCmdError::Path {
+fn create_folder(path: &Path) -> Result<(), LandmarksCmdError> {
+    std::fs::create_dir_all(path).map_err(|source| LandmarksCmdError::CreateFolder {
         path: path.to_path_buf(),
-        message: message.to_string(),
-    }
+        source,
+    })
 }
 
 fn round3(v: f64) -> f64 {
@@ -135,7 +143,7 @@ fn round3(v: f64) -> f64 {
 
 fn make_dir(d: &Option<PathBuf>) -> Result<(), LandmarksCmdError> {
     if let Some(d) = d {
-        std::fs::create_dir_all(d).map_err(|e| path_err(d, e))?;
+        create_folder(d)?;
     }
     Ok(())
 }
@@ -174,10 +182,11 @@ pub fn run_landmarks(args: &LandmarksArgs) -> Result<(), LandmarksCmdError> {
     });
     match failed? {
         0 => Ok(()),
-        failed => Err(LandmarksCmdError::SomeFailed {
+        failed => Err(LandmarksCmdError::SomeFailed(crate::fileio::SomeFailed {
             failed,
             total: files.len(),
-        }),
+            what: "images",
+        })),
     }
 }
 
@@ -211,7 +220,7 @@ fn draw(
         }
     }
     let boxes: Vec<Rect> = res.faces.iter().map(|f| f.face_box).collect();
-    crate::detect_cmd::draw_boxes(&img, &boxes, out).map_err(|e| path_err(out, e))
+    Ok(crate::detect_cmd::draw_boxes(&img, &boxes, out)?)
 }
 
 /// Images with a `.pts` file beside them, sorted.
@@ -222,7 +231,9 @@ fn annotated(dir: &Path) -> Result<Vec<PathBuf>, LandmarksCmdError> {
         .filter(|f| f.with_extension("pts").is_file())
         .collect();
     if out.is_empty() {
-        return Err(path_err(dir, "no images with .pts files beside them"));
+        return Err(LandmarksCmdError::NoAnnotated {
+            path: dir.to_path_buf(),
+        });
     }
     Ok(out)
 }
@@ -340,9 +351,7 @@ fn default_faces_dir(
     data: &crate::data::DataDirs,
     which: &str,
 ) -> Result<PathBuf, LandmarksCmdError> {
-    let manifest = data
-        .find(&format!("faces68/{which}.manifest.txt"), "")
-        .map_err(|e| path_err(Path::new(&format!("faces68/{which}")), e))?;
+    let manifest = data.find(&format!("faces68/{which}.manifest.txt"), "")?;
     Ok(manifest.with_file_name(which))
 }
 
@@ -496,7 +505,7 @@ pub fn run_train(args: &TrainArgs, data: &crate::data::DataDirs) -> Result<(), L
         model.refiner = None;
     }
     if let Some(parent) = args.out.parent().filter(|p| !p.as_os_str().is_empty()) {
-        std::fs::create_dir_all(parent).map_err(|e| path_err(parent, e))?;
+        create_folder(parent)?;
     }
     model.save(&args.out)?;
     eprintln!(

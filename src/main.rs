@@ -151,26 +151,13 @@ fn main() -> ExitCode {
         // The reader of our output went away (`| head -1`): nothing more to say.
         Err(e) if facemirror::fileio::is_closed_pipe(&*e) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("facemirror: error: {}", one_line(&e));
+            eprintln!(
+                "facemirror: error: {}",
+                facemirror::fileio::error_line(e.as_ref())
+            );
             ExitCode::FAILURE
         }
     }
-}
-
-/// The error and its causes on one line, each said once: a message that already quotes
-/// its cause (as many of the libraries' do) is not followed by it again.
-fn one_line(e: &anyhow::Error) -> String {
-    let mut line = String::new();
-    for cause in e.chain() {
-        let text = cause.to_string();
-        if !line.contains(&text) {
-            if !line.is_empty() {
-                line.push_str(": ");
-            }
-            line.push_str(&text);
-        }
-    }
-    line.replace('\n', " ")
 }
 
 fn run(cli: Cli) -> Result<()> {

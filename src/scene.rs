@@ -24,8 +24,21 @@ pub enum SceneError {
     Model(#[from] WfmError),
     #[error(transparent)]
     Mesh(#[from] ObjError),
-    #[error("{path}: cannot read the texture image: {message}")]
-    Texture { path: PathBuf, message: String },
+    #[error("{path}: cannot read the texture image")]
+    Texture {
+        path: PathBuf,
+        #[source]
+        source: TextureProblem,
+    },
+}
+
+/// What was wrong with a texture image.
+#[derive(Debug, thiserror::Error)]
+pub enum TextureProblem {
+    #[error(transparent)]
+    Decode(#[from] crate::imageio::DecodeError),
+    #[error("the texture is {width}x{height}; textures up to {MAX_TEXTURE_SIDE} pixels on a side are taken")]
+    TooLarge { width: u32, height: u32 },
 }
 
 /// The model, its closed head and the texture it wears.
@@ -79,30 +92,27 @@ pub const MAX_TEXTURE_SIDE: u32 = 8192;
 
 /// Reads an image file as RGBA, with the file named in the error.
 pub fn load_texture(path: &Path) -> Result<RgbaImage, SceneError> {
-    let err = |message: String| SceneError::Texture {
+    let err = |source: TextureProblem| SceneError::Texture {
         path: path.to_path_buf(),
-        message,
+        source,
     };
+    let decode = |e: crate::imageio::DecodeError| err(e.into());
     let bytes = crate::fileio::read_bytes(path, crate::fileio::MAX_BINARY_BYTES)
-        .map_err(|e| err(e.to_string()))?;
+        .map_err(|e| decode(e.into()))?;
     let reader = || {
         image::ImageReader::new(std::io::Cursor::new(&bytes[..]))
             .with_guessed_format()
-            .map_err(|e| err(e.to_string()))
+            .map_err(|e| decode(e.into()))
     };
     // The texture is sampled on a head a few hundred pixels tall: a side over 8192 px
     // only costs memory and time (a 12000² PNG took 3 GB), so it is refused unread.
-    let (w, h) = reader()?
-        .into_dimensions()
-        .map_err(|e| err(e.to_string()))?;
-    if w > MAX_TEXTURE_SIDE || h > MAX_TEXTURE_SIDE {
-        return Err(err(format!(
-            "the texture is {w}x{h}; textures up to {MAX_TEXTURE_SIDE} pixels on a side are taken"
-        )));
+    let (width, height) = reader()?.into_dimensions().map_err(|e| decode(e.into()))?;
+    if width > MAX_TEXTURE_SIDE || height > MAX_TEXTURE_SIDE {
+        return Err(err(TextureProblem::TooLarge { width, height }));
     }
-    let img = reader()?.decode().map_err(|e| err(e.to_string()))?;
+    let img = reader()?.decode().map_err(|e| decode(e.into()))?;
     if img.width() == 0 || img.height() == 0 {
-        return Err(err("the image is empty".into()));
+        return Err(decode(crate::imageio::DecodeError::Empty));
     }
     Ok(img.to_rgba8())
 }

@@ -84,10 +84,20 @@ pub enum TrackCmdError {
     Scene(#[from] crate::scene::SceneError),
     #[error(transparent)]
     Render(#[from] crate::render::RenderError),
-    #[error("{path}: {message}")]
-    Output { path: PathBuf, message: String },
-    #[error("{failed} of {total} frames could not be read")]
-    SomeFailed { failed: usize, total: usize },
+    #[error("{path}: cannot write")]
+    Output {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{path}: cannot create the folder")]
+    CreateFolder {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error(transparent)]
+    SomeFailed(#[from] crate::fileio::SomeFailed),
     #[error("{path}: the video ended after {got} of the {expected} frames its header announces ({lacking} missing; the rows for the frames read are written)")]
     ShortVideo {
         path: PathBuf,
@@ -208,9 +218,9 @@ pub fn run(args: &TrackArgs, data: &DataDirs) -> Result<(), TrackCmdError> {
     };
     let mut tracker = Tracker::new(&landmarker, &fitter, model.neutral_params(), settings);
     let out_path = args.out.clone().unwrap_or_else(|| PathBuf::from("-"));
-    let out_err = |e: std::io::Error| TrackCmdError::Output {
+    let out_err = |source: std::io::Error| TrackCmdError::Output {
         path: out_path.clone(),
-        message: format!("cannot write: {e}"),
+        source,
     };
     let mut out = match &args.out {
         Some(p) => RowSink::File(crate::fileio::AtomicFile::create(p).map_err(out_err)?),
@@ -224,9 +234,9 @@ pub fn run(args: &TrackArgs, data: &DataDirs) -> Result<(), TrackCmdError> {
     // Built once: the head is drawn many times.
     let shooter = match &args.screenshots {
         Some(d) => {
-            std::fs::create_dir_all(d).map_err(|e| TrackCmdError::Output {
+            std::fs::create_dir_all(d).map_err(|source| TrackCmdError::CreateFolder {
                 path: d.clone(),
-                message: e.to_string(),
+                source,
             })?;
             let gpu = Gpu::headless()?;
             let options = SnapshotOptions {
@@ -263,7 +273,7 @@ pub fn run(args: &TrackArgs, data: &DataDirs) -> Result<(), TrackCmdError> {
         let frame = match frame {
             Ok(f) => f,
             Err(e) => {
-                bar.suspend(|| eprintln!("facemirror: {e}"));
+                bar.suspend(|| eprintln!("facemirror: {}", crate::fileio::error_line(&e)));
                 failed += 1;
                 continue;
             }
@@ -316,10 +326,10 @@ pub fn run(args: &TrackArgs, data: &DataDirs) -> Result<(), TrackCmdError> {
                     .frame(gpu, &result.params, &OrbitCamera::default(), true)?
                     .expect("read back");
                 let path = dir.join(format!("head_{:06}.png", frame.index));
-                crate::fileio::save_image(&img.into(), &path).map_err(|e| {
+                crate::fileio::save_image(&img.into(), &path).map_err(|source| {
                     TrackCmdError::Output {
                         path: path.clone(),
-                        message: e.to_string(),
+                        source,
                     }
                 })?;
             }
@@ -353,7 +363,11 @@ pub fn run(args: &TrackArgs, data: &DataDirs) -> Result<(), TrackCmdError> {
         return Err(TrackCmdError::Interrupted { frames: total });
     }
     if failed > 0 {
-        return Err(TrackCmdError::SomeFailed { failed, total });
+        return Err(TrackCmdError::SomeFailed(crate::fileio::SomeFailed {
+            failed,
+            total,
+            what: "frames",
+        }));
     }
     if let Some(p) = stopped {
         return Err(TrackCmdError::NotSent(p));

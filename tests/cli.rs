@@ -756,6 +756,105 @@ fn failed_writes_are_errors_and_a_closed_pipe_is_quiet() {
     assert_eq!(std::fs::read_dir(&d).unwrap().count(), 0, "no file left");
 }
 
+/// Runs facemirror with standard output on `/dev/full`.
+fn to_full_disk(args: &[&str]) -> Output {
+    let full = std::fs::File::options()
+        .write(true)
+        .open("/dev/full")
+        .unwrap();
+    Command::new(env!("CARGO_BIN_EXE_facemirror"))
+        .args(args)
+        .stdout(full)
+        .output()
+        .unwrap()
+}
+
+/// Runs facemirror with a reader that takes one byte of its output and goes away.
+fn reader_leaves(args: &[&str]) -> Output {
+    use std::io::Read;
+    let mut child = Command::new(env!("CARGO_BIN_EXE_facemirror"))
+        .args(args)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut first = [0u8; 1];
+    child.stdout.take().unwrap().read_exact(&mut first).unwrap();
+    child.wait_with_output().unwrap()
+}
+
+#[test]
+fn every_command_that_writes_fails_on_a_full_disk_and_ends_quietly_on_a_closed_pipe() {
+    let photo = common::data().find("photos/codait_bryan.jpg", "").unwrap();
+    let photo = photo.to_str().unwrap();
+    let d = scratch("full");
+    let landmarks = d.join("faces.jsonl");
+    let out = facemirror(&["landmarks", photo]);
+    common::assert_success(&out);
+    std::fs::write(&landmarks, &out.stdout).unwrap();
+    let frames = common::talking_frames("full_disk");
+    let frames = frames.to_str().unwrap();
+    // A file name with an extension that is the full device.
+    let full_png = d.join("head.png");
+    std::os::unix::fs::symlink("/dev/full", &full_png).unwrap();
+    let full_png = full_png.to_str().unwrap();
+    let stdout_cases: [&[&str]; 3] = [
+        &["detect", photo],
+        &["landmarks", photo],
+        &["track", "--input", frames, "--quiet"],
+    ];
+    for args in stdout_cases {
+        let out = to_full_disk(args);
+        let err = error_lines(&out);
+        assert_eq!(out.status.code(), Some(1), "{args:?}: {err:?}");
+        assert_eq!(err.len(), 1, "{args:?}: one line: {err:?}");
+        assert!(
+            err[0].contains("standard output") && err[0].contains("No space left"),
+            "{args:?}: {err:?}"
+        );
+    }
+    let file_cases: [(&[&str], &str); 4] = [
+        (
+            &[
+                "fit",
+                "--landmarks",
+                landmarks.to_str().unwrap(),
+                "--out",
+                "/dev/full",
+            ],
+            "/dev/full",
+        ),
+        (
+            &["track", "--input", frames, "--quiet", "--out", "/dev/full"],
+            "/dev/full",
+        ),
+        (&["render", "--size", "32x32", "--out", full_png], full_png),
+        (&["export-obj", "--out", "/dev/full"], "/dev/full"),
+    ];
+    for (args, file) in file_cases {
+        let out = facemirror(args);
+        let err = error_lines(&out);
+        assert_eq!(out.status.code(), Some(1), "{args:?}: {err:?}");
+        assert_eq!(err.len(), 1, "{args:?}: one line: {err:?}");
+        assert!(err[0].contains(file), "{args:?} names {file}: {err:?}");
+    }
+    // `| head -1`: the reader takes the first line and leaves; that is no error.
+    let pipe_cases: [&[&str]; 3] = [
+        &["detect", photo, photo, photo],
+        &["landmarks", photo, photo],
+        &["track", "--input", frames, "--quiet"],
+    ];
+    for args in pipe_cases {
+        let out = reader_leaves(args);
+        assert!(out.status.success(), "{args:?}: {:?}", out.status);
+        assert!(
+            out.stderr.is_empty(),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+}
+
 #[test]
 fn drawings_of_images_with_the_same_name_do_not_overwrite_each_other() {
     let d = scratch("draw");

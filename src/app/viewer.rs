@@ -348,7 +348,7 @@ impl Viewer {
                 "w" => self.wireframe = self.wireframe.next(),
                 "s" => {
                     if let Err(e) = self.screenshot() {
-                        eprintln!("facemirror: {e}");
+                        eprintln!("facemirror: {}", crate::fileio::error_line(&e));
                     }
                 }
                 "d" => self.demo = !self.demo || self.fixed.is_none(),

@@ -14,10 +14,23 @@ pub enum ObjError {
         #[source]
         source: std::io::Error,
     },
-    #[error("{path}: cannot read the OBJ: {message}")]
-    Read { path: PathBuf, message: String },
+    #[error("{path}: cannot read the OBJ")]
+    Read {
+        path: PathBuf,
+        #[source]
+        source: ObjReadProblem,
+    },
     #[error("{path}: does not match the CANDIDE-3 vertex order: {message}")]
     Mismatch { path: PathBuf, message: String },
+}
+
+/// What kept an OBJ from being read.
+#[derive(Debug, thiserror::Error)]
+pub enum ObjReadProblem {
+    #[error(transparent)]
+    Io(#[from] std::io::Error),
+    #[error(transparent)]
+    Obj(#[from] tobj::LoadError),
 }
 
 /// Writes the head deformed by `params` (and moved by `pose`) as `obj_path`, with
@@ -93,16 +106,13 @@ pub fn import_neutral_obj(model: &CandideModel, path: &Path) -> Result<CandideMo
         ..Default::default()
     };
     // tobj opens the path itself: refuse a device or FIFO (tobj aborted on /dev/zero).
-    crate::fileio::check_regular(path, crate::fileio::MAX_TEXT_BYTES).map_err(|e| {
-        ObjError::Read {
-            path: path.to_path_buf(),
-            message: e.to_string(),
-        }
-    })?;
-    let (models, _) = tobj::load_obj(path, &options).map_err(|e| ObjError::Read {
+    let read = |source: ObjReadProblem| ObjError::Read {
         path: path.to_path_buf(),
-        message: e.to_string(),
-    })?;
+        source,
+    };
+    crate::fileio::check_regular(path, crate::fileio::MAX_TEXT_BYTES)
+        .map_err(|e| read(e.into()))?;
+    let (models, _) = tobj::load_obj(path, &options).map_err(|e| read(e.into()))?;
     let mismatch = |message: String| ObjError::Mismatch {
         path: path.to_path_buf(),
         message,

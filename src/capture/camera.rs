@@ -105,7 +105,9 @@ impl Webcam {
         let res = self.camera.resolution();
         let (w, h) = (res.width(), res.height());
         let rgb = match self.camera.frame_format() {
-            FrameFormat::MJPEG => return crate::imageio::decode_rgb(raw),
+            FrameFormat::MJPEG => {
+                return crate::imageio::decode_rgb(raw).map_err(|e| e.to_string())
+            }
             FrameFormat::YUYV => {
                 nokhwa::utils::yuyv422_to_rgb(raw, false).map_err(|e| e.to_string())?
             }

@@ -51,10 +51,7 @@ impl FrameSource for ImageFolder {
                     image,
                     name: path.display().to_string(),
                 })
-                .map_err(|e| CaptureError::Source {
-                    path: path.clone(),
-                    message: e.message,
-                }),
+                .map_err(CaptureError::Frame),
         )
     }
 

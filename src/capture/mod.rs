@@ -23,6 +23,8 @@ pub enum CaptureError {
     Source { path: PathBuf, message: String },
     #[error("camera {index}: {message}")]
     Camera { index: u32, message: String },
+    #[error(transparent)]
+    Frame(#[from] crate::imageio::ImageLoadError),
 }
 
 /// One captured frame.
