@@ -58,8 +58,18 @@ pub enum EvalTrackError {
     Data(#[from] DataNotFound),
     #[error(transparent)]
     Model(#[from] crate::candide::WfmError),
-    #[error("{path}: {message}")]
-    Photo { path: PathBuf, message: String },
+    #[error("{path}: cannot read the list of photos")]
+    Manifest {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error(transparent)]
+    Pts(#[from] crate::asm::PtsError),
+    #[error(transparent)]
+    Photo(#[from] crate::imageio::ImageLoadError),
+    #[error("{0}: no .jpg or .png beside the .pts")]
+    NoPhoto(PathBuf),
 }
 
 /// The clip measures' view of a tracker result.
@@ -146,30 +156,25 @@ pub fn val_photos(data: &DataDirs, n: usize) -> Result<Vec<AnnotatedPhoto>, Eval
         "faces68/val.manifest.txt",
         "the faces68 data set in ../shared/data",
     )?;
-    let text = crate::fileio::read_text(&manifest, crate::fileio::MAX_TEXT_BYTES).map_err(|e| {
-        EvalTrackError::Photo {
-            path: manifest.clone(),
-            message: e.to_string(),
-        }
-    })?;
+    let text =
+        crate::fileio::read_text(&manifest, crate::fileio::MAX_TEXT_BYTES).map_err(|source| {
+            EvalTrackError::Manifest {
+                path: manifest.clone(),
+                source,
+            }
+        })?;
     let names: Vec<&str> = text.lines().filter(|l| !l.trim().is_empty()).collect();
     let dir = manifest.with_file_name("val");
     let mut out = Vec::new();
     for k in 0..n.min(names.len()) {
         let name = names[k * names.len() / n.max(1)].trim();
         let pts = dir.join(format!("{name}.pts"));
-        let truth = crate::asm::read_pts(&pts).map_err(|e| EvalTrackError::Photo {
-            path: pts.clone(),
-            message: e.to_string(),
-        })?;
+        let truth = crate::asm::read_pts(&pts)?;
         let img = ["jpg", "png"]
             .iter()
             .map(|e| dir.join(format!("{name}.{e}")))
             .find(|p| p.is_file())
-            .ok_or_else(|| EvalTrackError::Photo {
-                path: dir.join(name),
-                message: "no .jpg or .png beside the .pts".into(),
-            })?;
+            .ok_or_else(|| EvalTrackError::NoPhoto(dir.join(name)))?;
         out.push((img, truth));
     }
     Ok(out)
@@ -237,13 +242,7 @@ pub fn run(args: &EvalTrackArgs, data: &DataDirs) -> Result<(), EvalTrackError> 
         crate::say!("sequence | {} | track ms", SequenceReport::HEADER)?;
     }
     for (k, (photo, truth)) in val_photos(data, n)?.into_iter().enumerate() {
-        let gray =
-            to_gray(
-                &crate::imageio::load_rgb(&photo).map_err(|e| EvalTrackError::Photo {
-                    path: photo.clone(),
-                    message: e.to_string(),
-                })?,
-            );
+        let gray = to_gray(&crate::imageio::load_rgb(&photo)?);
         let seq = MovingSequence::new(&gray, &truth, 100.0, k as u64);
         let (s, ms) = eval_sequence(&seq, &landmarker, &fitter, &model, &settings);
         let name = photo.file_stem().unwrap_or_default().to_string_lossy();

@@ -227,6 +227,28 @@ pub fn rotate_rgb(img: &RgbImage, degrees: f64) -> (RgbImage, impl Fn([f64; 2]) 
 mod tests {
     use super::*;
 
+    #[test]
+    fn a_failed_read_keeps_its_cause() {
+        use std::error::Error;
+        let e = load_rgb(Path::new("/nonexistent/face.png")).unwrap_err();
+        let io = e
+            .source()
+            .and_then(|s| s.downcast_ref::<DecodeError>())
+            .and_then(|d| match d {
+                DecodeError::Io(io) => Some(io.kind()),
+                _ => None,
+            });
+        assert_eq!(io, Some(std::io::ErrorKind::NotFound));
+        let line = crate::fileio::error_line(&e);
+        assert!(
+            line.starts_with("/nonexistent/face.png: cannot read the image: "),
+            "{line}"
+        );
+        // Bytes that are no image: the decoder's own error is the cause.
+        let e = decode_rgb(b"not an image at all").unwrap_err();
+        assert!(matches!(e, DecodeError::Image(_)), "{e:?}");
+    }
+
     /// A `width`×`height` JPEG of `pixels` in `format` (RGB or CMYK).
     fn jpeg(pixels: &[u8], width: usize, height: usize, format: turbojpeg::PixelFormat) -> Vec<u8> {
         let image = turbojpeg::Image {

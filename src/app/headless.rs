@@ -30,21 +30,17 @@ pub fn fallback(
             cameras.len()
         )
     };
-    let failed = |m: String| LiveError::Headless(m);
     let (name, frame) = match &args.input {
         Some(p) => {
-            let mut src = open_input(p, args.fps).map_err(|e| failed(e.to_string()))?;
+            let mut src = open_input(p, args.fps)?;
             let f = src
                 .next_frame()
-                .ok_or_else(|| failed(format!("{}: no frames", p.display())))?
-                .map_err(|e| failed(e.to_string()))?;
+                .ok_or_else(|| LiveError::NoFrames(p.clone()))??;
             (f.name, f.image)
         }
         None => {
-            let p = data
-                .find(PHOTO, "pass --data DIR or --input VIDEO|DIR")
-                .map_err(|e| failed(e.to_string()))?;
-            let img = crate::imageio::load_rgb(&p).map_err(|e| failed(e.to_string()))?;
+            let p = data.find(PHOTO, "pass --data DIR or --input VIDEO|DIR")?;
+            let img = crate::imageio::load_rgb(&p).map_err(crate::capture::CaptureError::from)?;
             (p.display().to_string(), img)
         }
     };
@@ -54,8 +50,11 @@ pub fn fallback(
     );
     let model = &scene.model;
     let (face, params) = crate::track::fit_photo(landmarker, model, &frame)
-        .map_err(|e| failed(format!("{name}: {e}")))?
-        .ok_or_else(|| failed(format!("{name}: no face found")))?;
+        .map_err(|source| LiveError::Fit {
+            name: name.clone(),
+            source,
+        })?
+        .ok_or_else(|| LiveError::NoFace(name.clone()))?;
     let p = &params;
 
     let mut drawn = frame.clone();
@@ -112,8 +111,8 @@ pub fn fallback(
 }
 
 fn save(img: image::DynamicImage, path: &Path) -> Result<(), LiveError> {
-    crate::fileio::save_image(&img, path).map_err(|e| LiveError::Screenshot {
+    crate::fileio::save_image(&img, path).map_err(|source| LiveError::Screenshot {
         path: path.to_path_buf(),
-        message: e.to_string(),
+        source,
     })
 }

@@ -100,12 +100,28 @@ pub enum LiveError {
     Landmarker(#[from] LandmarkerError),
     #[error(transparent)]
     Render(#[from] RenderError),
-    #[error("the window system failed: {0}")]
-    Window(String),
-    #[error("{path}: cannot write the screenshot: {message}")]
-    Screenshot { path: PathBuf, message: String },
-    #[error("{0}")]
-    Headless(String),
+    #[error("the window system failed")]
+    EventLoop(#[from] winit::error::EventLoopError),
+    #[error("the window system failed")]
+    Window(#[from] winit::error::OsError),
+    #[error("{path}: cannot write the screenshot")]
+    Screenshot {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error(transparent)]
+    Data(#[from] crate::data::DataNotFound),
+    #[error("{0}: no frames")]
+    NoFrames(PathBuf),
+    #[error("{name}: cannot fit the face")]
+    Fit {
+        name: String,
+        #[source]
+        source: crate::fit::FitError,
+    },
+    #[error("{0}: no face found")]
+    NoFace(String),
     #[error("{0}")]
     Tracker(String),
     #[error(transparent)]
@@ -220,9 +236,7 @@ pub fn run_live(data: &DataDirs, args: &LiveArgs) -> Result<(), LiveError> {
         repaint_at: None,
         screenshot_wanted: false,
     };
-    event_loop
-        .run_app(&mut app)
-        .map_err(|e| LiveError::Window(e.to_string()))?;
+    event_loop.run_app(&mut app)?;
     app.pipeline.stop();
     if let Some(path) = &args.stats {
         let json = app.stats_json();
@@ -365,11 +379,7 @@ impl Live {
         let attrs = Window::default_attributes()
             .with_title("facemirror")
             .with_inner_size(winit::dpi::LogicalSize::new(1280.0, 760.0));
-        let window = Arc::new(
-            event_loop
-                .create_window(attrs)
-                .map_err(|e| LiveError::Window(e.to_string()))?,
-        );
+        let window = Arc::new(event_loop.create_window(attrs)?);
         let (wanted, smooth) = (self.ui.quality, self.smooth);
         let screen = WindowSurface::new(window, |a| {
             QualityChoice::new(wanted, a, smooth).level.msaa()
@@ -742,9 +752,9 @@ impl Live {
             buffers.push(encoder.finish());
             sc.gpu.queue.submit(buffers);
             let image = off.read_image(&sc.gpu)?;
-            crate::fileio::save_image(&image.into(), path).map_err(|e| LiveError::Screenshot {
+            crate::fileio::save_image(&image.into(), path).map_err(|source| LiveError::Screenshot {
                 path: path.to_path_buf(),
-                message: e.to_string(),
+                source,
             })
         })();
         self.window = Some(st);

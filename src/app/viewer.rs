@@ -48,10 +48,16 @@ pub enum ViewerError {
     Params(#[from] ParamsError),
     #[error(transparent)]
     Render(#[from] RenderError),
-    #[error("the window system failed: {0}")]
-    Window(String),
-    #[error("{path}: cannot write the screenshot: {message}")]
-    Screenshot { path: PathBuf, message: String },
+    #[error("the window system failed")]
+    EventLoop(#[from] winit::error::EventLoopError),
+    #[error("the window system failed")]
+    Window(#[from] winit::error::OsError),
+    #[error("{path}: cannot write the screenshot")]
+    Screenshot {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
 }
 
 /// Seconds each AU takes in the demo (up and back down).
@@ -98,9 +104,7 @@ pub fn run_viewer(data: &DataDirs, args: &ViewArgs) -> Result<(), ViewerError> {
         fps: 0.0,
         last_check: Instant::now(),
     };
-    event_loop
-        .run_app(&mut app)
-        .map_err(|e| ViewerError::Window(e.to_string()))?;
+    event_loop.run_app(&mut app)?;
     match app.error {
         Some(e) => Err(e),
         None => Ok(()),
@@ -141,9 +145,11 @@ fn headless_fallback(
 }
 
 fn save_png(image: &image::RgbaImage, path: &Path) -> Result<(), ViewerError> {
-    crate::fileio::save_image(&image.clone().into(), path).map_err(|e| ViewerError::Screenshot {
-        path: path.to_path_buf(),
-        message: e.to_string(),
+    crate::fileio::save_image(&image.clone().into(), path).map_err(|source| {
+        ViewerError::Screenshot {
+            path: path.to_path_buf(),
+            source,
+        }
     })
 }
 
@@ -244,11 +250,7 @@ impl Viewer {
         let attrs = Window::default_attributes()
             .with_title("facemirror")
             .with_inner_size(winit::dpi::LogicalSize::new(900.0, 900.0));
-        let window = Arc::new(
-            event_loop
-                .create_window(attrs)
-                .map_err(|e| ViewerError::Window(e.to_string()))?,
-        );
+        let window = Arc::new(event_loop.create_window(attrs)?);
         let screen = WindowSurface::new(window, |_| 4)?;
         let renderer = HeadRenderer::new(
             &screen.gpu,

@@ -77,11 +77,12 @@ pub enum ParamsError {
         #[source]
         source: std::io::Error,
     },
-    #[error("{path}:{line}: not valid JSON: {message}")]
+    #[error("{path}:{line}: not valid JSON")]
     Json {
         path: PathBuf,
         line: usize,
-        message: String,
+        #[source]
+        source: serde_json::Error,
     },
     #[error("{path}: {message}")]
     Format { path: PathBuf, message: String },
@@ -265,7 +266,7 @@ impl Params {
             Some(Err(e)) => Err(ParamsError::Json {
                 path: path.to_path_buf(),
                 line: e.line(),
-                message: e.to_string(),
+                source: e,
             }),
             None => Err(ParamsError::Format {
                 path: path.to_path_buf(),
