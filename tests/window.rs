@@ -232,3 +232,51 @@ fn live_stats_report_the_run_and_the_window_draws_only_for_results() {
     assert_eq!(high["drawing"]["level"], "high");
     assert_eq!(high["drawing"]["msaa"], 4);
 }
+
+/// The viewer's window and `render` draw the same head the same way: one renderer, one
+/// screenshot path (the window's frame drawn again off screen by the window's renderer).
+#[test]
+fn the_viewer_window_shows_what_render_draws() {
+    let xvfb = Xvfb::start();
+    let dir = common::output_dir();
+    let shot = dir.join("viewer_window.png");
+    let want = dir.join("viewer_render.png");
+    let _ = std::fs::remove_file(&shot);
+    let xdg = runtime_dir();
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_facemirror"));
+    cmd.args(["view", "--au", "Jaw drop=0.5", "--su", "Head height=0.2"])
+        .args(["--exit-after", "5", "--screenshot-on-exit"])
+        .arg(&shot)
+        .env("DISPLAY", &xvfb.display)
+        .env_remove("WAYLAND_DISPLAY")
+        .env("XDG_RUNTIME_DIR", &xdg);
+    let (code, stdout, stderr) = run_with_limit(cmd, Duration::from_secs(120));
+    assert_eq!(code, Some(0), "stdout: {stdout}\nstderr: {stderr}");
+    assert!(stdout.contains("saved"), "{stdout}");
+    let got = image::open(&shot).expect("the screenshot").to_rgba8();
+    let (w, h) = got.dimensions();
+    let out = Command::new(env!("CARGO_BIN_EXE_facemirror"))
+        .args(["render", "--au", "Jaw drop=0.5", "--su", "Head height=0.2"])
+        .args(["--size", &format!("{w}x{h}"), "--out"])
+        .arg(&want)
+        .env("XDG_RUNTIME_DIR", &xdg)
+        .output()
+        .unwrap();
+    common::assert_success(&out);
+    let want = image::open(&want).unwrap().to_rgba8();
+    let sum: u64 = got
+        .pixels()
+        .zip(want.pixels())
+        .map(|(a, b)| (0..3).map(|c| a[c].abs_diff(b[c]) as u64).sum::<u64>())
+        .sum();
+    let mean = sum as f64 / (w as f64 * h as f64 * 3.0);
+    eprintln!("viewer window vs render: {w}x{h}, mean difference {mean:.3} levels");
+    assert!(
+        mean < 1.0,
+        "the viewer differs from render by {mean:.3} levels"
+    );
+    // And it is a head, not an empty frame.
+    let bg = got.get_pixel(0, 0);
+    let head = got.pixels().filter(|p| p.0[..3] != bg.0[..3]).count();
+    assert!(head * 10 > (w * h) as usize, "only {head} pixels of head");
+}

@@ -9,12 +9,12 @@
 
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
-use std::time::{Duration, Instant, SystemTime};
+use std::time::{Duration, Instant};
 
 use winit::application::ApplicationHandler;
 use winit::event::{ElementState, WindowEvent};
 use winit::event_loop::{ActiveEventLoop, ControlFlow, EventLoop};
-use winit::keyboard::{Key, NamedKey};
+use winit::keyboard::Key;
 use winit::window::{Window, WindowId};
 
 use super::orbit_input::OrbitInput;
@@ -25,13 +25,13 @@ use super::pipeline::{
 };
 use super::quality::{Quality, QualityChoice};
 use super::stats::{FrameTimes, LiveStats};
+use super::window_keys::{offscreen_like, read_back, screenshot_path, window_key, WindowKey};
 use crate::candide::{skin_tone, Params};
 use crate::capture::{list_cameras, CameraRequest};
 use crate::cli::{parse_size, LookArgs};
 use crate::data::DataDirs;
 use crate::render::{
-    FrameTargets, HeadRenderer, Offscreen, OrbitCamera, RenderError, WindowSurface, Wireframe,
-    BACKGROUND,
+    FrameTargets, HeadRenderer, OrbitCamera, RenderError, WindowSurface, Wireframe, BACKGROUND,
 };
 use crate::scene::{HeadScene, SceneError};
 use crate::send::Senders;
@@ -737,21 +737,9 @@ impl Live {
             return Ok(());
         };
         let result = (|| {
-            let sc = &st.screen;
-            let off = Offscreen::with_format(
-                &sc.gpu,
-                sc.config.width,
-                sc.config.height,
-                sc.samples,
-                sc.config.format,
-            )?;
-            let mut buffers = self.encode(&mut st, jobs, Some(&off.targets), &off.texture);
-            let sc = &st.screen;
-            let mut encoder = sc.gpu.device.create_command_encoder(&Default::default());
-            off.copy_out(&mut encoder);
-            buffers.push(encoder.finish());
-            sc.gpu.queue.submit(buffers);
-            let image = off.read_image(&sc.gpu)?;
+            let off = offscreen_like(&st.screen)?;
+            let buffers = self.encode(&mut st, jobs, Some(&off.targets), &off.texture);
+            let image = read_back(&st.screen.gpu, &off, buffers)?;
             crate::fileio::save_image(&image.into(), path).map_err(|source| LiveError::Screenshot {
                 path: path.to_path_buf(),
                 source,
@@ -862,17 +850,13 @@ impl Live {
     }
 
     fn key(&mut self, event_loop: &ActiveEventLoop, key: &Key) {
-        match key {
-            Key::Named(NamedKey::Escape) => event_loop.exit(),
-            Key::Character(c) => match c.to_lowercase().as_str() {
-                "q" => event_loop.exit(),
-                "r" => self.camera = OrbitCamera::default(),
-                "w" => self.ui.wireframe = self.ui.wireframe.next(),
-                // Saved on the next redraw, from the frame as drawn.
-                "s" => self.screenshot_wanted = true,
-                _ => {}
-            },
-            _ => {}
+        match window_key(key) {
+            Some(WindowKey::Quit) => event_loop.exit(),
+            Some(WindowKey::ResetView) => self.camera = OrbitCamera::default(),
+            Some(WindowKey::Wireframe) => self.ui.wireframe = self.ui.wireframe.next(),
+            // Saved on the next redraw, from the frame as drawn.
+            Some(WindowKey::Screenshot) => self.screenshot_wanted = true,
+            None => {}
         }
     }
 
@@ -897,13 +881,6 @@ impl Live {
         }
         event_loop.exit();
     }
-}
-
-fn screenshot_path() -> PathBuf {
-    let stamp = SystemTime::now()
-        .duration_since(SystemTime::UNIX_EPOCH)
-        .map_or(0, |d| d.as_millis());
-    PathBuf::from(format!("facemirror-{stamp}.png"))
 }
 
 impl ApplicationHandler<()> for Live {

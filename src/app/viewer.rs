@@ -16,12 +16,14 @@ use winit::keyboard::{Key, NamedKey};
 use winit::window::{Window, WindowId};
 
 use super::orbit_input::OrbitInput;
+use super::pipeline::RateMeter;
+use super::window_keys::{offscreen_like, read_back, screenshot_path, window_key, WindowKey};
 use crate::candide::{CandideModel, Params, ParamsError};
 use crate::cli::{LookArgs, ParamArgs};
 use crate::data::DataDirs;
 use crate::render::{
-    render_image, Gpu, HeadRenderer, OrbitCamera, RenderError, SnapshotOptions, WindowSurface,
-    Wireframe, BACKGROUND,
+    render_image, FrameTargets, Gpu, HeadRenderer, OrbitCamera, RenderError, SnapshotOptions,
+    WindowSurface, Wireframe, BACKGROUND,
 };
 use crate::scene::{HeadScene, SceneError};
 
@@ -35,6 +37,12 @@ pub struct ViewArgs {
     /// Play the AU demo even when parameters are given.
     #[arg(long)]
     pub demo: bool,
+    /// Quit after drawing N frames (for tests and demos).
+    #[arg(long, value_name = "N")]
+    pub exit_after: Option<u64>,
+    /// Save a screenshot of the window to FILE when quitting.
+    #[arg(long, value_name = "FILE.png")]
+    pub screenshot_on_exit: Option<PathBuf>,
 }
 
 /// Why the viewer could not run.
@@ -99,9 +107,10 @@ pub fn run_viewer(data: &DataDirs, args: &ViewArgs) -> Result<(), ViewerError> {
         state: None,
         error: None,
         mouse: OrbitInput::default(),
-        frames: 0,
-        fps_since: Instant::now(),
-        fps: 0.0,
+        fps: RateMeter::new(),
+        drawn: 0,
+        exit_after: args.exit_after,
+        screenshot_on_exit: args.screenshot_on_exit.clone(),
         last_check: Instant::now(),
     };
     event_loop.run_app(&mut app)?;
@@ -173,9 +182,10 @@ struct Viewer {
     state: Option<WindowState>,
     error: Option<ViewerError>,
     mouse: OrbitInput,
-    frames: u32,
-    fps_since: Instant,
-    fps: f32,
+    fps: RateMeter,
+    drawn: u64,
+    exit_after: Option<u64>,
+    screenshot_on_exit: Option<PathBuf>,
     last_check: Instant,
 }
 
@@ -263,41 +273,48 @@ impl Viewer {
         Ok(WindowState { screen, renderer })
     }
 
-    fn redraw(&mut self) -> Result<(), ViewerError> {
-        self.reload_params();
-        let (params, label) = self.current_params();
-        let Some(st) = &mut self.state else {
-            return Ok(());
-        };
-        let Some(frame) = st.screen.next_frame() else {
-            return Ok(());
-        };
-        let view = frame.texture.create_view(&Default::default());
+    /// Records this frame of the head (deformation and draws) into `target` with
+    /// `targets`' depth and MSAA.
+    fn encode(
+        &self,
+        st: &WindowState,
+        params: &Params,
+        targets: &FrameTargets,
+        target: &wgpu::TextureView,
+    ) -> wgpu::CommandBuffer {
         let sc = &st.screen;
         let aspect = sc.config.width as f32 / sc.config.height as f32;
         let mut encoder = sc.gpu.device.create_command_encoder(&Default::default());
         st.renderer.update(
             &sc.gpu,
             &mut encoder,
-            &params,
+            params,
             &self.camera,
             aspect,
             self.wireframe == Wireframe::Only,
         );
         {
-            let mut pass = sc.targets.begin_pass(&mut encoder, &view, BACKGROUND);
+            let mut pass = targets.begin_pass(&mut encoder, target, BACKGROUND);
             st.renderer.draw(&mut pass, self.wireframe);
         }
-        sc.gpu.queue.submit([encoder.finish()]);
-        sc.present(frame);
+        encoder.finish()
+    }
 
-        self.frames += 1;
-        let elapsed = self.fps_since.elapsed().as_secs_f32();
-        if elapsed > 1.0 {
-            self.fps = self.frames as f32 / elapsed;
-            self.frames = 0;
-            self.fps_since = Instant::now();
-        }
+    fn redraw(&mut self) -> Result<(), ViewerError> {
+        self.reload_params();
+        let (params, label) = self.current_params();
+        let Some(st) = &self.state else {
+            return Ok(());
+        };
+        let Some(frame) = st.screen.next_frame() else {
+            return Ok(());
+        };
+        let view = frame.texture.create_view(&Default::default());
+        let buffer = self.encode(st, &params, &st.screen.targets, &view);
+        st.screen.gpu.queue.submit([buffer]);
+        st.screen.present(frame);
+
+        let fps = self.fps.tick();
         let mode = if self.demo {
             if self.paused {
                 "demo (paused)"
@@ -309,53 +326,52 @@ impl Viewer {
         };
         st.screen
             .window
-            .set_title(&format!("facemirror — {mode}: {label} — {:.0} fps — drag orbit, wheel zoom, R reset, W wireframe, S screenshot", self.fps));
+            .set_title(&format!("facemirror — {mode}: {label} — {fps:.0} fps — drag orbit, wheel zoom, R reset, W wireframe, S screenshot"));
         Ok(())
     }
 
-    fn screenshot(&self) -> Result<(), ViewerError> {
+    /// Draws the frame again off screen with the window's renderer and saves it.
+    fn screenshot(&self, path: &Path) -> Result<(), ViewerError> {
         let Some(st) = &self.state else { return Ok(()) };
         let (params, _) = self.current_params();
-        let sc = &st.screen;
-        let options = SnapshotOptions {
-            width: sc.config.width,
-            height: sc.config.height,
-            msaa: sc.samples,
-            wireframe: self.wireframe,
-            background: BACKGROUND,
-        };
-        let image = render_image(&sc.gpu, &self.scene, &params, &self.camera, options)?;
-        let stamp = SystemTime::now()
-            .duration_since(SystemTime::UNIX_EPOCH)
-            .map_or(0, |d| d.as_millis());
-        let path = PathBuf::from(format!("facemirror-{stamp}.png"));
-        save_png(&image, &path)?;
+        let off = offscreen_like(&st.screen)?;
+        let buffer = self.encode(st, &params, &off.targets, &off.view);
+        let image = read_back(&st.screen.gpu, &off, vec![buffer])?;
+        save_png(&image, path)?;
         crate::say!("saved {}", path.display())?;
         Ok(())
     }
 
+    /// Quits, saving `--screenshot-on-exit` first.
+    fn quit(&mut self, event_loop: &ActiveEventLoop) {
+        if let Some(path) = self.screenshot_on_exit.take() {
+            if let Err(e) = self.screenshot(&path) {
+                self.error = Some(e);
+            }
+        }
+        event_loop.exit();
+    }
+
     fn key(&mut self, event_loop: &ActiveEventLoop, key: &Key) {
-        match key {
-            Key::Named(NamedKey::Escape) => event_loop.exit(),
-            Key::Named(NamedKey::Space) => {
+        match (window_key(key), key) {
+            (Some(WindowKey::Quit), _) => self.quit(event_loop),
+            (Some(WindowKey::ResetView), _) => self.camera = OrbitCamera::default(),
+            (Some(WindowKey::Wireframe), _) => self.wireframe = self.wireframe.next(),
+            (Some(WindowKey::Screenshot), _) => {
+                if let Err(e) = self.screenshot(&screenshot_path()) {
+                    eprintln!("facemirror: {}", crate::fileio::error_line(&e));
+                }
+            }
+            (None, Key::Named(NamedKey::Space)) => {
                 self.paused_at = self.demo_time();
                 self.paused = !self.paused;
                 if !self.paused {
                     self.started = Instant::now() - Duration::from_secs_f32(self.paused_at);
                 }
             }
-            Key::Character(c) => match c.to_lowercase().as_str() {
-                "q" => event_loop.exit(),
-                "r" => self.camera = OrbitCamera::default(),
-                "w" => self.wireframe = self.wireframe.next(),
-                "s" => {
-                    if let Err(e) = self.screenshot() {
-                        eprintln!("facemirror: {}", crate::fileio::error_line(&e));
-                    }
-                }
-                "d" => self.demo = !self.demo || self.fixed.is_none(),
-                _ => {}
-            },
+            (None, Key::Character(c)) if c.eq_ignore_ascii_case("d") => {
+                self.demo = !self.demo || self.fixed.is_none();
+            }
             _ => {}
         }
     }
@@ -381,7 +397,7 @@ impl ApplicationHandler for Viewer {
             .mouse
             .handle(&event, &mut self.camera, height, |_| true);
         match event {
-            WindowEvent::CloseRequested => event_loop.exit(),
+            WindowEvent::CloseRequested => self.quit(event_loop),
             WindowEvent::Resized(size) => {
                 if let Some(st) = &mut self.state {
                     st.screen.resize(size.width, size.height);
@@ -391,6 +407,11 @@ impl ApplicationHandler for Viewer {
             WindowEvent::RedrawRequested => {
                 if let Err(e) = self.redraw() {
                     self.fail(event_loop, e);
+                } else if self.state.is_some() {
+                    self.drawn += 1;
+                    if self.exit_after.is_some_and(|n| self.drawn >= n) {
+                        self.quit(event_loop);
+                    }
                 }
             }
             WindowEvent::KeyboardInput { event, .. } if event.state == ElementState::Pressed => {
@@ -409,7 +430,8 @@ impl ApplicationHandler for Viewer {
     fn about_to_wait(&mut self, event_loop: &ActiveEventLoop) {
         // The demo animates: draw again after this frame (presentation paces it with
         // vsync). A still view sleeps until input, or polls a params file twice a second.
-        let animating = self.demo && !self.paused;
+        // A run that quits after N frames draws them one after another.
+        let animating = (self.demo && !self.paused) || self.exit_after.is_some();
         if animating {
             event_loop.set_control_flow(ControlFlow::Wait);
             if let Some(st) = &self.state {
