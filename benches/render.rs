@@ -37,10 +37,10 @@ fn benches(c: &mut Criterion) {
         };
         let s = Snapshotter::new(&gpu, &scene, options).unwrap();
         for _ in 0..5 {
-            s.frame(&gpu, &params, &camera, false).unwrap();
+            s.draw(&gpu, &params, &camera).unwrap();
         }
         group.bench_function(format!("head msaa {msaa}"), |b| {
-            b.iter(|| s.frame(&gpu, &params, &camera, false).unwrap())
+            b.iter(|| s.draw(&gpu, &params, &camera).unwrap())
         });
         group.bench_function(format!("empty msaa {msaa}"), |b| {
             b.iter(|| s.empty_frame(&gpu).unwrap())

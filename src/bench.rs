@@ -66,7 +66,7 @@ pub fn run(data: &DataDirs, args: &BenchArgs) -> Result<(), BenchError> {
     )?;
     for s in &shots {
         for _ in 0..5 {
-            s.frame(&gpu, &params, &camera, false)?;
+            s.draw(&gpu, &params, &camera)?;
             s.empty_frame(&gpu)?;
         }
     }
@@ -79,7 +79,7 @@ pub fn run(data: &DataDirs, args: &BenchArgs) -> Result<(), BenchError> {
             s.empty_frame(&gpu)?;
             empties[i].push(t.elapsed().as_secs_f64() * 1e3);
             let t = Instant::now();
-            s.frame(&gpu, &params, &camera, false)?;
+            s.draw(&gpu, &params, &camera)?;
             times[i].push(t.elapsed().as_secs_f64() * 1e3);
         }
     }

@@ -322,9 +322,7 @@ pub fn run(args: &TrackArgs, data: &DataDirs) -> Result<(), TrackCmdError> {
         }
         if let (Some((gpu, snapshotter)), Some(dir)) = (&shooter, &args.screenshots) {
             if frame.index.is_multiple_of(args.every) {
-                let img = snapshotter
-                    .frame(gpu, &result.params, &OrbitCamera::default(), true)?
-                    .expect("read back");
+                let img = snapshotter.frame(gpu, &result.params, &OrbitCamera::default())?;
                 let path = dir.join(format!("head_{:06}.png", frame.index));
                 crate::fileio::save_image(&img.into(), &path).map_err(|source| {
                     TrackCmdError::Output {

@@ -226,8 +226,7 @@ impl FrameComposer {
     ) -> Result<RgbaImage, VideoError> {
         let head = self
             .snapshotter
-            .frame(&self.gpu, &result.params, &OrbitCamera::default(), true)?
-            .expect("read back");
+            .frame(&self.gpu, &result.params, &OrbitCamera::default())?;
         if self.input_width == 0 {
             return Ok(head);
         }

@@ -82,7 +82,7 @@ fn golden_set(scene: &HeadScene, prefix: &str) {
         ("back_of_head", &shaded, &neutral, back),
     ];
     for (name, s, p, cam) in cases {
-        let img = s.frame(&gpu, p, &cam, true).unwrap().unwrap();
+        let img = s.frame(&gpu, p, &cam).unwrap();
         common::assert_golden(&format!("{prefix}{name}"), &img);
     }
 }
@@ -121,10 +121,7 @@ fn assert_closed(scene: &HeadScene) {
     )
     .unwrap();
     let p = scene.model.neutral_params();
-    let front = s
-        .frame(&gpu, &p, &OrbitCamera::default(), true)
-        .unwrap()
-        .unwrap();
+    let front = s.frame(&gpu, &p, &OrbitCamera::default()).unwrap();
     let front_cover = coverage(&front);
     assert!(
         front_cover > 0.2,
@@ -137,7 +134,7 @@ fn assert_closed(scene: &HeadScene) {
                 pitch_deg: pitch,
                 ..Default::default()
             };
-            let img = s.frame(&gpu, &p, &cam, true).unwrap().unwrap();
+            let img = s.frame(&gpu, &p, &cam).unwrap();
             // A hole would show the background inside the silhouette: count background
             // pixels enclosed left and right by head pixels on the same row.
             let bg = *img.get_pixel(0, 0);

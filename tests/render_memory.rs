@@ -32,7 +32,7 @@ fn drawing_the_moving_head_many_times_keeps_memory_flat() {
         p
     };
     let pid = std::process::id();
-    let frame = |i: usize| shots.frame(&gpu, &params_at(i), &camera, false).unwrap();
+    let frame = |i: usize| shots.draw(&gpu, &params_at(i), &camera).unwrap();
     for i in 0..200 {
         frame(i);
     }
@@ -50,14 +50,8 @@ fn drawing_the_moving_head_many_times_keeps_memory_flat() {
     );
 
     // The frames drawn are the moving head: an open and a closed jaw differ.
-    let open = shots
-        .frame(&gpu, &params_at(31), &camera, true)
-        .unwrap()
-        .unwrap();
-    let closed = shots
-        .frame(&gpu, &params_at(94), &camera, true)
-        .unwrap()
-        .unwrap();
+    let open = shots.frame(&gpu, &params_at(31), &camera).unwrap();
+    let closed = shots.frame(&gpu, &params_at(94), &camera).unwrap();
     let changed = open
         .pixels()
         .zip(closed.pixels())

@@ -68,14 +68,33 @@ impl Snapshotter {
         })
     }
 
-    /// Records and submits one frame; `read` also copies it back and returns it.
+    /// Draws one frame and returns it as an image.
     pub fn frame(
         &self,
         gpu: &Gpu,
         params: &Params,
         camera: &OrbitCamera,
-        read: bool,
-    ) -> Result<Option<RgbaImage>, RenderError> {
+    ) -> Result<RgbaImage, RenderError> {
+        let mut encoder = self.encode(gpu, params, camera);
+        self.offscreen.copy_out(&mut encoder);
+        gpu.queue.submit([encoder.finish()]);
+        self.offscreen.read_image(gpu)
+    }
+
+    /// Draws one frame and waits for the GPU to finish it, reading nothing back: what a
+    /// frame costs (the benchmarks).
+    pub fn draw(
+        &self,
+        gpu: &Gpu,
+        params: &Params,
+        camera: &OrbitCamera,
+    ) -> Result<(), RenderError> {
+        let encoder = self.encode(gpu, params, camera);
+        gpu.queue.submit([encoder.finish()]);
+        gpu.wait()
+    }
+
+    fn encode(&self, gpu: &Gpu, params: &Params, camera: &OrbitCamera) -> wgpu::CommandEncoder {
         let wire_only = self.options.wireframe == Wireframe::Only;
         let mut encoder = gpu.device.create_command_encoder(&Default::default());
         let aspect = self.offscreen.aspect();
@@ -89,15 +108,7 @@ impl Snapshotter {
             );
             self.renderer.draw(&mut pass, self.options.wireframe);
         }
-        if read {
-            self.offscreen.copy_out(&mut encoder);
-        }
-        gpu.queue.submit([encoder.finish()]);
-        if read {
-            return self.offscreen.read_image(gpu).map(Some);
-        }
-        gpu.wait()?;
-        Ok(None)
+        encoder
     }
 
     /// An empty frame of the same size (clear only), the benchmark's baseline.
@@ -121,7 +132,5 @@ pub fn render_image(
     camera: &OrbitCamera,
     options: SnapshotOptions,
 ) -> Result<RgbaImage, RenderError> {
-    let s = Snapshotter::new(gpu, scene, options)?;
-    s.frame(gpu, params, camera, true)?
-        .ok_or_else(|| RenderError::Readback("no image".into()))
+    Snapshotter::new(gpu, scene, options)?.frame(gpu, params, camera)
 }
