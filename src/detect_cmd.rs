@@ -63,18 +63,10 @@ pub enum DetectCmdError {
     },
     #[error("{path}: the folder holds no JPEG or PNG images")]
     NoImages { path: PathBuf },
-    #[error("{path}: cannot create the folder")]
-    CreateFolder {
-        path: PathBuf,
-        #[source]
-        source: std::io::Error,
-    },
-    #[error("{path}: cannot write the drawing")]
-    Drawing {
-        path: PathBuf,
-        #[source]
-        source: std::io::Error,
-    },
+    #[error(transparent)]
+    CreateFolder(#[from] crate::fileio::CreateFolderError),
+    #[error(transparent)]
+    Drawing(#[from] crate::fileio::DrawingError),
     #[error(transparent)]
     SomeFailed(#[from] crate::fileio::SomeFailed),
     #[error("cannot start {0} threads")]
@@ -124,10 +116,7 @@ pub fn run(args: &DetectArgs) -> Result<(), DetectCmdError> {
         .build()
         .map_err(|e| DetectCmdError::Threads(args.threads, e))?;
     if let Some(d) = &args.draw {
-        std::fs::create_dir_all(d).map_err(|source| DetectCmdError::CreateFolder {
-            path: d.clone(),
-            source,
-        })?;
+        crate::fileio::create_folder(d)?;
     }
     let names = DrawnNames::new(&files);
     let failed = for_each_image(&files, |f, rgb| {
@@ -252,8 +241,5 @@ pub fn draw_boxes(rgb: &image::RgbImage, faces: &[Rect], out: &Path) -> Result<(
             }
         }
     }
-    crate::fileio::save_image(&img.into(), out).map_err(|source| DetectCmdError::Drawing {
-        path: out.to_path_buf(),
-        source,
-    })
+    Ok(crate::fileio::save_drawing(&img.into(), out)?)
 }

@@ -192,6 +192,40 @@ pub fn error_line(err: &(dyn std::error::Error + 'static)) -> String {
     line.replace('\n', " ")
 }
 
+/// A folder for a command's outputs could not be made.
+#[derive(Debug, thiserror::Error)]
+#[error("{path}: cannot create the folder")]
+pub struct CreateFolderError {
+    pub path: PathBuf,
+    #[source]
+    pub source: io::Error,
+}
+
+/// Creates `path` and the folders above it, naming `path` if that fails.
+pub fn create_folder(path: &Path) -> Result<(), CreateFolderError> {
+    std::fs::create_dir_all(path).map_err(|source| CreateFolderError {
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
+/// A drawing (an input image with what was found on it) could not be written.
+#[derive(Debug, thiserror::Error)]
+#[error("{path}: cannot write the drawing")]
+pub struct DrawingError {
+    pub path: PathBuf,
+    #[source]
+    pub source: io::Error,
+}
+
+/// Saves a drawing as [`save_image`] does, naming the file if that fails.
+pub fn save_drawing(image: &image::DynamicImage, path: &Path) -> Result<(), DrawingError> {
+    save_image(image, path).map_err(|source| DrawingError {
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
 /// A command over many inputs (images, faces, frames) that could not process some of
 /// them: it still wrote everything it could, and ends with this error (exit status 1).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]

@@ -51,18 +51,10 @@ pub enum FitCmdError {
         #[source]
         source: std::io::Error,
     },
-    #[error("{path}: cannot create the folder")]
-    CreateFolder {
-        path: PathBuf,
-        #[source]
-        source: std::io::Error,
-    },
-    #[error("{path}: cannot write the drawing")]
-    Drawing {
-        path: PathBuf,
-        #[source]
-        source: std::io::Error,
-    },
+    #[error(transparent)]
+    CreateFolder(#[from] crate::fileio::CreateFolderError),
+    #[error(transparent)]
+    Drawing(#[from] crate::fileio::DrawingError),
     #[error(transparent)]
     Image(#[from] crate::imageio::ImageLoadError),
     #[error("{path}:{line}: {message}")]
@@ -181,10 +173,7 @@ pub fn run(args: &FitArgs, data: &DataDirs) -> Result<(), FitCmdError> {
     };
     let mut out = std::io::BufWriter::new(std::fs::File::create(&args.out).map_err(out_err)?);
     if let Some(d) = &args.draw {
-        std::fs::create_dir_all(d).map_err(|source| FitCmdError::CreateFolder {
-            path: d.clone(),
-            source,
-        })?;
+        crate::fileio::create_folder(d)?;
     }
     let calibrated = if args.calibrate > 0 {
         let frames: Vec<Vec<[f64; 2]>> = faces
@@ -266,10 +255,7 @@ fn draw_mesh(
         .file_stem()
         .map_or("face".into(), |s| s.to_string_lossy().into_owned());
     let out = dir.join(format!("{stem}.png"));
-    crate::fileio::save_image(&img.into(), &out).map_err(|source| FitCmdError::Drawing {
-        path: out.clone(),
-        source,
-    })
+    Ok(crate::fileio::save_drawing(&img.into(), &out)?)
 }
 
 /// Mesh edges, model points and landmarks over an image.

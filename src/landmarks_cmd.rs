@@ -116,12 +116,8 @@ pub enum LandmarksCmdError {
     Image(#[from] ImageLoadError),
     #[error(transparent)]
     Pts(#[from] PtsError),
-    #[error("{path}: cannot create the folder")]
-    CreateFolder {
-        path: PathBuf,
-        #[source]
-        source: std::io::Error,
-    },
+    #[error(transparent)]
+    CreateFolder(#[from] crate::fileio::CreateFolderError),
     #[error("{path}: no images with .pts files beside them")]
     NoAnnotated { path: PathBuf },
     #[error(transparent)]
@@ -130,20 +126,13 @@ pub enum LandmarksCmdError {
     SomeFailed(#[from] crate::fileio::SomeFailed),
 }
 
-fn create_folder(path: &Path) -> Result<(), LandmarksCmdError> {
-    std::fs::create_dir_all(path).map_err(|source| LandmarksCmdError::CreateFolder {
-        path: path.to_path_buf(),
-        source,
-    })
-}
-
 fn round3(v: f64) -> f64 {
     (v * 1000.0).round() / 1000.0
 }
 
 fn make_dir(d: &Option<PathBuf>) -> Result<(), LandmarksCmdError> {
     if let Some(d) = d {
-        create_folder(d)?;
+        crate::fileio::create_folder(d)?;
     }
     Ok(())
 }
@@ -505,7 +494,7 @@ pub fn run_train(args: &TrainArgs, data: &crate::data::DataDirs) -> Result<(), L
         model.refiner = None;
     }
     if let Some(parent) = args.out.parent().filter(|p| !p.as_os_str().is_empty()) {
-        create_folder(parent)?;
+        crate::fileio::create_folder(parent)?;
     }
     model.save(&args.out)?;
     eprintln!(

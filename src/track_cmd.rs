@@ -90,12 +90,8 @@ pub enum TrackCmdError {
         #[source]
         source: std::io::Error,
     },
-    #[error("{path}: cannot create the folder")]
-    CreateFolder {
-        path: PathBuf,
-        #[source]
-        source: std::io::Error,
-    },
+    #[error(transparent)]
+    CreateFolder(#[from] crate::fileio::CreateFolderError),
     #[error(transparent)]
     SomeFailed(#[from] crate::fileio::SomeFailed),
     #[error("{path}: the video ended after {got} of the {expected} frames its header announces ({lacking} missing; the rows for the frames read are written)")]
@@ -234,10 +230,7 @@ pub fn run(args: &TrackArgs, data: &DataDirs) -> Result<(), TrackCmdError> {
     // Built once: the head is drawn many times.
     let shooter = match &args.screenshots {
         Some(d) => {
-            std::fs::create_dir_all(d).map_err(|source| TrackCmdError::CreateFolder {
-                path: d.clone(),
-                source,
-            })?;
+            crate::fileio::create_folder(d)?;
             let gpu = Gpu::headless()?;
             let options = SnapshotOptions {
                 width: 480,

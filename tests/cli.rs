@@ -703,15 +703,7 @@ fn a_jpeg_claiming_a_huge_size_is_refused_from_its_header() {
 #[test]
 fn failed_writes_are_errors_and_a_closed_pipe_is_quiet() {
     let photo = common::data().find("photos/codait_bryan.jpg", "").unwrap();
-    let full = std::fs::File::options()
-        .write(true)
-        .open("/dev/full")
-        .unwrap();
-    let out = Command::new(env!("CARGO_BIN_EXE_facemirror"))
-        .args(["detect", photo.to_str().unwrap()])
-        .stdout(full)
-        .output()
-        .unwrap();
+    let out = to_full_disk(&["detect", photo.to_str().unwrap()]);
     assert!(!out.status.success(), "a full stdout is an error");
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("cannot write to standard output"), "{err}");
@@ -721,17 +713,7 @@ fn failed_writes_are_errors_and_a_closed_pipe_is_quiet() {
         "the cause said once: {err}"
     );
     // A reader that goes away after the first line: status 0, nothing on stderr.
-    let dir = photo.parent().unwrap();
-    let mut child = Command::new(env!("CARGO_BIN_EXE_facemirror"))
-        .args(["detect", dir.to_str().unwrap()])
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
-    let mut first = [0u8; 1];
-    use std::io::Read;
-    child.stdout.take().unwrap().read_exact(&mut first).unwrap();
-    let out = child.wait_with_output().unwrap();
+    let out = reader_leaves(&["detect", photo.parent().unwrap().to_str().unwrap()]);
     assert!(
         out.status.success(),
         "{}",

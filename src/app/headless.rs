@@ -111,8 +111,5 @@ pub fn fallback(
 }
 
 fn save(img: image::DynamicImage, path: &Path) -> Result<(), LiveError> {
-    crate::fileio::save_image(&img, path).map_err(|source| LiveError::Screenshot {
-        path: path.to_path_buf(),
-        source,
-    })
+    Ok(super::window::save_screenshot(img, path)?)
 }

@@ -25,7 +25,9 @@ use super::pipeline::{
 };
 use super::quality::{Quality, QualityChoice};
 use super::stats::{FrameTimes, LiveStats};
-use super::window_keys::{offscreen_like, read_back, screenshot_path, window_key, WindowKey};
+use super::window::{
+    offscreen_like, read_back, save_screenshot, screenshot_path, window_key, WindowError, WindowKey,
+};
 use crate::candide::{skin_tone, Params};
 use crate::capture::{list_cameras, CameraRequest};
 use crate::cli::{parse_size, LookArgs};
@@ -100,16 +102,8 @@ pub enum LiveError {
     Landmarker(#[from] LandmarkerError),
     #[error(transparent)]
     Render(#[from] RenderError),
-    #[error("the window system failed")]
-    EventLoop(#[from] winit::error::EventLoopError),
-    #[error("the window system failed")]
-    Window(#[from] winit::error::OsError),
-    #[error("{path}: cannot write the screenshot")]
-    Screenshot {
-        path: PathBuf,
-        #[source]
-        source: std::io::Error,
-    },
+    #[error(transparent)]
+    Window(#[from] super::window::WindowError),
     #[error(transparent)]
     Data(#[from] crate::data::DataNotFound),
     #[error("{0}: no frames")]
@@ -236,7 +230,7 @@ pub fn run_live(data: &DataDirs, args: &LiveArgs) -> Result<(), LiveError> {
         repaint_at: None,
         screenshot_wanted: false,
     };
-    event_loop.run_app(&mut app)?;
+    event_loop.run_app(&mut app).map_err(WindowError::from)?;
     app.pipeline.stop();
     if let Some(path) = &args.stats {
         let json = app.stats_json();
@@ -379,7 +373,7 @@ impl Live {
         let attrs = Window::default_attributes()
             .with_title("facemirror")
             .with_inner_size(winit::dpi::LogicalSize::new(1280.0, 760.0));
-        let window = Arc::new(event_loop.create_window(attrs)?);
+        let window = Arc::new(event_loop.create_window(attrs).map_err(WindowError::from)?);
         let (wanted, smooth) = (self.ui.quality, self.smooth);
         let screen = WindowSurface::new(window, |a| {
             QualityChoice::new(wanted, a, smooth).level.msaa()
@@ -740,10 +734,7 @@ impl Live {
             let off = offscreen_like(&st.screen)?;
             let buffers = self.encode(&mut st, jobs, Some(&off.targets), &off.texture);
             let image = read_back(&st.screen.gpu, &off, buffers)?;
-            crate::fileio::save_image(&image.into(), path).map_err(|source| LiveError::Screenshot {
-                path: path.to_path_buf(),
-                source,
-            })
+            Ok(save_screenshot(image.into(), path)?)
         })();
         self.window = Some(st);
         result

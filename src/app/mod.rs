@@ -10,7 +10,7 @@ mod quality;
 mod slot;
 mod stats;
 mod viewer;
-mod window_keys;
+mod window;
 pub use live::{run_live, LiveArgs, LiveError};
 pub use panel::{PanelAction, PanelState};
 pub use pipeline::{CaptureStatus, LiveResult, Pipeline, SourceChoice, TrackerCommand, Waker};

@@ -17,7 +17,9 @@ use winit::window::{Window, WindowId};
 
 use super::orbit_input::OrbitInput;
 use super::pipeline::RateMeter;
-use super::window_keys::{offscreen_like, read_back, screenshot_path, window_key, WindowKey};
+use super::window::{
+    offscreen_like, read_back, save_screenshot, screenshot_path, window_key, WindowError, WindowKey,
+};
 use crate::candide::{CandideModel, Params, ParamsError};
 use crate::cli::{LookArgs, ParamArgs};
 use crate::data::DataDirs;
@@ -56,16 +58,8 @@ pub enum ViewerError {
     Params(#[from] ParamsError),
     #[error(transparent)]
     Render(#[from] RenderError),
-    #[error("the window system failed")]
-    EventLoop(#[from] winit::error::EventLoopError),
-    #[error("the window system failed")]
-    Window(#[from] winit::error::OsError),
-    #[error("{path}: cannot write the screenshot")]
-    Screenshot {
-        path: PathBuf,
-        #[source]
-        source: std::io::Error,
-    },
+    #[error(transparent)]
+    Window(#[from] super::window::WindowError),
 }
 
 /// Seconds each AU takes in the demo (up and back down).
@@ -113,7 +107,7 @@ pub fn run_viewer(data: &DataDirs, args: &ViewArgs) -> Result<(), ViewerError> {
         screenshot_on_exit: args.screenshot_on_exit.clone(),
         last_check: Instant::now(),
     };
-    event_loop.run_app(&mut app)?;
+    event_loop.run_app(&mut app).map_err(WindowError::from)?;
     match app.error {
         Some(e) => Err(e),
         None => Ok(()),
@@ -154,12 +148,7 @@ fn headless_fallback(
 }
 
 fn save_png(image: &image::RgbaImage, path: &Path) -> Result<(), ViewerError> {
-    crate::fileio::save_image(&image.clone().into(), path).map_err(|source| {
-        ViewerError::Screenshot {
-            path: path.to_path_buf(),
-            source,
-        }
-    })
+    Ok(save_screenshot(image.clone().into(), path)?)
 }
 
 struct WindowState {
@@ -260,7 +249,7 @@ impl Viewer {
         let attrs = Window::default_attributes()
             .with_title("facemirror")
             .with_inner_size(winit::dpi::LogicalSize::new(900.0, 900.0));
-        let window = Arc::new(event_loop.create_window(attrs)?);
+        let window = Arc::new(event_loop.create_window(attrs).map_err(WindowError::from)?);
         let screen = WindowSurface::new(window, |_| 4)?;
         let renderer = HeadRenderer::new(
             &screen.gpu,

@@ -1,6 +1,6 @@
-//! What the live window and the viewer share: the keys both answer, the names of their
-//! screenshots, and the one way both take one (the frame drawn again off screen by the
-//! window's own renderer, then read back).
+//! What the live window and the viewer share: the keys both answer, their errors, the
+//! names of their screenshots, and the one way both take one (the frame drawn again off
+//! screen by the window's own renderer, then read back).
 
 use std::path::PathBuf;
 use std::time::SystemTime;
@@ -9,6 +9,32 @@ use image::RgbaImage;
 use winit::keyboard::{Key, NamedKey};
 
 use crate::render::{Gpu, Offscreen, RenderError, WindowSurface};
+
+/// Why a window could not be had or saved.
+#[derive(Debug, thiserror::Error)]
+pub enum WindowError {
+    #[error("the window system failed")]
+    EventLoop(#[from] winit::error::EventLoopError),
+    #[error("the window system failed")]
+    Window(#[from] winit::error::OsError),
+    #[error("{path}: cannot write the screenshot")]
+    Screenshot {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+}
+
+/// Saves a screenshot (PNG or JPEG by the extension), naming the file if that fails.
+pub(crate) fn save_screenshot(
+    image: image::DynamicImage,
+    path: &std::path::Path,
+) -> Result<(), WindowError> {
+    crate::fileio::save_image(&image, path).map_err(|source| WindowError::Screenshot {
+        path: path.to_path_buf(),
+        source,
+    })
+}
 
 /// A key both windows give the same meaning.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
