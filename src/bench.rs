@@ -45,8 +45,12 @@ pub fn run(data: &DataDirs, args: &BenchArgs) -> Result<(), BenchError> {
     let mut variants = Vec::new();
     let mut shots = Vec::new();
     for level in 0..=MAX_SMOOTH {
-        let scene =
-            HeadScene::from_parts(coarse.model.clone(), coarse.texture.clone()).smoothed(level);
+        let scene = HeadScene {
+            model: coarse.model.clone(),
+            head: coarse.head.subdivided(level),
+            texture: coarse.texture.clone(),
+            skin: coarse.skin,
+        };
         for msaa in [4, 1] {
             let options = SnapshotOptions {
                 width,

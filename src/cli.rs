@@ -138,6 +138,14 @@ pub struct LookArgs {
     /// Neutral mesh OBJ with the model's vertex order (e.g. edited from export-obj).
     #[arg(long, value_name = "FILE.obj")]
     pub mesh: Option<PathBuf>,
+    #[command(flatten)]
+    pub smooth: SmoothArgs,
+}
+
+/// How smooth the head is drawn or exported (`render`, `view`, `live`, the exports,
+/// `track`'s renders).
+#[derive(Debug, Clone, Copy, Args, Default)]
+pub struct SmoothArgs {
     /// Smooth the head by this many steps of Loop subdivision (0: CANDIDE-3's own
     /// triangles) [default: 2; the live window on a CPU adapter lowers it while frames
     /// run over their time].
@@ -145,9 +153,9 @@ pub struct LookArgs {
     pub smooth: Option<u32>,
 }
 
-impl LookArgs {
-    /// The smoothing level asked for, or the default.
-    pub fn smooth(&self) -> u32 {
+impl SmoothArgs {
+    /// The levels asked for, or the default.
+    pub fn levels(&self) -> u32 {
         self.smooth.unwrap_or(MAX_SMOOTH)
     }
 }

@@ -192,6 +192,15 @@ pub fn error_line(err: &(dyn std::error::Error + 'static)) -> String {
     line.replace('\n', " ")
 }
 
+/// A command's output file could not be written.
+#[derive(Debug, thiserror::Error)]
+#[error("{path}: cannot write")]
+pub struct WriteError {
+    pub path: PathBuf,
+    #[source]
+    pub source: io::Error,
+}
+
 /// A folder for a command's outputs could not be made.
 #[derive(Debug, thiserror::Error)]
 #[error("{path}: cannot create the folder")]

@@ -45,12 +45,8 @@ pub enum FitCmdError {
         #[source]
         source: std::io::Error,
     },
-    #[error("{path}: cannot write")]
-    Write {
-        path: PathBuf,
-        #[source]
-        source: std::io::Error,
-    },
+    #[error(transparent)]
+    Write(#[from] crate::fileio::WriteError),
     #[error(transparent)]
     CreateFolder(#[from] crate::fileio::CreateFolderError),
     #[error(transparent)]
@@ -167,7 +163,7 @@ pub fn run(args: &FitArgs, data: &DataDirs) -> Result<(), FitCmdError> {
     let fitter = CandideFitter::new(&model, FitSettings::new(&model));
     let faces = read_landmarks(&args.landmarks)?;
     let all_sus: Vec<usize> = (0..model.sus.len()).collect();
-    let out_err = |source: std::io::Error| FitCmdError::Write {
+    let out_err = |source: std::io::Error| crate::fileio::WriteError {
         path: args.out.clone(),
         source,
     };

@@ -120,9 +120,8 @@ struct ExportGltfArgs {
     /// --params/--su say otherwise, the shape fitted to it.
     #[arg(long, value_name = "PHOTO")]
     wear: Option<PathBuf>,
-    /// Smooth the head by this many steps of Loop subdivision (0: CANDIDE-3's own triangles).
-    #[arg(long, default_value_t = facemirror::cli::MAX_SMOOTH, value_parser = facemirror::cli::parse_smooth, value_name = "0|1|2")]
-    smooth: u32,
+    #[command(flatten)]
+    smooth: facemirror::cli::SmoothArgs,
 }
 
 #[derive(clap::Args)]
@@ -130,9 +129,8 @@ struct ExportArgs {
     /// Output OBJ (the .mtl is written beside it).
     #[arg(long, value_name = "FILE.obj")]
     out: PathBuf,
-    /// Smooth the head by this many steps of Loop subdivision (0: CANDIDE-3's own triangles).
-    #[arg(long, default_value_t = facemirror::cli::MAX_SMOOTH, value_parser = facemirror::cli::parse_smooth, value_name = "0|1|2")]
-    smooth: u32,
+    #[command(flatten)]
+    smooth: facemirror::cli::SmoothArgs,
 
     #[command(flatten)]
     params: ParamArgs,
@@ -185,7 +183,8 @@ fn run(cli: Cli) -> Result<()> {
         Command::View(args) => facemirror::app::run_viewer(&data, &args)?,
         Command::Render(args) => render(&data, &args)?,
         Command::ExportObj(args) => {
-            let scene = HeadScene::load(&data, args.mesh.as_deref(), None)?.smoothed(args.smooth);
+            let scene =
+                HeadScene::load(&data, args.mesh.as_deref(), None)?.smoothed(args.smooth.levels());
             let params = args.params.resolve(&scene.model)?;
             export_obj(
                 &scene.head,
@@ -203,7 +202,7 @@ fn run(cli: Cli) -> Result<()> {
         }
         Command::ExportGltf(args) => {
             let mut scene = HeadScene::load(&data, args.mesh.as_deref(), args.texture.as_deref())?
-                .smoothed(args.smooth);
+                .smoothed(args.smooth.levels());
             let mut params = args.params.resolve(&scene.model)?;
             if let Some(photo) = &args.wear {
                 let img = facemirror::imageio::load_rgb(photo)?;
@@ -269,7 +268,7 @@ fn render(data: &DataDirs, args: &RenderArgs) -> Result<()> {
         args.look.mesh.as_deref(),
         args.look.texture.as_deref(),
     )?
-    .smoothed(args.look.smooth());
+    .smoothed(args.look.smooth.levels());
     let params = args.params.resolve(&scene.model)?;
     let mut camera = OrbitCamera {
         yaw_deg: args.yaw,

@@ -55,10 +55,8 @@ pub struct TrackArgs {
     /// morph targets, their weights and the head's rotation keyed at every frame.
     #[arg(long, value_name = "FILE.glb")]
     pub gltf: Option<PathBuf>,
-    /// Smooth the head of --screenshots, --render-video and --gltf by this many steps of
-    /// Loop subdivision (0: CANDIDE-3's own triangles).
-    #[arg(long, default_value_t = crate::cli::MAX_SMOOTH, value_parser = crate::cli::parse_smooth, value_name = "0|1|2")]
-    pub smooth: u32,
+    #[command(flatten)]
+    pub smooth: crate::cli::SmoothArgs,
     /// Landmark model (default: assets/asm68.bin).
     #[arg(long, value_name = "FILE")]
     pub model: Option<PathBuf>,
@@ -84,12 +82,8 @@ pub enum TrackCmdError {
     Scene(#[from] crate::scene::SceneError),
     #[error(transparent)]
     Render(#[from] crate::render::RenderError),
-    #[error("{path}: cannot write")]
-    Output {
-        path: PathBuf,
-        #[source]
-        source: std::io::Error,
-    },
+    #[error(transparent)]
+    Output(#[from] crate::fileio::WriteError),
     #[error(transparent)]
     CreateFolder(#[from] crate::fileio::CreateFolderError),
     #[error(transparent)]
@@ -202,7 +196,7 @@ pub fn run(args: &TrackArgs, data: &DataDirs) -> Result<(), TrackCmdError> {
     };
     let mut scene = HeadScene::load(data, None, None)?;
     if args.screenshots.is_some() || args.render_video.is_some() || args.gltf.is_some() {
-        scene = scene.smoothed(args.smooth);
+        scene = scene.smoothed(args.smooth.levels());
     }
     let model = &scene.model;
     let landmarker = FaceLandmarker::new(args.model.as_deref())?;
@@ -214,9 +208,11 @@ pub fn run(args: &TrackArgs, data: &DataDirs) -> Result<(), TrackCmdError> {
     };
     let mut tracker = Tracker::new(&landmarker, &fitter, model.neutral_params(), settings);
     let out_path = args.out.clone().unwrap_or_else(|| PathBuf::from("-"));
-    let out_err = |source: std::io::Error| TrackCmdError::Output {
-        path: out_path.clone(),
-        source,
+    let out_err = |source: std::io::Error| {
+        TrackCmdError::from(crate::fileio::WriteError {
+            path: out_path.clone(),
+            source,
+        })
     };
     let mut out = match &args.out {
         Some(p) => RowSink::File(crate::fileio::AtomicFile::create(p).map_err(out_err)?),
@@ -318,7 +314,7 @@ pub fn run(args: &TrackArgs, data: &DataDirs) -> Result<(), TrackCmdError> {
                 let img = snapshotter.frame(gpu, &result.params, &OrbitCamera::default())?;
                 let path = dir.join(format!("head_{:06}.png", frame.index));
                 crate::fileio::save_image(&img.into(), &path).map_err(|source| {
-                    TrackCmdError::Output {
+                    crate::fileio::WriteError {
                         path: path.clone(),
                         source,
                     }

@@ -145,7 +145,7 @@ pub fn run_live(data: &DataDirs, args: &LiveArgs) -> Result<(), LiveError> {
     let event_loop = match super::open_event_loop(|| EventLoop::<()>::with_user_event().build()) {
         Ok(l) => l,
         Err(why) => {
-            let scene = scene.smoothed(args.look.smooth());
+            let scene = scene.smoothed(args.look.smooth.levels());
             return super::headless::fallback(data, &scene, &landmarker, args, &why);
         }
     };
@@ -197,7 +197,7 @@ pub fn run_live(data: &DataDirs, args: &LiveArgs) -> Result<(), LiveError> {
     let edges = scene.model.edges();
     let mut app = Live {
         coarse_head: scene.head.clone(),
-        smooth: args.look.smooth,
+        smooth: args.look.smooth.smooth,
         scene,
         edges,
         pipeline,

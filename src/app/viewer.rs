@@ -73,7 +73,7 @@ pub fn run_viewer(data: &DataDirs, args: &ViewArgs) -> Result<(), ViewerError> {
         args.look.mesh.as_deref(),
         args.look.texture.as_deref(),
     )?
-    .smoothed(args.look.smooth());
+    .smoothed(args.look.smooth.levels());
     let fixed =
         if args.params.params.is_some() || !args.params.au.is_empty() || !args.params.su.is_empty()
         {

@@ -290,11 +290,6 @@ impl HeadMesh {
         }
     }
 
-    /// The edges of the wireframe: the CANDIDE-3 mask's own.
-    pub fn mask_edges(&self) -> Vec<[u32; 2]> {
-        self.wire_edges.clone()
-    }
-
     /// Per vertex, how much hair covers it (for exports, which colour per vertex; the
     /// renderer evaluates the same per pixel).
     pub fn hair(&self) -> Vec<f32> {

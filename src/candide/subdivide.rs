@@ -105,7 +105,6 @@ pub struct Subdivision {
     pub triangles: Vec<[u32; 3]>,
     /// The crease edges of the dense mesh.
     pub creases: Vec<[u32; 2]>,
-    pub levels: u32,
 }
 
 impl Subdivision {
@@ -122,7 +121,6 @@ impl Subdivision {
             linear: Stencils::identity(n_vertices),
             triangles: triangles.to_vec(),
             creases: creases.to_vec(),
-            levels,
         };
         for _ in 0..levels {
             let step = loop_step(out.smoothing.n_rows(), &out.triangles, &out.creases);

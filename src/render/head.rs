@@ -272,7 +272,7 @@ impl HeadRenderer {
             contents: bytemuck::cast_slice(&tri),
             usage: wgpu::BufferUsages::INDEX,
         });
-        let edge_list: Vec<u32> = head.mask_edges().into_iter().flatten().collect();
+        let edge_list: Vec<u32> = head.wire_edges.iter().flatten().copied().collect();
         let edges = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some("mask edges"),
             contents: bytemuck::cast_slice(&edge_list),
