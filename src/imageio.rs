@@ -167,6 +167,67 @@ pub fn list_images(dir: &Path) -> std::io::Result<Vec<PathBuf>> {
     Ok(files)
 }
 
+/// A folder given as input that gives no images.
+#[derive(Debug, thiserror::Error)]
+pub enum InputsError {
+    #[error("{path}: cannot read the folder")]
+    ReadFolder {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{path}: the folder holds no JPEG or PNG images")]
+    NoImages { path: PathBuf },
+}
+
+/// Expands folders into their image files, sorted; files are kept as given (a file that
+/// is not an image fails later, when it is read, with its own reason).
+pub fn expand_inputs(inputs: &[PathBuf]) -> Result<Vec<PathBuf>, InputsError> {
+    let mut out = Vec::new();
+    for p in inputs {
+        if p.is_dir() {
+            let files = list_images(p).map_err(|source| InputsError::ReadFolder {
+                path: p.clone(),
+                source,
+            })?;
+            if files.is_empty() {
+                return Err(InputsError::NoImages { path: p.clone() });
+            }
+            out.extend(files);
+        } else {
+            out.push(p.clone());
+        }
+    }
+    Ok(out)
+}
+
+/// Runs `per_image` on every readable image of `files` and prints the line it returns;
+/// an unreadable image, or a drawing `per_image` could not write, is reported on stderr
+/// and counted. Returns the count; a failed write to standard output ends the loop.
+pub fn for_each_image<E: std::error::Error + 'static>(
+    files: &[PathBuf],
+    mut per_image: impl FnMut(&Path, &RgbImage) -> (String, Result<(), E>),
+) -> Result<usize, crate::fileio::StdoutError> {
+    let mut failed = 0;
+    for f in files {
+        let rgb = match load_rgb(f) {
+            Ok(i) => i,
+            Err(e) => {
+                eprintln!("facemirror: {}", crate::fileio::error_line(&e));
+                failed += 1;
+                continue;
+            }
+        };
+        let (line, drawn) = per_image(f, &rgb);
+        crate::fileio::print_line(&line)?;
+        if let Err(e) = drawn {
+            eprintln!("facemirror: {}", crate::fileio::error_line(&e));
+            failed += 1;
+        }
+    }
+    Ok(failed)
+}
+
 /// True for file names the image readers take (by extension).
 pub fn is_image_path(path: &Path) -> bool {
     path.extension()

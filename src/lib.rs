@@ -1,23 +1,21 @@
 //! facemirror: mirror a face onto a textured 3-D CANDIDE-3 head.
+//!
+//! The library holds the stages (detect, landmarks, fit, render) and the programs built
+//! on them (the live window, the viewer, video output); the command line and its
+//! argument types live in the binary (`src/cli/`).
 pub mod app;
 pub mod asm;
-pub mod bench;
 pub mod candide;
 pub mod capture;
-pub mod cli;
 pub mod data;
 pub mod detect;
-pub mod detect_cmd;
-pub mod eval_track_cmd;
+pub mod draw;
 pub mod fileio;
 pub mod fit;
-pub mod fit_cmd;
 pub mod imageio;
-pub mod landmarks_cmd;
 pub mod render;
 pub mod scene;
 pub mod send;
 pub mod summary;
 pub mod track;
-pub mod track_cmd;
 pub mod video_out;

@@ -8,7 +8,7 @@ use image::RgbaImage;
 
 use crate::candide::{
     import_neutral_obj, paint_default_texture, skin_tone, CandideModel, HeadMesh, ObjError,
-    WfmError,
+    WfmError, MAX_SMOOTH,
 };
 use crate::data::{DataDirs, DataNotFound};
 
@@ -39,6 +39,29 @@ pub enum TextureProblem {
     Decode(#[from] crate::imageio::DecodeError),
     #[error("the texture is {width}x{height}; textures up to {MAX_TEXTURE_SIDE} pixels on a side are taken")]
     TooLarge { width: u32, height: u32 },
+}
+
+/// The head's look as a user chooses it: mesh and texture replacements, and how smooth.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct Look {
+    /// A face texture in the CANDIDE-3 UV layout (default: painted by facemirror).
+    pub texture: Option<PathBuf>,
+    /// A neutral mesh OBJ with the model's vertex order.
+    pub mesh: Option<PathBuf>,
+    /// Loop subdivision steps, if the user fixed them.
+    pub smooth: Option<u32>,
+}
+
+impl Look {
+    /// The subdivision steps asked for, or [`MAX_SMOOTH`].
+    pub fn levels(&self) -> u32 {
+        self.smooth.unwrap_or(MAX_SMOOTH)
+    }
+
+    /// The scene with this mesh and texture, not yet smoothed (see [`HeadScene::smoothed`]).
+    pub fn load(&self, data: &DataDirs) -> Result<HeadScene, SceneError> {
+        HeadScene::load(data, self.mesh.as_deref(), self.texture.as_deref())
+    }
 }
 
 /// The model, its closed head and the texture it wears.

@@ -233,7 +233,7 @@ impl FrameComposer {
         let mut left = frame.clone();
         if !result.points.is_empty() {
             let mesh = crate::fit::project_vertices(&self.basis, &result.params);
-            crate::fit_cmd::draw_overlay(&mut left, &self.triangles, &mesh, &[], &result.points);
+            crate::draw::fit_overlay(&mut left, &self.triangles, &mesh, &[], &result.points);
         }
         let left = image::imageops::resize(
             &left,

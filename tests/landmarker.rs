@@ -9,7 +9,7 @@ use std::path::PathBuf;
 use facemirror::asm::{nme, read_pts};
 use facemirror::detect::{equalize_hist, to_gray};
 use facemirror::imageio::{load_rgb, rotate_rgb};
-use facemirror::landmarks_cmd::{matching_face, matching_fit};
+use facemirror::track::{matching_face, matching_fit};
 use facemirror::track::{FaceLandmarker, ImageLandmarks, ACCEPT_CONFIDENCE};
 
 fn val(name: &str) -> PathBuf {

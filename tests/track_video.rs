@@ -9,9 +9,9 @@ mod common;
 
 use facemirror::candide::CandideModel;
 use facemirror::detect::to_gray;
-use facemirror::eval_track_cmd::{eval_clip, eval_sequence, settings, val_photos};
 use facemirror::fit::{CandideFitter, FitSettings};
 use facemirror::track::sequence::{placements, MovingSequence, Placement};
+use facemirror::track::{eval_clip, eval_sequence, trial_settings, val_photos};
 use facemirror::track::{ClipReport, FaceLandmarker, SequenceReport, Tracker};
 use image::GrayImage;
 
@@ -31,7 +31,7 @@ fn clip(model: &CandideModel, lm: &FaceLandmarker, name: &str) -> (ClipReport, f
         lm,
         &fitter,
         model,
-        &settings(true),
+        &trial_settings(true),
         |t, r| {
             if r.success && r.frame % 10 == 0 {
                 let fresh = fitter
@@ -121,7 +121,7 @@ fn moving_sequences_are_tracked_through_roll_scale_light_and_a_cut() {
     for k in [1usize, 3, 5] {
         let (name, gray, truth) = val_photo(k);
         let seq = MovingSequence::new(&gray, &truth, 100.0, k as u64);
-        let (s, _) = eval_sequence(&seq, &lm, &fitter, &model, &settings(true));
+        let (s, _) = eval_sequence(&seq, &lm, &fitter, &model, &trial_settings(true));
         eprintln!("{name}: {}\n{}", SequenceReport::HEADER, s.row());
         assert!(s.tracked >= 0.97, "{name}: tracked {:.3}", s.tracked);
         assert!(
@@ -152,7 +152,7 @@ fn a_still_face_stays_where_a_fresh_search_puts_it() {
     let (_, gray, truth) = val_photo(3);
     let still = vec![placements(3)[0]; 120];
     let seq = MovingSequence::with_placements(&gray, &truth, 100.0, 3, still);
-    let mut t = Tracker::new(&lm, &fitter, model.neutral_params(), settings(true));
+    let mut t = Tracker::new(&lm, &fitter, model.neutral_params(), trial_settings(true));
     let tracked: Vec<Vec<[f64; 2]>> = (0..seq.len())
         .map(|i| t.process(&seq.frame(i), i as u64, i as f64 / 30.0).points)
         .collect();
@@ -193,7 +193,7 @@ fn faces_rolled_up_to_35_degrees_are_acquired() {
             ..placements(1)[0]
         };
         let seq = MovingSequence::with_placements(&gray, &truth, 100.0, 1, vec![p; 8]);
-        let mut t = Tracker::new(&lm, &fitter, model.neutral_params(), settings(true));
+        let mut t = Tracker::new(&lm, &fitter, model.neutral_params(), trial_settings(true));
         let first = (0..seq.len()).find(|&i| {
             let r = t.process(&seq.frame(i), i as u64, i as f64 / 30.0);
             r.success && facemirror::asm::nme(&r.points, &seq.truth(i)) < 0.10

@@ -5,7 +5,7 @@
 
 use std::path::{Path, PathBuf};
 
-use super::live::{LiveArgs, LiveError};
+use super::live::{LiveError, LiveOptions};
 use crate::capture::{list_cameras, open_input};
 use crate::data::DataDirs;
 use crate::render::{render_image, Gpu, OrbitCamera, SnapshotOptions};
@@ -18,7 +18,7 @@ pub fn fallback(
     data: &DataDirs,
     scene: &HeadScene,
     landmarker: &FaceLandmarker,
-    args: &LiveArgs,
+    args: &LiveOptions,
     why: &str,
 ) -> Result<(), LiveError> {
     let cameras = list_cameras();
@@ -60,7 +60,7 @@ pub fn fallback(
     let mut drawn = frame.clone();
     let basis = crate::candide::DeformBasis::from_model(model);
     let verts = crate::fit::project_vertices(&basis, p);
-    crate::fit_cmd::draw_overlay(&mut drawn, &model.faces, &verts, &[], &face.fit.points);
+    crate::draw::fit_overlay(&mut drawn, &model.faces, &verts, &[], &face.fit.points);
     let overlay = PathBuf::from("facemirror-fit.png");
     save(drawn.into(), &overlay)?;
 

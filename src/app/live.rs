@@ -30,63 +30,44 @@ use super::window::{
 };
 use crate::candide::{skin_tone, Params};
 use crate::capture::{list_cameras, CameraRequest};
-use crate::cli::{parse_size, LookArgs};
 use crate::data::DataDirs;
 use crate::render::{
     FrameTargets, HeadRenderer, OrbitCamera, RenderError, WindowSurface, Wireframe, BACKGROUND,
 };
-use crate::scene::{HeadScene, SceneError};
-use crate::send::Senders;
+use crate::scene::{HeadScene, Look, SceneError};
+use crate::send::{SendOptions, Senders};
 use crate::track::{face_texture, FaceLandmarker, LandmarkerError, TrackerSettings};
 
-/// Options of the live window.
-#[derive(Debug, Clone, clap::Args)]
-pub struct LiveArgs {
-    /// Camera index (/dev/videoN); `facemirror cameras` lists them.
-    #[arg(long, default_value_t = 0)]
+/// Options of the live window (`facemirror live`'s arguments).
+#[derive(Debug, Clone)]
+pub struct LiveOptions {
+    /// Camera index (/dev/videoN).
     pub camera: u32,
     /// Camera resolution wished for (the closest it offers).
-    #[arg(long, value_parser = parse_size, value_name = "WxH")]
     pub resolution: Option<(u32, u32)>,
     /// Camera frame rate wished for.
-    #[arg(long)]
     pub camera_fps: Option<u32>,
-    /// Use a video file or a folder of images as the camera (played in a loop).
-    #[arg(long, value_name = "VIDEO|DIR")]
+    /// A video file or a folder of images standing in for the camera (played in a loop).
     pub input: Option<PathBuf>,
-    /// Frame rate of an image folder given as --input.
-    #[arg(long, default_value_t = 30.0, value_parser = crate::cli::parse_fps)]
+    /// Frame rate of an image folder given as `input`.
     pub fps: f64,
     /// Landmark model (default: assets/asm68.bin).
-    #[arg(long, value_name = "FILE")]
     pub model: Option<PathBuf>,
     /// Calibrate the SUs on the first N tracked frames (0: only with the button).
-    #[arg(long, default_value_t = 20)]
     pub calibrate: usize,
-    /// Show the camera image and the head unmirrored.
-    #[arg(long)]
-    pub no_mirror: bool,
-    #[command(flatten)]
-    pub look: LookArgs,
-    /// Quit after drawing N tracked frames (for tests and demos).
-    #[arg(long, value_name = "N")]
+    /// Show the camera image and the head mirrored, as a mirror does.
+    pub mirror: bool,
+    pub look: Look,
+    /// Quit after drawing N tracked frames.
     pub exit_after: Option<u64>,
-    /// Quit after this many seconds (for tests and demos).
-    #[arg(long, value_name = "SECONDS", value_parser = crate::cli::parse_seconds)]
+    /// Quit after this many seconds.
     pub exit_after_seconds: Option<f64>,
-    /// Save a screenshot of the window to FILE when quitting.
-    #[arg(long, value_name = "FILE.png")]
+    /// Save a screenshot of the window here when quitting.
     pub screenshot_on_exit: Option<PathBuf>,
-    /// Drawing quality: auto picks it for the adapter (low on a CPU adapter, raised while
-    /// the frames leave room; high on a GPU).
-    #[arg(long, value_enum, default_value_t = Quality::Auto)]
     pub quality: Quality,
-    /// Write the run's rates, latencies and drops as JSON to FILE on quitting.
-    #[arg(long, value_name = "FILE.json")]
+    /// Write the run's rates, latencies and drops as JSON here on quitting.
     pub stats: Option<PathBuf>,
-    /// Sending to other programs (`--vmc`, `--osc`); the panel switches VMC on and off.
-    #[command(flatten)]
-    pub send: crate::cli::SendArgs,
+    pub send: SendOptions,
 }
 
 /// Why the live window could not run.
@@ -130,12 +111,8 @@ pub enum LiveError {
 
 /// Opens the live window. Without a display it says so and shows what the tracker does
 /// on a photo instead (see [`super::headless::fallback`]).
-pub fn run_live(data: &DataDirs, args: &LiveArgs) -> Result<(), LiveError> {
-    let scene = HeadScene::load(
-        data,
-        args.look.mesh.as_deref(),
-        args.look.texture.as_deref(),
-    )?;
+pub fn run_live(data: &DataDirs, args: &LiveOptions) -> Result<(), LiveError> {
+    let scene = args.look.load(data)?;
     let landmarker = FaceLandmarker::new(args.model.as_deref())?;
     if let Some(path) = &args.input {
         // A file that cannot be read will not become readable: say so now rather than
@@ -145,7 +122,7 @@ pub fn run_live(data: &DataDirs, args: &LiveArgs) -> Result<(), LiveError> {
     let event_loop = match super::open_event_loop(|| EventLoop::<()>::with_user_event().build()) {
         Ok(l) => l,
         Err(why) => {
-            let scene = scene.smoothed(args.look.smooth.levels());
+            let scene = scene.smoothed(args.look.levels());
             return super::headless::fallback(data, &scene, &landmarker, args, &why);
         }
     };
@@ -180,7 +157,7 @@ pub fn run_live(data: &DataDirs, args: &LiveArgs) -> Result<(), LiveError> {
         senders.clone(),
     );
     let ui = PanelState {
-        mirror: !args.no_mirror,
+        mirror: args.mirror,
         show_landmarks: true,
         show_mesh: true,
         wireframe: Wireframe::Off,
@@ -197,7 +174,7 @@ pub fn run_live(data: &DataDirs, args: &LiveArgs) -> Result<(), LiveError> {
     let edges = scene.model.edges();
     let mut app = Live {
         coarse_head: scene.head.clone(),
-        smooth: args.look.smooth.smooth,
+        smooth: args.look.smooth,
         scene,
         edges,
         pipeline,

@@ -11,13 +11,13 @@ mod slot;
 mod stats;
 mod viewer;
 mod window;
-pub use live::{run_live, LiveArgs, LiveError};
+pub use live::{run_live, LiveError, LiveOptions};
 pub use panel::{PanelAction, PanelState};
 pub use pipeline::{CaptureStatus, LiveResult, Pipeline, SourceChoice, TrackerCommand, Waker};
 pub use quality::{Level, Quality, QualityChoice};
 pub use slot::{Slot, Taken};
 pub use stats::{FrameTimes, Histogram, LiveStats};
-pub use viewer::{run_viewer, ViewArgs};
+pub use viewer::{run_viewer, ViewOptions, ViewerError};
 
 /// An event loop on the display, or why there is none: no display named, or one named
 /// that does not answer (said as such, not as "not set").

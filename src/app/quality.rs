@@ -18,13 +18,13 @@
 
 use std::time::Duration;
 
-use crate::cli::MAX_SMOOTH;
+use crate::candide::MAX_SMOOTH;
 
 /// Where `auto` starts the smoothing on a CPU adapter.
 const CPU_SMOOTH: u32 = 1;
 
 /// What the user asks for.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Quality {
     /// Low on a CPU adapter, raised while the frame budget allows; high on a GPU.
     #[default]

@@ -20,30 +20,25 @@ use super::pipeline::RateMeter;
 use super::window::{
     offscreen_like, read_back, save_screenshot, screenshot_path, window_key, WindowError, WindowKey,
 };
-use crate::candide::{CandideModel, Params, ParamsError};
-use crate::cli::{LookArgs, ParamArgs};
+use crate::candide::{CandideModel, ParamSpec, Params, ParamsError};
 use crate::data::DataDirs;
 use crate::render::{
     render_image, FrameTargets, Gpu, HeadRenderer, OrbitCamera, RenderError, SnapshotOptions,
     WindowSurface, Wireframe, BACKGROUND,
 };
-use crate::scene::{HeadScene, SceneError};
+use crate::scene::{HeadScene, Look, SceneError};
 
-/// Options of the viewer.
-#[derive(Debug, Clone, Default, clap::Args)]
-pub struct ViewArgs {
-    #[command(flatten)]
-    pub params: ParamArgs,
-    #[command(flatten)]
-    pub look: LookArgs,
+/// Options of the viewer (`facemirror view`'s arguments).
+#[derive(Debug, Clone, Default)]
+pub struct ViewOptions {
+    /// The parameters shown; a file among them is read again when it changes.
+    pub params: ParamSpec,
+    pub look: Look,
     /// Play the AU demo even when parameters are given.
-    #[arg(long)]
     pub demo: bool,
-    /// Quit after drawing N frames (for tests and demos).
-    #[arg(long, value_name = "N")]
+    /// Quit after drawing N frames.
     pub exit_after: Option<u64>,
-    /// Save a screenshot of the window to FILE when quitting.
-    #[arg(long, value_name = "FILE.png")]
+    /// Save a screenshot of the window here when quitting.
     pub screenshot_on_exit: Option<PathBuf>,
 }
 
@@ -67,20 +62,13 @@ const DEMO_PERIOD: f32 = 1.6;
 
 /// Opens the viewer. Without a display it says so, renders one headless image of the
 /// demo instead (`facemirror-head.png`) and returns.
-pub fn run_viewer(data: &DataDirs, args: &ViewArgs) -> Result<(), ViewerError> {
-    let scene = HeadScene::load(
-        data,
-        args.look.mesh.as_deref(),
-        args.look.texture.as_deref(),
-    )?
-    .smoothed(args.look.smooth.levels());
-    let fixed =
-        if args.params.params.is_some() || !args.params.au.is_empty() || !args.params.su.is_empty()
-        {
-            Some(args.params.resolve(&scene.model)?)
-        } else {
-            None
-        };
+pub fn run_viewer(data: &DataDirs, args: &ViewOptions) -> Result<(), ViewerError> {
+    let scene = args.look.load(data)?.smoothed(args.look.levels());
+    let fixed = if args.params.is_empty() {
+        None
+    } else {
+        Some(args.params.resolve(&scene.model)?)
+    };
     let event_loop = match super::open_event_loop(EventLoop::new) {
         Ok(l) => l,
         Err(why) => return headless_fallback(&scene, fixed, &why),
@@ -88,8 +76,8 @@ pub fn run_viewer(data: &DataDirs, args: &ViewArgs) -> Result<(), ViewerError> {
     let demo = args.demo || fixed.is_none();
     let mut app = Viewer {
         scene,
-        params_file: args.params.params.clone(),
-        param_args: args.params.clone(),
+        params_file: args.params.file.clone(),
+        param_spec: args.params.clone(),
         params_mtime: None,
         fixed,
         demo,
@@ -159,7 +147,7 @@ struct WindowState {
 struct Viewer {
     scene: HeadScene,
     params_file: Option<PathBuf>,
-    param_args: ParamArgs,
+    param_spec: ParamSpec,
     params_mtime: Option<SystemTime>,
     fixed: Option<Params>,
     demo: bool,
@@ -234,7 +222,7 @@ impl Viewer {
         if first {
             return;
         }
-        match self.param_args.resolve(&self.scene.model) {
+        match self.param_spec.resolve(&self.scene.model) {
             Ok(p) => self.fixed = Some(p),
             Err(e) => eprintln!("facemirror: keeping the previous parameters: {e}"),
         }

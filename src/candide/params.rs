@@ -275,3 +275,37 @@ impl Params {
         }
     }
 }
+
+/// Parameters as a user names them: a params file (or neutral), then single units set
+/// over it by name, e.g. `Jaw drop=0.7`.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ParamSpec {
+    /// A params JSON file (the first object of a JSON-lines file).
+    pub file: Option<PathBuf>,
+    /// `NAME=VALUE` for AUs, applied in order.
+    pub au: Vec<String>,
+    /// `NAME=VALUE` for SUs, applied in order.
+    pub su: Vec<String>,
+}
+
+impl ParamSpec {
+    /// Nothing given: the neutral face.
+    pub fn is_empty(&self) -> bool {
+        self.file.is_none() && self.au.is_empty() && self.su.is_empty()
+    }
+
+    /// The parameters named, read now (a file is read again on each call).
+    pub fn resolve(&self, model: &CandideModel) -> Result<Params, ParamsError> {
+        let mut p = match &self.file {
+            Some(path) => Params::load_json(model, path)?,
+            None => model.neutral_params(),
+        };
+        for a in &self.au {
+            p.assign(model, UnitKind::Au, a)?;
+        }
+        for s in &self.su {
+            p.assign(model, UnitKind::Su, s)?;
+        }
+        Ok(p)
+    }
+}

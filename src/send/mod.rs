@@ -8,6 +8,7 @@
 
 mod blendshapes;
 mod faceosc;
+mod options;
 mod sender;
 mod vmc;
 
@@ -18,6 +19,7 @@ pub use faceosc::{
     address_part, faceosc_messages, faceosc_scale, native_messages, CANDIDE_PER_OBJECT_UNIT,
     GESTURES,
 };
+pub use options::SendOptions;
 pub use sender::{OscSender, SendError, SendProblem, SendStats, SendTarget, Senders};
 pub use vmc::{neck_and_head, unity_position, unity_rotation, METRES_PER_UNIT, NECK_SHARE};
 

@@ -1,13 +1,25 @@
-//! Command-line argument types shared by the subcommands.
+//! The command line: one module per command (its arguments, and the glue that runs the
+//! library for it), and here the argument groups and value parsers they share. Nothing
+//! here is part of the library: arguments become its plain option types
+//! ([`facemirror::scene::Look`], [`facemirror::send::SendOptions`], ...).
+
+pub mod bench;
+pub mod detect;
+pub mod eval_track;
+pub mod fit;
+pub mod landmarks;
+pub mod live;
+pub mod render;
+pub mod track;
+pub mod view;
 
 use std::path::PathBuf;
 
 use clap::Args;
 
-use crate::candide::{CandideModel, Params, ParamsError, UnitKind};
-use crate::send::{
-    BlendshapeSet, OscEncoder, OscFormat, OscSender, SendError, SendTarget, Senders, VMC_PORT,
-};
+use facemirror::candide::{ParamSpec, MAX_SMOOTH};
+use facemirror::scene::Look;
+use facemirror::send::{BlendshapeSet, OscFormat, SendOptions, SendTarget};
 
 /// Parses `WIDTHxHEIGHT`, both at least 1.
 pub fn parse_size(s: &str) -> Result<(u32, u32), String> {
@@ -87,9 +99,6 @@ pub fn parse_msaa(s: &str) -> Result<u32, String> {
     }
 }
 
-/// The most Loop subdivision steps `--smooth` takes.
-pub const MAX_SMOOTH: u32 = 2;
-
 pub fn parse_smooth(s: &str) -> Result<u32, String> {
     match s.trim().parse::<u32>() {
         Ok(l) if l <= MAX_SMOOTH => Ok(l),
@@ -114,18 +123,12 @@ pub struct ParamArgs {
 }
 
 impl ParamArgs {
-    pub fn resolve(&self, model: &CandideModel) -> Result<Params, ParamsError> {
-        let mut p = match &self.params {
-            Some(path) => Params::load_json(model, path)?,
-            None => model.neutral_params(),
-        };
-        for a in &self.au {
-            p.assign(model, UnitKind::Au, a)?;
+    pub fn spec(&self) -> ParamSpec {
+        ParamSpec {
+            file: self.params.clone(),
+            au: self.au.clone(),
+            su: self.su.clone(),
         }
-        for s in &self.su {
-            p.assign(model, UnitKind::Su, s)?;
-        }
-        Ok(p)
     }
 }
 
@@ -151,6 +154,16 @@ pub struct SmoothArgs {
     /// run over their time].
     #[arg(long, value_parser = parse_smooth, value_name = "0|1|2")]
     pub smooth: Option<u32>,
+}
+
+impl LookArgs {
+    pub fn look(&self) -> Look {
+        Look {
+            texture: self.texture.clone(),
+            mesh: self.mesh.clone(),
+            smooth: self.smooth.smooth,
+        }
+    }
 }
 
 impl SmoothArgs {
@@ -206,50 +219,20 @@ pub struct SendArgs {
 }
 
 impl SendArgs {
-    /// The VMC format these arguments ask for.
-    pub fn vmc_format(&self) -> OscFormat {
-        OscFormat::Vmc(match self.blendshapes {
-            BlendshapeArg::Vrm => BlendshapeSet::Vrm,
-            BlendshapeArg::Arkit => BlendshapeSet::Arkit,
-            BlendshapeArg::Both => BlendshapeSet::Both,
-        })
-    }
-
-    pub fn osc_format(&self) -> OscFormat {
-        match self.osc_format {
-            OscFormatArg::Faceosc => OscFormat::FaceOsc,
-            OscFormatArg::Native => OscFormat::Native,
+    /// The senders these arguments ask for.
+    pub fn options(&self) -> SendOptions {
+        SendOptions {
+            vmc: self.vmc.clone(),
+            vmc_format: OscFormat::Vmc(match self.blendshapes {
+                BlendshapeArg::Vrm => BlendshapeSet::Vrm,
+                BlendshapeArg::Arkit => BlendshapeSet::Arkit,
+                BlendshapeArg::Both => BlendshapeSet::Both,
+            }),
+            osc: self.osc.clone(),
+            osc_format: match self.osc_format {
+                OscFormatArg::Faceosc => OscFormat::FaceOsc,
+                OscFormatArg::Native => OscFormat::Native,
+            },
         }
-    }
-
-    /// Starts a sender for each target given.
-    pub fn start(&self, model: &CandideModel) -> Result<Senders, SendError> {
-        self.start_senders(model, false)
-    }
-
-    /// The window's senders: VMC always (to the default target and off unless `--vmc`
-    /// is given, so the panel can switch it on), OSC where `--osc` is given.
-    pub fn start_for_window(&self, model: &CandideModel) -> Result<Senders, SendError> {
-        self.start_senders(model, true)
-    }
-
-    fn start_senders(&self, model: &CandideModel, vmc_always: bool) -> Result<Senders, SendError> {
-        let default_vmc = SendTarget {
-            host: "127.0.0.1".into(),
-            port: VMC_PORT,
-        };
-        let vmc = match &self.vmc {
-            Some(t) => Some((t.clone(), true)),
-            None => vmc_always.then_some((default_vmc, false)),
-        };
-        let osc = self.osc.clone().map(|t| (t, true));
-        let mut senders = Vec::new();
-        for (target, format) in [(vmc, self.vmc_format()), (osc, self.osc_format())] {
-            if let Some((t, enabled)) = target {
-                let encoder = OscEncoder::new(format, model);
-                senders.push(OscSender::start(format, encoder, t, enabled)?);
-            }
-        }
-        Ok(Senders::new(senders))
     }
 }

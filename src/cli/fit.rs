@@ -5,10 +5,10 @@ use std::path::{Path, PathBuf};
 
 use serde_json::{json, Value};
 
-use crate::candide::{CandideModel, DeformBasis, WfmError};
-use crate::data::{DataDirs, DataNotFound};
-use crate::fit::{CandideFitter, FitResult, FitSettings, History};
-use crate::imageio::load_rgb;
+use facemirror::candide::{CandideModel, DeformBasis, WfmError};
+use facemirror::data::{DataDirs, DataNotFound};
+use facemirror::fit::{CandideFitter, FitResult, FitSettings, History};
+use facemirror::imageio::load_rgb;
 
 #[derive(Debug, Clone, clap::Args)]
 pub struct FitArgs {
@@ -16,7 +16,7 @@ pub struct FitArgs {
     #[arg(long, value_name = "FILE.jsonl")]
     pub landmarks: PathBuf,
     /// Image size, for inputs that do not say it (recorded in the output).
-    #[arg(long, value_name = "WxH", value_parser = crate::cli::parse_size)]
+    #[arg(long, value_name = "WxH", value_parser = super::parse_size)]
     pub image_size: Option<(u32, u32)>,
     /// Output JSON lines: one params object per face.
     #[arg(long, value_name = "FILE.jsonl")]
@@ -34,7 +34,7 @@ pub struct FitArgs {
 #[derive(Debug, thiserror::Error)]
 pub enum FitCmdError {
     #[error(transparent)]
-    Stdout(#[from] crate::fileio::StdoutError),
+    Stdout(#[from] facemirror::fileio::StdoutError),
     #[error(transparent)]
     Data(#[from] DataNotFound),
     #[error(transparent)]
@@ -46,13 +46,13 @@ pub enum FitCmdError {
         source: std::io::Error,
     },
     #[error(transparent)]
-    Write(#[from] crate::fileio::WriteError),
+    Write(#[from] facemirror::fileio::WriteError),
     #[error(transparent)]
-    CreateFolder(#[from] crate::fileio::CreateFolderError),
+    CreateFolder(#[from] facemirror::fileio::CreateFolderError),
     #[error(transparent)]
-    Drawing(#[from] crate::fileio::DrawingError),
+    Drawing(#[from] facemirror::fileio::DrawingError),
     #[error(transparent)]
-    Image(#[from] crate::imageio::ImageLoadError),
+    Image(#[from] facemirror::imageio::ImageLoadError),
     #[error("{path}:{line}: {message}")]
     Line {
         path: PathBuf,
@@ -60,7 +60,7 @@ pub enum FitCmdError {
         message: String,
     },
     #[error(transparent)]
-    SomeFailed(#[from] crate::fileio::SomeFailed),
+    SomeFailed(#[from] facemirror::fileio::SomeFailed),
 }
 
 /// One face read from a landmarks file.
@@ -75,7 +75,7 @@ pub struct InputFace {
 
 /// Reads every face of a landmarks JSON-lines file.
 pub fn read_landmarks(path: &Path) -> Result<Vec<InputFace>, FitCmdError> {
-    let file = crate::fileio::check_regular(path, crate::fileio::MAX_TEXT_BYTES)
+    let file = facemirror::fileio::check_regular(path, facemirror::fileio::MAX_TEXT_BYTES)
         .and_then(|_| std::fs::File::open(path))
         .map_err(|source| FitCmdError::Read {
             path: path.to_path_buf(),
@@ -163,13 +163,13 @@ pub fn run(args: &FitArgs, data: &DataDirs) -> Result<(), FitCmdError> {
     let fitter = CandideFitter::new(&model, FitSettings::new(&model));
     let faces = read_landmarks(&args.landmarks)?;
     let all_sus: Vec<usize> = (0..model.sus.len()).collect();
-    let out_err = |source: std::io::Error| crate::fileio::WriteError {
+    let out_err = |source: std::io::Error| facemirror::fileio::WriteError {
         path: args.out.clone(),
         source,
     };
     let mut out = std::io::BufWriter::new(std::fs::File::create(&args.out).map_err(out_err)?);
     if let Some(d) = &args.draw {
-        crate::fileio::create_folder(d)?;
+        facemirror::fileio::create_folder(d)?;
     }
     let calibrated = if args.calibrate > 0 {
         let frames: Vec<Vec<[f64; 2]>> = faces
@@ -213,14 +213,14 @@ pub fn run(args: &FitArgs, data: &DataDirs) -> Result<(), FitCmdError> {
         writeln!(out, "{}", result_json(&model, face, &fit, size)).map_err(out_err)?;
         if let Some(d) = &args.draw {
             if let Err(e) = draw_mesh(&model, &basis, &fit, face, d) {
-                eprintln!("facemirror: {}", crate::fileio::error_line(&e));
+                eprintln!("facemirror: {}", facemirror::fileio::error_line(&e));
                 failed += 1;
             }
         }
     }
     out.flush().map_err(out_err)?;
     if failed > 0 {
-        return Err(FitCmdError::SomeFailed(crate::fileio::SomeFailed {
+        return Err(FitCmdError::SomeFailed(facemirror::fileio::SomeFailed {
             failed,
             total: faces.len(),
             what: "faces",
@@ -239,8 +239,8 @@ fn draw_mesh(
 ) -> Result<(), FitCmdError> {
     let path = PathBuf::from(&face.image);
     let mut img = load_rgb(&path)?;
-    let verts = crate::fit::project_vertices(basis, &fit.params);
-    draw_overlay(
+    let verts = facemirror::fit::project_vertices(basis, &fit.params);
+    facemirror::draw::fit_overlay(
         &mut img,
         &model.faces,
         &verts,
@@ -251,47 +251,5 @@ fn draw_mesh(
         .file_stem()
         .map_or("face".into(), |s| s.to_string_lossy().into_owned());
     let out = dir.join(format!("{stem}.png"));
-    Ok(crate::fileio::save_drawing(&img.into(), &out)?)
-}
-
-/// Mesh edges, model points and landmarks over an image.
-pub fn draw_overlay(
-    img: &mut image::RgbImage,
-    triangles: &[[u32; 3]],
-    verts: &[[f64; 2]],
-    model_points: &[[f64; 2]],
-    landmarks: &[[f64; 2]],
-) {
-    let (w, h) = (img.width() as i64, img.height() as i64);
-    let put = |img: &mut image::RgbImage, x: f64, y: f64, c: [u8; 3]| {
-        let (x, y) = (x.round() as i64, y.round() as i64);
-        if x >= 0 && y >= 0 && x < w && y < h {
-            img.put_pixel(x as u32, y as u32, image::Rgb(c));
-        }
-    };
-    for t in triangles {
-        for k in 0..3 {
-            let (a, b) = (verts[t[k] as usize], verts[t[(k + 1) % 3] as usize]);
-            let n = ((b[0] - a[0]).abs().max((b[1] - a[1]).abs()).ceil() as usize).clamp(1, 4000);
-            for i in 0..=n {
-                let s = i as f64 / n as f64;
-                put(
-                    img,
-                    a[0] + s * (b[0] - a[0]),
-                    a[1] + s * (b[1] - a[1]),
-                    [60, 220, 90],
-                );
-            }
-        }
-    }
-    let r = (w.max(h) / 300).max(1) as f64;
-    for (pts, c) in [(landmarks, [235u8, 40, 40]), (model_points, [60, 120, 255])] {
-        for p in pts {
-            for dy in -r as i64..=r as i64 {
-                for dx in -r as i64..=r as i64 {
-                    put(img, p[0] + dx as f64, p[1] + dy as f64, c);
-                }
-            }
-        }
-    }
+    Ok(facemirror::fileio::save_drawing(&img.into(), &out)?)
 }

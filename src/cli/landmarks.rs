@@ -1,20 +1,17 @@
 //! `facemirror landmarks`, `eval` and `train-asm`: 68 points for images, their accuracy on
 //! an annotated folder, and training the model.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
-use rayon::prelude::*;
 use serde_json::json;
 
-use crate::asm::{
-    nme, read_pts, AsmModel, AsmSettings, FaceBox, ModelFileError, PtsError, TrainSample,
-    TreeSettings,
-};
-use crate::detect::{equalize_hist, to_gray, CascadeError, DetectorChain, Rect, DEFAULT_CHAIN};
-use crate::detect_cmd::{expand_inputs, for_each_image, DetectCmdError, DrawnNames};
-use crate::imageio::{load_rgb, ImageLoadError};
-use crate::track::{
-    outline, rect_f64, FaceLandmarker, FaceLandmarks, ImageLandmarks, LandmarkerError,
+use facemirror::asm::{AsmModel, AsmSettings, ModelFileError, TreeSettings};
+use facemirror::detect::{CascadeError, DetectorChain, DEFAULT_CHAIN};
+use facemirror::draw::DrawnNames;
+use facemirror::imageio::{expand_inputs, for_each_image, InputsError};
+use facemirror::track::{
+    annotated_images, draw_landmarks, evaluate, faces68_dir, load_training_faces, FaceLandmarker,
+    LandmarkEvalError, LandmarkerError,
 };
 
 #[derive(Debug, Clone, clap::Args)]
@@ -103,7 +100,7 @@ pub struct TrainArgs {
 #[derive(Debug, thiserror::Error)]
 pub enum LandmarksCmdError {
     #[error(transparent)]
-    Stdout(#[from] crate::fileio::StdoutError),
+    Stdout(#[from] facemirror::fileio::StdoutError),
     #[error(transparent)]
     Landmarker(#[from] LandmarkerError),
     #[error(transparent)]
@@ -111,19 +108,13 @@ pub enum LandmarksCmdError {
     #[error(transparent)]
     Cascade(#[from] CascadeError),
     #[error(transparent)]
-    Inputs(#[from] DetectCmdError),
+    Inputs(#[from] InputsError),
     #[error(transparent)]
-    Image(#[from] ImageLoadError),
+    Eval(#[from] LandmarkEvalError),
     #[error(transparent)]
-    Pts(#[from] PtsError),
+    CreateFolder(#[from] facemirror::fileio::CreateFolderError),
     #[error(transparent)]
-    CreateFolder(#[from] crate::fileio::CreateFolderError),
-    #[error("{path}: no images with .pts files beside them")]
-    NoAnnotated { path: PathBuf },
-    #[error(transparent)]
-    Data(#[from] crate::data::DataNotFound),
-    #[error(transparent)]
-    SomeFailed(#[from] crate::fileio::SomeFailed),
+    SomeFailed(#[from] facemirror::fileio::SomeFailed),
 }
 
 fn round3(v: f64) -> f64 {
@@ -132,7 +123,7 @@ fn round3(v: f64) -> f64 {
 
 fn make_dir(d: &Option<PathBuf>) -> Result<(), LandmarksCmdError> {
     if let Some(d) = d {
-        crate::fileio::create_folder(d)?;
+        facemirror::fileio::create_folder(d)?;
     }
     Ok(())
 }
@@ -164,197 +155,40 @@ pub fn run_landmarks(args: &LandmarksArgs) -> Result<(), LandmarksCmdError> {
             "ms": round3(res.detect_ms + res.landmarks_ms),
         });
         let drawn = match &args.draw {
-            Some(d) => draw(rgb, &res, None, &d.join(names.get(f))),
+            Some(d) => facemirror::fileio::save_drawing(
+                &draw_landmarks(rgb, &res, None).into(),
+                &d.join(names.get(f)),
+            ),
             None => Ok(()),
         };
         (line.to_string(), drawn)
     });
     match failed? {
         0 => Ok(()),
-        failed => Err(LandmarksCmdError::SomeFailed(crate::fileio::SomeFailed {
-            failed,
-            total: files.len(),
-            what: "images",
-        })),
+        failed => Err(LandmarksCmdError::SomeFailed(
+            facemirror::fileio::SomeFailed {
+                failed,
+                total: files.len(),
+                what: "images",
+            },
+        )),
     }
-}
-
-/// Draws boxes (green outline), found points (green) and true points (red, if given).
-fn draw(
-    rgb: &image::RgbImage,
-    res: &ImageLandmarks,
-    truth: Option<&[[f64; 2]]>,
-    out: &Path,
-) -> Result<(), LandmarksCmdError> {
-    let mut img = rgb.clone();
-    let r = (img.width().max(img.height()) / 300).max(1) as i32;
-    let mut dot = |p: [f64; 2], c: [u8; 3]| {
-        let (cx, cy) = (p[0].round() as i32, p[1].round() as i32);
-        for y in cy - r..=cy + r {
-            for x in cx - r..=cx + r {
-                if x >= 0 && y >= 0 && (x as u32) < img.width() && (y as u32) < img.height() {
-                    img.put_pixel(x as u32, y as u32, image::Rgb(c));
-                }
-            }
-        }
-    };
-    if let Some(t) = truth {
-        for &p in t {
-            dot(p, [235, 40, 40]);
-        }
-    }
-    for f in &res.faces {
-        for &p in &f.fit.points {
-            dot(p, [40, 230, 60]);
-        }
-    }
-    let boxes: Vec<Rect> = res.faces.iter().map(|f| f.face_box).collect();
-    Ok(crate::detect_cmd::draw_boxes(&img, &boxes, out)?)
-}
-
-/// Images with a `.pts` file beside them, sorted.
-fn annotated(dir: &Path) -> Result<Vec<PathBuf>, LandmarksCmdError> {
-    let files = expand_inputs(&[dir.to_path_buf()])?;
-    let out: Vec<PathBuf> = files
-        .into_iter()
-        .filter(|f| f.with_extension("pts").is_file())
-        .collect();
-    if out.is_empty() {
-        return Err(LandmarksCmdError::NoAnnotated {
-            path: dir.to_path_buf(),
-        });
-    }
-    Ok(out)
-}
-
-/// The found face whose points best match the true points: the bounding boxes of the two
-/// overlap with IoU > 0.3. The points, not the detector's box, decide, since a box from a
-/// small or turned detection can be far from the face's outline while its points are right.
-pub fn matching_fit(faces: &[FaceLandmarks], truth: &[[f64; 2]]) -> Option<usize> {
-    let outlines: Vec<Rect> = faces.iter().map(|f| outline(&f.fit.points)).collect();
-    matching_face(&outlines, truth)
-}
-
-/// The face box that best matches the true points' bounding box (IoU > 0.3).
-pub fn matching_face(faces: &[Rect], truth: &[[f64; 2]]) -> Option<usize> {
-    let gt = outline(truth);
-    faces
-        .iter()
-        .enumerate()
-        .map(|(i, f)| (i, f.iou(&gt)))
-        .filter(|&(_, iou)| iou > 0.3)
-        .max_by(|a, b| a.1.total_cmp(&b.1))
-        .map(|(i, _)| i)
-}
-
-/// Accuracy figures over a set of faces.
-#[derive(Debug, Clone, PartialEq)]
-pub struct EvalSummary {
-    pub faces: usize,
-    pub mean: f64,
-    pub median: f64,
-    pub fail_008: f64,
-    pub fail_010: f64,
-    pub auc_008: f64,
-    pub detection_failures: usize,
-    pub median_ms: f64,
-    pub median_detect_ms: f64,
-    pub median_landmarks_ms: f64,
-}
-
-fn median(mut v: Vec<f64>) -> f64 {
-    crate::summary::median(&mut v)
-}
-
-impl EvalSummary {
-    /// `errors[i]` is a face's NME, `None` for a face not detected (an error of ∞).
-    pub fn new(errors: &[Option<f64>], ms: &[(f64, f64)]) -> EvalSummary {
-        let n = errors.len().max(1) as f64;
-        let e: Vec<f64> = errors.iter().map(|e| e.unwrap_or(f64::INFINITY)).collect();
-        let found: Vec<f64> = e.iter().copied().filter(|v| v.is_finite()).collect();
-        let fail = |t: f64| e.iter().filter(|&&v| v > t).count() as f64 / n;
-        // AUC of the cumulative error curve on [0, 0.08], normalised to 1.
-        let steps = 800;
-        let auc = (0..steps)
-            .map(|i| {
-                let t = 0.08 * (i as f64 + 0.5) / steps as f64;
-                e.iter().filter(|&&v| v <= t).count() as f64 / n
-            })
-            .sum::<f64>()
-            / steps as f64;
-        EvalSummary {
-            faces: errors.len(),
-            mean: found.iter().sum::<f64>() / found.len().max(1) as f64,
-            median: median(e.clone()),
-            fail_008: fail(0.08),
-            fail_010: fail(0.10),
-            auc_008: auc,
-            detection_failures: errors.iter().filter(|e| e.is_none()).count(),
-            median_ms: median(ms.iter().map(|m| m.0 + m.1).collect()),
-            median_detect_ms: median(ms.iter().map(|m| m.0).collect()),
-            median_landmarks_ms: median(ms.iter().map(|m| m.1).collect()),
-        }
-    }
-}
-
-/// Evaluates `lm` on every annotated image of `dir`, drawing into `draw` if given.
-pub fn evaluate(
-    lm: &FaceLandmarker,
-    dir: &Path,
-    draw_dir: Option<&Path>,
-    rotate: f64,
-) -> Result<EvalSummary, LandmarksCmdError> {
-    let files = annotated(dir)?;
-    let names = DrawnNames::new(&files);
-    let mut errors = Vec::new();
-    let mut ms = Vec::new();
-    for f in &files {
-        let mut truth = read_pts(&f.with_extension("pts"))?;
-        let mut rgb = load_rgb(f)?;
-        if rotate != 0.0 {
-            let (turned, to_turned) = crate::imageio::rotate_rgb(&rgb, rotate);
-            truth = truth.into_iter().map(&to_turned).collect();
-            rgb = turned;
-        }
-        let res = lm.run_rgb(&rgb);
-        let hit = matching_fit(&res.faces, &truth);
-        errors.push(hit.map(|i| nme(&res.faces[i].fit.points, &truth)));
-        if hit.is_some() {
-            ms.push((
-                res.detect_ms,
-                res.landmarks_ms / res.faces.len().max(1) as f64,
-            ));
-        }
-        if let Some(d) = draw_dir {
-            let mine = ImageLandmarks {
-                faces: hit.map(|i| vec![res.faces[i].clone()]).unwrap_or_default(),
-                ..res
-            };
-            draw(&rgb, &mine, Some(&truth), &d.join(names.get(f)))?;
-        }
-    }
-    Ok(EvalSummary::new(&errors, &ms))
-}
-
-fn default_faces_dir(
-    data: &crate::data::DataDirs,
-    which: &str,
-) -> Result<PathBuf, LandmarksCmdError> {
-    let manifest = data.find(&format!("faces68/{which}.manifest.txt"), "")?;
-    Ok(manifest.with_file_name(which))
 }
 
 /// `facemirror eval`.
-pub fn run_eval(args: &EvalArgs, data: &crate::data::DataDirs) -> Result<(), LandmarksCmdError> {
+pub fn run_eval(
+    args: &EvalArgs,
+    data: &facemirror::data::DataDirs,
+) -> Result<(), LandmarksCmdError> {
     let lm = FaceLandmarker::new(args.model.as_deref())?;
     let dir = match &args.data {
         Some(d) => d.clone(),
-        None => default_faces_dir(data, "val")?,
+        None => faces68_dir(data, "val")?,
     };
     make_dir(&args.draw)?;
     let s = evaluate(&lm, &dir, args.draw.as_deref(), args.rotate)?;
     if args.json {
-        crate::say!(
+        facemirror::say!(
             "{}",
             json!({
                 "data": dir.display().to_string(),
@@ -372,22 +206,22 @@ pub fn run_eval(args: &EvalArgs, data: &crate::data::DataDirs) -> Result<(), Lan
             })
         )?;
     } else {
-        crate::say!("{} ({} faces)", dir.display(), s.faces)?;
+        facemirror::say!("{} ({} faces)", dir.display(), s.faces)?;
         if args.rotate != 0.0 {
-            crate::say!("  every photo turned by {}°", args.rotate)?;
+            facemirror::say!("  every photo turned by {}°", args.rotate)?;
         }
-        crate::say!("  NME = mean point error / outer-eye-corner distance (points 37, 46)")?;
-        crate::say!("  mean NME (detected faces)   {:.4}", s.mean)?;
-        crate::say!("  median NME                  {:.4}", s.median)?;
-        crate::say!("  failures (NME > 0.08)       {:.1} %", s.fail_008 * 100.0)?;
-        crate::say!("  failures (NME > 0.10)       {:.1} %", s.fail_010 * 100.0)?;
-        crate::say!("  AUC @ 0.08                  {:.3}", s.auc_008)?;
-        crate::say!(
+        facemirror::say!("  NME = mean point error / outer-eye-corner distance (points 37, 46)")?;
+        facemirror::say!("  mean NME (detected faces)   {:.4}", s.mean)?;
+        facemirror::say!("  median NME                  {:.4}", s.median)?;
+        facemirror::say!("  failures (NME > 0.08)       {:.1} %", s.fail_008 * 100.0)?;
+        facemirror::say!("  failures (NME > 0.10)       {:.1} %", s.fail_010 * 100.0)?;
+        facemirror::say!("  AUC @ 0.08                  {:.3}", s.auc_008)?;
+        facemirror::say!(
             "  detection failures          {} ({:.1} %)",
             s.detection_failures,
             100.0 * s.detection_failures as f64 / s.faces.max(1) as f64
         )?;
-        crate::say!(
+        facemirror::say!(
             "  median ms per face          {:.2} (detect {:.2} + landmarks {:.2})",
             s.median_ms,
             s.median_detect_ms,
@@ -397,41 +231,16 @@ pub fn run_eval(args: &EvalArgs, data: &crate::data::DataDirs) -> Result<(), Lan
     Ok(())
 }
 
-/// Loads annotated faces and finds each one's box with `chain`.
-pub fn load_training_faces(
-    files: &[PathBuf],
-    chain: &DetectorChain,
-    progress: impl Fn() + Sync,
-) -> Result<Vec<TrainSample>, LandmarksCmdError> {
-    files
-        .par_iter()
-        .map(|f| {
-            let points = read_pts(&f.with_extension("pts"))?;
-            let gray = to_gray(&load_rgb(f)?);
-            let found = chain.detect_first(&equalize_hist(&gray));
-            let face_box = found.and_then(|d| {
-                matching_face(&d.faces, &points).map(|i| FaceBox {
-                    rect: rect_f64(d.faces[i]),
-                    cascade: d.cascade,
-                })
-            });
-            progress();
-            Ok(TrainSample {
-                gray,
-                points,
-                face_box,
-            })
-        })
-        .collect()
-}
-
 /// `facemirror train-asm`.
-pub fn run_train(args: &TrainArgs, data: &crate::data::DataDirs) -> Result<(), LandmarksCmdError> {
+pub fn run_train(
+    args: &TrainArgs,
+    data: &facemirror::data::DataDirs,
+) -> Result<(), LandmarksCmdError> {
     let dir = match &args.data {
         Some(d) => d.clone(),
-        None => default_faces_dir(data, "train")?,
+        None => faces68_dir(data, "train")?,
     };
-    let mut files = annotated(&dir)?;
+    let mut files = annotated_images(&dir)?;
     if let Some(n) = args.limit {
         files.truncate(n.max(1));
     }
@@ -494,7 +303,7 @@ pub fn run_train(args: &TrainArgs, data: &crate::data::DataDirs) -> Result<(), L
         model.refiner = None;
     }
     if let Some(parent) = args.out.parent().filter(|p| !p.as_os_str().is_empty()) {
-        crate::fileio::create_folder(parent)?;
+        facemirror::fileio::create_folder(parent)?;
     }
     model.save(&args.out)?;
     eprintln!(

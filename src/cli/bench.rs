@@ -4,11 +4,12 @@
 
 use std::time::Instant;
 
-use crate::candide::UnitKind;
-use crate::cli::{parse_size, MAX_SMOOTH};
-use crate::data::DataDirs;
-use crate::render::{Gpu, OrbitCamera, RenderError, SnapshotOptions, Snapshotter};
-use crate::scene::{HeadScene, SceneError};
+use super::parse_size;
+use facemirror::candide::UnitKind;
+use facemirror::candide::MAX_SMOOTH;
+use facemirror::data::DataDirs;
+use facemirror::render::{Gpu, OrbitCamera, RenderError, SnapshotOptions, Snapshotter};
+use facemirror::scene::{HeadScene, SceneError};
 
 #[derive(Debug, Clone, clap::Args)]
 pub struct BenchArgs {
@@ -23,14 +24,14 @@ pub struct BenchArgs {
 #[derive(Debug, thiserror::Error)]
 pub enum BenchError {
     #[error(transparent)]
-    Stdout(#[from] crate::fileio::StdoutError),
+    Stdout(#[from] facemirror::fileio::StdoutError),
     #[error(transparent)]
     Scene(#[from] SceneError),
     #[error(transparent)]
     Render(#[from] RenderError),
 }
 
-pub use crate::summary::median;
+use facemirror::summary::median;
 
 pub fn run(data: &DataDirs, args: &BenchArgs) -> Result<(), BenchError> {
     let coarse = HeadScene::load(data, None, None)?;
@@ -63,8 +64,8 @@ pub fn run(data: &DataDirs, args: &BenchArgs) -> Result<(), BenchError> {
             variants.push((format!("smooth {level}, {aa}"), level, msaa));
         }
     }
-    crate::say!("adapter: {}", gpu.describe())?;
-    crate::say!(
+    facemirror::say!("adapter: {}", gpu.describe())?;
+    facemirror::say!(
         "frame {width}x{height}, {} frames each, interleaved, submit to completion",
         args.frames
     )?;
@@ -87,7 +88,7 @@ pub fn run(data: &DataDirs, args: &BenchArgs) -> Result<(), BenchError> {
             times[i].push(t.elapsed().as_secs_f64() * 1e3);
         }
     }
-    crate::say!(
+    facemirror::say!(
         "{:<22} {:>9} {:>9} {:>7}",
         "variant",
         "head ms",
@@ -99,7 +100,7 @@ pub fn run(data: &DataDirs, args: &BenchArgs) -> Result<(), BenchError> {
         let h = median(&mut times[i]);
         let e = median(&mut empties[i]);
         heads.push(h);
-        crate::say!("{name:<22} {h:>9.3} {e:>9.3} {:>7.2}", h / e)?;
+        facemirror::say!("{name:<22} {h:>9.3} {e:>9.3} {:>7.2}", h / e)?;
     }
     // What smoothing costs: each level's head frame over level 0's, MSAA alike.
     for (i, &(_, level, msaa)) in variants.iter().enumerate() {
@@ -111,7 +112,7 @@ pub fn run(data: &DataDirs, args: &BenchArgs) -> Result<(), BenchError> {
             .position(|&(_, l, m)| l == 0 && m == msaa)
             .map_or(f64::NAN, |j| heads[j]);
         let aa = if msaa > 1 { "4x MSAA" } else { "no MSAA" };
-        crate::say!("smooth {level} / smooth 0, {aa}: {:.2}", heads[i] / base)?;
+        facemirror::say!("smooth {level} / smooth 0, {aa}: {:.2}", heads[i] / base)?;
     }
     Ok(())
 }

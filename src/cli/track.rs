@@ -7,16 +7,16 @@ use std::path::PathBuf;
 
 use serde_json::json;
 
-use crate::asm::N_POINTS;
-use crate::candide::{CandideModel, Params};
-use crate::capture::{open_input, CaptureError};
-use crate::data::DataDirs;
-use crate::detect::to_gray;
-use crate::fit::{CandideFitter, FitSettings};
-use crate::render::{Gpu, OrbitCamera, SnapshotOptions, Snapshotter};
-use crate::scene::HeadScene;
-use crate::track::{FaceLandmarker, TrackResult, Tracker, TrackerSettings};
-use crate::video_out::{FrameComposer, VideoWriter};
+use facemirror::asm::N_POINTS;
+use facemirror::candide::{CandideModel, Params};
+use facemirror::capture::{open_input, CaptureError};
+use facemirror::data::DataDirs;
+use facemirror::detect::to_gray;
+use facemirror::fit::{CandideFitter, FitSettings};
+use facemirror::render::{Gpu, OrbitCamera, SnapshotOptions, Snapshotter};
+use facemirror::scene::HeadScene;
+use facemirror::track::{FaceLandmarker, TrackResult, Tracker, TrackerSettings};
+use facemirror::video_out::{FrameComposer, VideoWriter};
 
 #[derive(Debug, Clone, clap::Args)]
 pub struct TrackArgs {
@@ -73,21 +73,21 @@ pub struct TrackArgs {
 #[derive(Debug, thiserror::Error)]
 pub enum TrackCmdError {
     #[error(transparent)]
-    Stdout(#[from] crate::fileio::StdoutError),
+    Stdout(#[from] facemirror::fileio::StdoutError),
     #[error(transparent)]
     Capture(#[from] CaptureError),
     #[error(transparent)]
-    Landmarker(#[from] crate::track::LandmarkerError),
+    Landmarker(#[from] facemirror::track::LandmarkerError),
     #[error(transparent)]
-    Scene(#[from] crate::scene::SceneError),
+    Scene(#[from] facemirror::scene::SceneError),
     #[error(transparent)]
-    Render(#[from] crate::render::RenderError),
+    Render(#[from] facemirror::render::RenderError),
     #[error(transparent)]
-    Output(#[from] crate::fileio::WriteError),
+    Output(#[from] facemirror::fileio::WriteError),
     #[error(transparent)]
-    CreateFolder(#[from] crate::fileio::CreateFolderError),
+    CreateFolder(#[from] facemirror::fileio::CreateFolderError),
     #[error(transparent)]
-    SomeFailed(#[from] crate::fileio::SomeFailed),
+    SomeFailed(#[from] facemirror::fileio::SomeFailed),
     #[error("{path}: the video ended after {got} of the {expected} frames its header announces ({lacking} missing; the rows for the frames read are written)")]
     ShortVideo {
         path: PathBuf,
@@ -96,15 +96,15 @@ pub enum TrackCmdError {
         lacking: usize,
     },
     #[error(transparent)]
-    Send(#[from] crate::send::SendError),
+    Send(#[from] facemirror::send::SendError),
     #[error(transparent)]
-    Gltf(#[from] crate::candide::GltfError),
+    Gltf(#[from] facemirror::candide::GltfError),
     #[error(transparent)]
-    Video(#[from] crate::video_out::VideoError),
+    Video(#[from] facemirror::video_out::VideoError),
     #[error("{path}: no face was found in any frame; {what} not written")]
     NoFace { path: PathBuf, what: String },
     #[error("{}: nothing could be sent (said above); the rows are written", .0.destination())]
-    NotSent(crate::send::SendProblem),
+    NotSent(facemirror::send::SendProblem),
     #[error("stopped by a signal after {frames} frames; the rows of those frames are written")]
     Interrupted { frames: usize },
 }
@@ -209,13 +209,13 @@ pub fn run(args: &TrackArgs, data: &DataDirs) -> Result<(), TrackCmdError> {
     let mut tracker = Tracker::new(&landmarker, &fitter, model.neutral_params(), settings);
     let out_path = args.out.clone().unwrap_or_else(|| PathBuf::from("-"));
     let out_err = |source: std::io::Error| {
-        TrackCmdError::from(crate::fileio::WriteError {
+        TrackCmdError::from(facemirror::fileio::WriteError {
             path: out_path.clone(),
             source,
         })
     };
     let mut out = match &args.out {
-        Some(p) => RowSink::File(crate::fileio::AtomicFile::create(p).map_err(out_err)?),
+        Some(p) => RowSink::File(facemirror::fileio::AtomicFile::create(p).map_err(out_err)?),
         None => RowSink::Stdout(std::io::BufWriter::new(std::io::stdout())),
     };
     // SIGINT and SIGTERM end the loop between frames, so the file gets whole rows.
@@ -226,7 +226,7 @@ pub fn run(args: &TrackArgs, data: &DataDirs) -> Result<(), TrackCmdError> {
     // Built once: the head is drawn many times.
     let shooter = match &args.screenshots {
         Some(d) => {
-            crate::fileio::create_folder(d)?;
+            facemirror::fileio::create_folder(d)?;
             let gpu = Gpu::headless()?;
             let options = SnapshotOptions {
                 width: 480,
@@ -249,9 +249,9 @@ pub fn run(args: &TrackArgs, data: &DataDirs) -> Result<(), TrackCmdError> {
     } else {
         indicatif::ProgressBar::new(source.len_hint().unwrap_or(0) as u64)
     };
-    let senders = args.send.start(model)?;
+    let senders = args.send.options().start(model)?;
     let mut performance = args.gltf.as_ref().map(|_| PerformanceRecorder::new(model));
-    let mut pacer = crate::send::FramePacer::default();
+    let mut pacer = facemirror::send::FramePacer::default();
     let (mut failed, mut total) = (0, 0);
     while let Some(frame) = source.next_frame() {
         if stop.load(std::sync::atomic::Ordering::Relaxed) {
@@ -262,7 +262,7 @@ pub fn run(args: &TrackArgs, data: &DataDirs) -> Result<(), TrackCmdError> {
         let frame = match frame {
             Ok(f) => f,
             Err(e) => {
-                bar.suspend(|| eprintln!("facemirror: {}", crate::fileio::error_line(&e)));
+                bar.suspend(|| eprintln!("facemirror: {}", facemirror::fileio::error_line(&e)));
                 failed += 1;
                 continue;
             }
@@ -288,7 +288,7 @@ pub fn run(args: &TrackArgs, data: &DataDirs) -> Result<(), TrackCmdError> {
                 std::thread::sleep(wait.min(std::time::Duration::from_millis(50)));
             }
             let size = frame.image.dimensions();
-            senders.offer(&crate::send::FaceFrame::new(
+            senders.offer(&facemirror::send::FaceFrame::new(
                 &result,
                 tracker.calibrated,
                 size,
@@ -313,8 +313,8 @@ pub fn run(args: &TrackArgs, data: &DataDirs) -> Result<(), TrackCmdError> {
             if frame.index.is_multiple_of(args.every) {
                 let img = snapshotter.frame(gpu, &result.params, &OrbitCamera::default())?;
                 let path = dir.join(format!("head_{:06}.png", frame.index));
-                crate::fileio::save_image(&img.into(), &path).map_err(|source| {
-                    crate::fileio::WriteError {
+                facemirror::fileio::save_image(&img.into(), &path).map_err(|source| {
+                    facemirror::fileio::WriteError {
                         path: path.clone(),
                         source,
                     }
@@ -350,7 +350,7 @@ pub fn run(args: &TrackArgs, data: &DataDirs) -> Result<(), TrackCmdError> {
         return Err(TrackCmdError::Interrupted { frames: total });
     }
     if failed > 0 {
-        return Err(TrackCmdError::SomeFailed(crate::fileio::SomeFailed {
+        return Err(TrackCmdError::SomeFailed(facemirror::fileio::SomeFailed {
             failed,
             total,
             what: "frames",
@@ -375,9 +375,9 @@ pub fn run(args: &TrackArgs, data: &DataDirs) -> Result<(), TrackCmdError> {
 }
 
 /// Where the rows go: a file written whole (renamed into place at the end) or standard
-/// output, whose failures are [`crate::fileio::StdoutError`]s (a closed pipe ends quietly).
+/// output, whose failures are [`facemirror::fileio::StdoutError`]s (a closed pipe ends quietly).
 enum RowSink {
-    File(crate::fileio::AtomicFile),
+    File(facemirror::fileio::AtomicFile),
     Stdout(std::io::BufWriter<std::io::Stdout>),
 }
 
@@ -390,7 +390,7 @@ impl RowSink {
         match self {
             RowSink::File(f) => writeln!(f, "{line}").map_err(file_err),
             RowSink::Stdout(s) => {
-                writeln!(s, "{line}").map_err(|e| crate::fileio::StdoutError(e).into())
+                writeln!(s, "{line}").map_err(|e| facemirror::fileio::StdoutError(e).into())
             }
         }
     }
@@ -401,7 +401,9 @@ impl RowSink {
     ) -> Result<(), TrackCmdError> {
         match self {
             RowSink::File(f) => f.commit().map_err(file_err),
-            RowSink::Stdout(mut s) => s.flush().map_err(|e| crate::fileio::StdoutError(e).into()),
+            RowSink::Stdout(mut s) => s
+                .flush()
+                .map_err(|e| facemirror::fileio::StdoutError(e).into()),
         }
     }
 }
@@ -409,7 +411,7 @@ impl RowSink {
 /// The keyframes of `track --gltf`: every frame's AUs and rotation, a lost frame holding
 /// the last tracked pose, and the SUs' mean over the tracked frames for the base.
 struct PerformanceRecorder {
-    keys: crate::candide::Performance,
+    keys: facemirror::candide::Performance,
     last: Params,
     su_sum: Vec<f64>,
     tracked: usize,
@@ -442,7 +444,7 @@ impl PerformanceRecorder {
         path: &std::path::Path,
         scene: &HeadScene,
         tracker: &Tracker,
-    ) -> Result<(), crate::candide::GltfError> {
+    ) -> Result<(), facemirror::candide::GltfError> {
         let mut base = scene.model.neutral_params();
         if tracker.calibrated {
             base.su = tracker.su.clone();
@@ -450,15 +452,15 @@ impl PerformanceRecorder {
             let n = self.tracked as f64;
             base.su = self.su_sum.iter().map(|s| (s / n) as f32).collect();
         }
-        let head = crate::candide::GltfHead {
+        let head = facemirror::candide::GltfHead {
             model: &scene.model,
             head: &scene.head,
             params: &base,
             texture: &scene.texture,
             skin: scene.skin,
-            hair: crate::candide::HAIR_COLOUR,
+            hair: facemirror::candide::HAIR_COLOUR,
             animation: Some(&self.keys),
         };
-        crate::candide::write_gltf(path, &head)
+        facemirror::candide::write_gltf(path, &head)
     }
 }
