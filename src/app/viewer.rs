@@ -6,19 +6,13 @@
 //! screenshot, `Space` pauses the demo, `Esc` or `Q` quits.
 
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
 use std::time::{Duration, Instant, SystemTime};
 
-use winit::application::ApplicationHandler;
-use winit::event::{ElementState, WindowEvent};
-use winit::event_loop::{ActiveEventLoop, ControlFlow, EventLoop};
+use winit::event_loop::EventLoop;
 use winit::keyboard::{Key, NamedKey};
-use winit::window::{Window, WindowId};
 
-use super::orbit_input::OrbitInput;
-use super::pipeline::RateMeter;
 use super::window::{
-    offscreen_like, read_back, save_screenshot, screenshot_path, window_key, WindowError, WindowKey,
+    run_window, save_screenshot, After, Pace, Presented, WindowApp, WindowSettings,
 };
 use crate::candide::{CandideModel, ParamSpec, Params, ParamsError};
 use crate::data::DataDirs;
@@ -86,20 +80,18 @@ pub fn run_viewer(data: &DataDirs, args: &ViewOptions) -> Result<(), ViewerError
         paused_at: 0.0,
         camera: OrbitCamera::default(),
         wireframe: Wireframe::Off,
-        state: None,
-        error: None,
-        mouse: OrbitInput::default(),
-        fps: RateMeter::new(),
-        drawn: 0,
-        exit_after: args.exit_after,
-        screenshot_on_exit: args.screenshot_on_exit.clone(),
+        renderer: None,
         last_check: Instant::now(),
+        counting: args.exit_after.is_some(),
     };
-    event_loop.run_app(&mut app).map_err(WindowError::from)?;
-    match app.error {
-        Some(e) => Err(e),
-        None => Ok(()),
-    }
+    let settings = WindowSettings {
+        title: "facemirror".into(),
+        size: (900.0, 900.0),
+        exit_after: args.exit_after,
+        deadline: None,
+        screenshot_on_exit: args.screenshot_on_exit.clone(),
+    };
+    run_window(event_loop, &mut app, settings)
 }
 
 fn headless_fallback(
@@ -139,11 +131,6 @@ fn save_png(image: &image::RgbaImage, path: &Path) -> Result<(), ViewerError> {
     Ok(save_screenshot(image.clone().into(), path)?)
 }
 
-struct WindowState {
-    screen: WindowSurface,
-    renderer: HeadRenderer,
-}
-
 struct Viewer {
     scene: HeadScene,
     params_file: Option<PathBuf>,
@@ -156,15 +143,15 @@ struct Viewer {
     paused_at: f32,
     camera: OrbitCamera,
     wireframe: Wireframe,
-    state: Option<WindowState>,
-    error: Option<ViewerError>,
-    mouse: OrbitInput,
-    fps: RateMeter,
-    drawn: u64,
-    exit_after: Option<u64>,
-    screenshot_on_exit: Option<PathBuf>,
+    /// Made once the window is up.
+    renderer: Option<HeadRenderer>,
     last_check: Instant,
+    /// The run quits after N frames: they are drawn one after another.
+    counting: bool,
 }
+
+/// How often a params file is looked at for changes.
+const PARAMS_CHECK: Duration = Duration::from_millis(500);
 
 impl Viewer {
     fn demo_time(&self) -> f32 {
@@ -209,7 +196,7 @@ impl Viewer {
         let Some(path) = &self.params_file else {
             return;
         };
-        if self.last_check.elapsed() < Duration::from_millis(500) {
+        if self.last_check.elapsed() < PARAMS_CHECK {
             return;
         }
         self.last_check = Instant::now();
@@ -228,42 +215,88 @@ impl Viewer {
         }
     }
 
-    fn fail(&mut self, event_loop: &ActiveEventLoop, e: ViewerError) {
-        self.error = Some(e);
-        event_loop.exit();
+    fn mode(&self) -> &'static str {
+        match (self.demo, self.paused) {
+            (true, true) => "demo (paused)",
+            (true, false) => "demo",
+            (false, _) => "params",
+        }
+    }
+}
+
+impl WindowApp for Viewer {
+    type Frame = Params;
+    type Error = ViewerError;
+
+    fn samples(&self, _adapter: &wgpu::AdapterInfo) -> u32 {
+        4
     }
 
-    fn create_window(&mut self, event_loop: &ActiveEventLoop) -> Result<WindowState, ViewerError> {
-        let attrs = Window::default_attributes()
-            .with_title("facemirror")
-            .with_inner_size(winit::dpi::LogicalSize::new(900.0, 900.0));
-        let window = Arc::new(event_loop.create_window(attrs).map_err(WindowError::from)?);
-        let screen = WindowSurface::new(window, |_| 4)?;
-        let renderer = HeadRenderer::new(
+    fn start(&mut self, screen: &WindowSurface) -> Result<(), ViewerError> {
+        self.renderer = Some(HeadRenderer::new(
             &screen.gpu,
             &self.scene.head,
             &self.scene.texture,
             self.scene.skin,
             screen.format(),
             screen.samples,
-        );
-        Ok(WindowState { screen, renderer })
+        ));
+        Ok(())
     }
 
-    /// Records this frame of the head (deformation and draws) into `target` with
-    /// `targets`' depth and MSAA.
+    fn camera(&mut self) -> &mut OrbitCamera {
+        &mut self.camera
+    }
+
+    fn next_wireframe(&mut self) {
+        self.wireframe = self.wireframe.next();
+    }
+
+    fn key(&mut self, key: &Key) {
+        match key {
+            Key::Named(NamedKey::Space) => {
+                self.paused_at = self.demo_time();
+                self.paused = !self.paused;
+                if !self.paused {
+                    self.started = Instant::now() - Duration::from_secs_f32(self.paused_at);
+                }
+            }
+            Key::Character(c) if c.eq_ignore_ascii_case("d") => {
+                self.demo = !self.demo || self.fixed.is_none();
+            }
+            _ => {}
+        }
+    }
+
+    fn frame(&mut self, screen: &WindowSurface, fps: f32) -> Option<Params> {
+        self.reload_params();
+        let (params, label) = self.current_params();
+        screen.window.set_title(&format!(
+            "facemirror — {}: {label} — {fps:.0} fps — drag orbit, wheel zoom, R reset, W wireframe, S screenshot",
+            self.mode()
+        ));
+        Some(params)
+    }
+
+    /// The head's deformation and draws, with `targets`' depth and MSAA.
     fn encode(
-        &self,
-        st: &WindowState,
+        &mut self,
+        screen: &WindowSurface,
         params: &Params,
         targets: &FrameTargets,
-        target: &wgpu::TextureView,
-    ) -> wgpu::CommandBuffer {
-        let sc = &st.screen;
-        let aspect = sc.config.width as f32 / sc.config.height as f32;
-        let mut encoder = sc.gpu.device.create_command_encoder(&Default::default());
-        st.renderer.update(
-            &sc.gpu,
+        target: &wgpu::Texture,
+    ) -> Vec<wgpu::CommandBuffer> {
+        let Some(renderer) = &self.renderer else {
+            return Vec::new();
+        };
+        let aspect = targets.width as f32 / targets.height.max(1) as f32;
+        let view = target.create_view(&Default::default());
+        let mut encoder = screen
+            .gpu
+            .device
+            .create_command_encoder(&Default::default());
+        renderer.update(
+            &screen.gpu,
             &mut encoder,
             params,
             &self.camera,
@@ -271,158 +304,35 @@ impl Viewer {
             self.wireframe == Wireframe::Only,
         );
         {
-            let mut pass = targets.begin_pass(&mut encoder, target, BACKGROUND);
-            st.renderer.draw(&mut pass, self.wireframe);
+            let mut pass = targets.begin_pass(&mut encoder, &view, BACKGROUND);
+            renderer.draw(&mut pass, self.wireframe);
         }
-        encoder.finish()
+        vec![encoder.finish()]
     }
 
-    fn redraw(&mut self) -> Result<(), ViewerError> {
-        self.reload_params();
-        let (params, label) = self.current_params();
-        let Some(st) = &self.state else {
-            return Ok(());
-        };
-        let Some(frame) = st.screen.next_frame() else {
-            return Ok(());
-        };
-        let view = frame.texture.create_view(&Default::default());
-        let buffer = self.encode(st, &params, &st.screen.targets, &view);
-        st.screen.gpu.queue.submit([buffer]);
-        st.screen.present(frame);
-
-        let fps = self.fps.tick();
-        let mode = if self.demo {
-            if self.paused {
-                "demo (paused)"
-            } else {
-                "demo"
-            }
-        } else {
-            "params"
-        };
-        st.screen
-            .window
-            .set_title(&format!("facemirror — {mode}: {label} — {fps:.0} fps — drag orbit, wheel zoom, R reset, W wireframe, S screenshot"));
-        Ok(())
-    }
-
-    /// Draws the frame again off screen with the window's renderer and saves it.
-    fn screenshot(&self, path: &Path) -> Result<(), ViewerError> {
-        let Some(st) = &self.state else { return Ok(()) };
-        let (params, _) = self.current_params();
-        let off = offscreen_like(&st.screen)?;
-        let buffer = self.encode(st, &params, &off.targets, &off.view);
-        let image = read_back(&st.screen.gpu, &off, vec![buffer])?;
-        save_png(&image, path)?;
-        crate::say!("saved {}", path.display())?;
-        Ok(())
-    }
-
-    /// Quits, saving `--screenshot-on-exit` first.
-    fn quit(&mut self, event_loop: &ActiveEventLoop) {
-        if let Some(path) = self.screenshot_on_exit.take() {
-            if let Err(e) = self.screenshot(&path) {
-                self.error = Some(e);
-            }
-        }
-        event_loop.exit();
-    }
-
-    fn key(&mut self, event_loop: &ActiveEventLoop, key: &Key) {
-        match (window_key(key), key) {
-            (Some(WindowKey::Quit), _) => self.quit(event_loop),
-            (Some(WindowKey::ResetView), _) => self.camera = OrbitCamera::default(),
-            (Some(WindowKey::Wireframe), _) => self.wireframe = self.wireframe.next(),
-            (Some(WindowKey::Screenshot), _) => {
-                if let Err(e) = self.screenshot(&screenshot_path()) {
-                    eprintln!("facemirror: {}", crate::fileio::error_line(&e));
-                }
-            }
-            (None, Key::Named(NamedKey::Space)) => {
-                self.paused_at = self.demo_time();
-                self.paused = !self.paused;
-                if !self.paused {
-                    self.started = Instant::now() - Duration::from_secs_f32(self.paused_at);
-                }
-            }
-            (None, Key::Character(c)) if c.eq_ignore_ascii_case("d") => {
-                self.demo = !self.demo || self.fixed.is_none();
-            }
-            _ => {}
-        }
-    }
-}
-
-impl ApplicationHandler for Viewer {
-    fn resumed(&mut self, event_loop: &ActiveEventLoop) {
-        if self.state.is_some() {
-            return;
-        }
-        match self.create_window(event_loop) {
-            Ok(s) => self.state = Some(s),
-            Err(e) => self.fail(event_loop, e),
+    fn presented(&mut self, _: &mut WindowSurface, _: &Params, _: Presented) -> After {
+        After {
+            counted: true,
+            screenshot: false,
         }
     }
 
-    fn window_event(&mut self, event_loop: &ActiveEventLoop, _id: WindowId, event: WindowEvent) {
-        let height = self
-            .state
-            .as_ref()
-            .map_or(1.0, |s| s.screen.config.height as f32);
-        let mut changed = self
-            .mouse
-            .handle(&event, &mut self.camera, height, |_| true);
-        match event {
-            WindowEvent::CloseRequested => self.quit(event_loop),
-            WindowEvent::Resized(size) => {
-                if let Some(st) = &mut self.state {
-                    st.screen.resize(size.width, size.height);
-                }
-                changed = true;
-            }
-            WindowEvent::RedrawRequested => {
-                if let Err(e) = self.redraw() {
-                    self.fail(event_loop, e);
-                } else if self.state.is_some() {
-                    self.drawn += 1;
-                    if self.exit_after.is_some_and(|n| self.drawn >= n) {
-                        self.quit(event_loop);
-                    }
-                }
-            }
-            WindowEvent::KeyboardInput { event, .. } if event.state == ElementState::Pressed => {
-                self.key(event_loop, &event.logical_key);
-                changed = true;
-            }
-            _ => {}
-        }
-        if changed {
-            if let Some(st) = &self.state {
-                st.screen.window.request_redraw();
-            }
-        }
-    }
-
-    fn about_to_wait(&mut self, event_loop: &ActiveEventLoop) {
+    fn pace(&mut self) -> Pace {
         // The demo animates: draw again after this frame (presentation paces it with
-        // vsync). A still view sleeps until input, or polls a params file twice a second.
-        // A run that quits after N frames draws them one after another.
-        let animating = (self.demo && !self.paused) || self.exit_after.is_some();
-        if animating {
-            event_loop.set_control_flow(ControlFlow::Wait);
-            if let Some(st) = &self.state {
-                st.screen.window.request_redraw();
-            }
-        } else if self.params_file.is_some() {
-            event_loop.set_control_flow(ControlFlow::WaitUntil(
-                Instant::now() + Duration::from_millis(500),
-            ));
-            if let Some(st) = &self.state {
-                st.screen.window.request_redraw();
-            }
-        } else {
-            event_loop.set_control_flow(ControlFlow::Wait);
+        // vsync). A run that quits after N frames draws them one after another. A still
+        // view sleeps until input, or wakes to look at a params file twice a second.
+        if (self.demo && !self.paused) || self.counting {
+            return Pace {
+                redraw: true,
+                wake_at: None,
+            };
+        }
+        match &self.params_file {
+            Some(_) => Pace {
+                redraw: self.last_check.elapsed() >= PARAMS_CHECK,
+                wake_at: Some(self.last_check + PARAMS_CHECK),
+            },
+            None => Pace::default(),
         }
     }
 }
