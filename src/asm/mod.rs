@@ -10,6 +10,7 @@ mod pca;
 mod procrustes;
 mod pts;
 mod ridge;
+mod train;
 mod trees;
 
 pub use descriptor::{describe, FloatImage, ImagePyramid, DESCRIPTOR_LEN};

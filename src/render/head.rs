@@ -1,4 +1,5 @@
-//! The head renderer: mesh buffers, the blendshape storage buffers, pipelines and draws.
+//! The head renderer: mesh buffers, the blendshape storage buffers, and draws (the
+//! layouts and pipelines are in `pipelines`).
 //!
 //! Per frame only the uniforms and the list of active unit weights are written; the mesh
 //! and the deltas stay on the GPU from creation on. [`HeadRenderer::update`] also runs the
@@ -11,11 +12,9 @@ use wgpu::util::DeviceExt;
 
 use crate::candide::{HeadMesh, Params};
 
+use super::pipelines::{HeadPipelines, VertexAttrs};
+use super::targets::COLOR_FORMAT;
 use super::{Gpu, OrbitCamera};
-
-/// The colour format of headless renders and screenshots (sRGB-encoded 8-bit RGBA).
-pub const COLOR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8UnormSrgb;
-pub const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
 
 /// How the CANDIDE triangles are drawn.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -71,88 +70,6 @@ pub struct GpuVertex {
     pub clip: [f32; 4],
 }
 
-/// Multisampled colour (when MSAA is on) and depth attachments of one size.
-pub struct FrameTargets {
-    pub width: u32,
-    pub height: u32,
-    pub samples: u32,
-    msaa: Option<wgpu::TextureView>,
-    depth: wgpu::TextureView,
-}
-
-impl FrameTargets {
-    pub fn new(
-        device: &wgpu::Device,
-        width: u32,
-        height: u32,
-        format: wgpu::TextureFormat,
-        samples: u32,
-    ) -> Self {
-        let size = wgpu::Extent3d {
-            width,
-            height,
-            depth_or_array_layers: 1,
-        };
-        let make = |label, format, samples| {
-            device
-                .create_texture(&wgpu::TextureDescriptor {
-                    label: Some(label),
-                    size,
-                    mip_level_count: 1,
-                    sample_count: samples,
-                    dimension: wgpu::TextureDimension::D2,
-                    format,
-                    usage: wgpu::TextureUsages::RENDER_ATTACHMENT,
-                    view_formats: &[],
-                })
-                .create_view(&Default::default())
-        };
-        FrameTargets {
-            width,
-            height,
-            samples,
-            msaa: (samples > 1).then(|| make("msaa colour", format, samples)),
-            depth: make("depth", DEPTH_FORMAT, samples),
-        }
-    }
-
-    /// Begins a pass that clears to `background` and resolves into `output`.
-    pub fn begin_pass<'e>(
-        &'e self,
-        encoder: &'e mut wgpu::CommandEncoder,
-        output: &'e wgpu::TextureView,
-        background: wgpu::Color,
-    ) -> wgpu::RenderPass<'e> {
-        let (view, resolve_target) = match &self.msaa {
-            Some(m) => (m, Some(output)),
-            None => (output, None),
-        };
-        encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-            label: Some("head pass"),
-            color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                view,
-                depth_slice: None,
-                resolve_target,
-                ops: wgpu::Operations {
-                    load: wgpu::LoadOp::Clear(background),
-                    store: wgpu::StoreOp::Store,
-                },
-            })],
-            depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                view: &self.depth,
-                depth_ops: Some(wgpu::Operations {
-                    load: wgpu::LoadOp::Clear(1.0),
-                    store: wgpu::StoreOp::Discard,
-                }),
-                stencil_ops: None,
-            }),
-            timestamp_writes: None,
-            occlusion_query_set: None,
-            multiview_mask: None,
-        })
-    }
-}
-
 /// Draws a [`HeadMesh`] deformed by [`Params`] from an [`OrbitCamera`].
 pub struct HeadRenderer {
     shaded: wgpu::RenderPipeline,
@@ -188,16 +105,6 @@ pub struct HeadRenderer {
     pub wire_colour: Vec4,
     hairline: crate::candide::Hairline,
 }
-
-#[repr(C)]
-#[derive(Clone, Copy, Pod, Zeroable)]
-struct VertexAttrs {
-    uv: [f32; 2],
-    surface: [f32; 4],
-    flat: [f32; 3],
-}
-
-const SHADER: &str = include_str!("../../shaders/head.wgsl");
 
 impl HeadRenderer {
     pub fn new(
@@ -289,104 +196,15 @@ impl HeadRenderer {
         });
         let texture_view = upload_texture(gpu, texture);
 
-        let all =
-            wgpu::ShaderStages::VERTEX | wgpu::ShaderStages::FRAGMENT | wgpu::ShaderStages::COMPUTE;
-        let storage_entry = |binding| wgpu::BindGroupLayoutEntry {
-            binding,
-            visibility: all,
-            ty: wgpu::BindingType::Buffer {
-                ty: wgpu::BufferBindingType::Storage { read_only: true },
-                has_dynamic_offset: false,
-                min_binding_size: None,
-            },
-            count: None,
-        };
-        let layout0 = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("head layout"),
-            entries: &[
-                wgpu::BindGroupLayoutEntry {
-                    binding: 0,
-                    visibility: all,
-                    ty: wgpu::BindingType::Buffer {
-                        ty: wgpu::BufferBindingType::Uniform,
-                        has_dynamic_offset: false,
-                        min_binding_size: None,
-                    },
-                    count: None,
-                },
-                storage_entry(1),
-                storage_entry(2),
-                storage_entry(3),
-                storage_entry(4),
-                storage_entry(5),
-                wgpu::BindGroupLayoutEntry {
-                    binding: 6,
-                    visibility: wgpu::ShaderStages::FRAGMENT,
-                    ty: wgpu::BindingType::Texture {
-                        sample_type: wgpu::TextureSampleType::Float { filterable: true },
-                        view_dimension: wgpu::TextureViewDimension::D2,
-                        multisampled: false,
-                    },
-                    count: None,
-                },
-                wgpu::BindGroupLayoutEntry {
-                    binding: 7,
-                    visibility: wgpu::ShaderStages::FRAGMENT,
-                    ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering),
-                    count: None,
-                },
-            ],
-        });
-        let pass_entry = |binding, read_only, visibility| wgpu::BindGroupLayoutEntry {
-            binding,
-            visibility,
-            ty: wgpu::BindingType::Buffer {
-                ty: wgpu::BufferBindingType::Storage { read_only },
-                has_dynamic_offset: false,
-                min_binding_size: None,
-            },
-            count: None,
-        };
-        let compute_only = wgpu::ShaderStages::COMPUTE;
-        let group1 = |label, entries: &[wgpu::BindGroupLayoutEntry]| {
-            device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-                label: Some(label),
-                entries,
-            })
-        };
-        let write_layout = group1("positions out", &[pass_entry(0, false, compute_only)]);
-        let read_layout = group1("positions in", &[pass_entry(1, true, all)]);
-        let test_layout = group1(
-            "deform test",
-            &[
-                pass_entry(1, true, compute_only),
-                pass_entry(2, false, compute_only),
-            ],
-        );
-        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
-            label: Some("head.wgsl"),
-            source: wgpu::ShaderSource::Wgsl(SHADER.into()),
-        });
-        let pipeline_layout = |label, group1: &wgpu::BindGroupLayout| {
-            device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-                label: Some(label),
-                bind_group_layouts: &[Some(&layout0), Some(group1)],
-                immediate_size: 0,
-            })
-        };
-        let render_layout = pipeline_layout("head pipeline layout", &read_layout);
-        let compute_pipeline = |label, layout: &wgpu::BindGroupLayout, entry_point| {
-            device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-                label: Some(label),
-                layout: Some(&pipeline_layout(label, layout)),
-                module: &module,
-                entry_point: Some(entry_point),
-                compilation_options: Default::default(),
-                cache: None,
-            })
-        };
-        let positions_pass = compute_pipeline("positions", &write_layout, "cs_positions");
-        let compute = compute_pipeline("deform test", &test_layout, "cs_deform");
+        let HeadPipelines {
+            layout0,
+            write_layout,
+            read_layout,
+            shaded,
+            wire,
+            positions_pass,
+            compute,
+        } = HeadPipelines::new(device, format, samples);
         let positions = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("deformed positions"),
             size: (basis.n_vertices().max(1) * 16) as u64,
@@ -405,80 +223,6 @@ impl HeadRenderer {
         };
         let write_positions = positions_group(&write_layout, 0);
         let read_positions = positions_group(&read_layout, 1);
-        let attributes = wgpu::vertex_attr_array![0 => Float32x2, 1 => Float32x4, 2 => Float32x3];
-        let vertex_layout = wgpu::VertexBufferLayout {
-            array_stride: std::mem::size_of::<VertexAttrs>() as u64,
-            step_mode: wgpu::VertexStepMode::Vertex,
-            attributes: &attributes,
-        };
-        let depth = |write: bool, compare| {
-            Some(wgpu::DepthStencilState {
-                format: DEPTH_FORMAT,
-                depth_write_enabled: Some(write),
-                depth_compare: Some(compare),
-                stencil: Default::default(),
-                bias: Default::default(),
-            })
-        };
-        let multisample = wgpu::MultisampleState {
-            count: samples,
-            ..Default::default()
-        };
-        let target = [Some(wgpu::ColorTargetState {
-            format,
-            blend: None,
-            write_mask: wgpu::ColorWrites::ALL,
-        })];
-        let shaded = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some("shaded head"),
-            layout: Some(&render_layout),
-            vertex: wgpu::VertexState {
-                module: &module,
-                entry_point: Some("vs_main"),
-                compilation_options: Default::default(),
-                buffers: &[Some(vertex_layout)],
-            },
-            primitive: wgpu::PrimitiveState {
-                topology: wgpu::PrimitiveTopology::TriangleList,
-                front_face: wgpu::FrontFace::Ccw,
-                cull_mode: Some(wgpu::Face::Back),
-                ..Default::default()
-            },
-            depth_stencil: depth(true, wgpu::CompareFunction::Less),
-            multisample,
-            fragment: Some(wgpu::FragmentState {
-                module: &module,
-                entry_point: Some("fs_main"),
-                compilation_options: Default::default(),
-                targets: &target,
-            }),
-            multiview_mask: None,
-            cache: None,
-        });
-        let wire = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some("wireframe"),
-            layout: Some(&render_layout),
-            vertex: wgpu::VertexState {
-                module: &module,
-                entry_point: Some("vs_wire"),
-                compilation_options: Default::default(),
-                buffers: &[],
-            },
-            primitive: wgpu::PrimitiveState {
-                topology: wgpu::PrimitiveTopology::LineList,
-                ..Default::default()
-            },
-            depth_stencil: depth(true, wgpu::CompareFunction::LessEqual),
-            multisample,
-            fragment: Some(wgpu::FragmentState {
-                module: &module,
-                entry_point: Some("fs_wire"),
-                compilation_options: Default::default(),
-                targets: &target,
-            }),
-            multiview_mask: None,
-            cache: None,
-        });
         let buffers = [&uniforms, &base, &deltas, &active, &fan_offsets, &fan_pairs];
         let bind_group = head_bind_group(device, &layout0, buffers, &texture_view, &sampler);
         HeadRenderer {

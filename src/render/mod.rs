@@ -5,12 +5,15 @@ mod camera;
 mod gpu;
 mod head;
 mod offscreen;
+mod pipelines;
 mod surface;
+mod targets;
 
 pub use camera::OrbitCamera;
 pub use gpu::{Gpu, RenderError};
-pub use head::{FrameTargets, GpuVertex, HeadRenderer, Wireframe, COLOR_FORMAT, DEPTH_FORMAT};
+pub use head::{GpuVertex, HeadRenderer, Wireframe};
 pub use offscreen::Offscreen;
 pub use surface::WindowSurface;
+pub use targets::{FrameTargets, COLOR_FORMAT, DEPTH_FORMAT};
 mod snapshot;
 pub use snapshot::{render_image, SnapshotOptions, Snapshotter, BACKGROUND};
