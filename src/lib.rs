@@ -16,6 +16,7 @@ pub mod imageio;
 pub mod render;
 pub mod scene;
 pub mod send;
+pub mod slot;
 pub mod summary;
 pub mod track;
 pub mod video_out;

@@ -7,7 +7,6 @@ mod panel;
 mod panel_layer;
 mod pipeline;
 mod quality;
-mod slot;
 mod stats;
 mod viewer;
 mod window;
@@ -15,7 +14,6 @@ pub use live::{run_live, LiveError, LiveOptions};
 pub use panel::{PanelAction, PanelState};
 pub use pipeline::{CaptureStatus, LiveResult, Pipeline, SourceChoice, TrackerCommand, Waker};
 pub use quality::{Level, Quality, QualityChoice};
-pub use slot::{Slot, Taken};
 pub use stats::{FrameTimes, Histogram, LiveStats};
 pub use viewer::{run_viewer, ViewOptions, ViewerError};
 

@@ -17,12 +17,12 @@ use std::time::{Duration, Instant};
 
 use image::RgbImage;
 
-use super::slot::{Slot, Taken};
 use crate::candide::{CandideModel, DeformBasis};
 use crate::capture::{open_input, CameraRequest, FrameSource, Webcam};
 use crate::detect::to_gray;
 use crate::fit::{CandideFitter, FitSettings};
 use crate::send::{FaceFrame, Senders};
+use crate::slot::{Slot, Taken};
 use crate::track::{FaceLandmarker, OneEuroSettings, TrackResult, Tracker, TrackerSettings};
 
 /// Where the live app's frames come from.

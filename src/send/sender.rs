@@ -8,7 +8,7 @@ use std::thread::JoinHandle;
 use std::time::Duration;
 
 use super::{FaceFrame, OscEncoder, OscFormat};
-use crate::app::{Slot, Taken};
+use crate::slot::{Slot, Taken};
 
 /// Where datagrams go: `HOST:PORT`, or a bare `PORT` on the loopback address.
 #[derive(Debug, Clone, PartialEq, Eq)]

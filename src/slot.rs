@@ -7,7 +7,7 @@
 //! Closing wakes every waiter; it is how the threads of the live app are told to stop.
 //!
 //! ```
-//! use facemirror::app::{Slot, Taken};
+//! use facemirror::slot::{Slot, Taken};
 //! use std::time::Duration;
 //! let slot = Slot::new();
 //! slot.put(1);
