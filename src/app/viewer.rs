@@ -233,14 +233,7 @@ impl WindowApp for Viewer {
     }
 
     fn start(&mut self, screen: &WindowSurface) -> Result<(), ViewerError> {
-        self.renderer = Some(HeadRenderer::new(
-            &screen.gpu,
-            &self.scene.head,
-            &self.scene.texture,
-            self.scene.skin,
-            screen.format(),
-            screen.samples,
-        ));
+        self.renderer = Some(HeadRenderer::for_surface(screen, &self.scene));
         Ok(())
     }
 

@@ -14,7 +14,8 @@ use crate::candide::{HeadMesh, Params};
 
 use super::pipelines::{HeadPipelines, VertexAttrs};
 use super::targets::COLOR_FORMAT;
-use super::{Gpu, OrbitCamera};
+use super::{Gpu, OrbitCamera, WindowSurface};
+use crate::scene::HeadScene;
 
 /// How the CANDIDE triangles are drawn.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -72,11 +73,7 @@ pub struct GpuVertex {
 
 /// Draws a [`HeadMesh`] deformed by [`Params`] from an [`OrbitCamera`].
 pub struct HeadRenderer {
-    shaded: wgpu::RenderPipeline,
-    wire: wgpu::RenderPipeline,
-    positions_pass: wgpu::ComputePipeline,
-    compute: wgpu::ComputePipeline,
-    layout0: wgpu::BindGroupLayout,
+    pipelines: HeadPipelines,
     bind_group: wgpu::BindGroup,
     /// The deformed positions: written by `positions_pass` (`write_positions`), read by the
     /// draws (`read_positions`) and the agreement test.
@@ -107,6 +104,28 @@ pub struct HeadRenderer {
 }
 
 impl HeadRenderer {
+    /// The renderer of `scene`'s head, texture and skin.
+    pub fn for_scene(
+        gpu: &Gpu,
+        scene: &HeadScene,
+        format: wgpu::TextureFormat,
+        samples: u32,
+    ) -> Self {
+        Self::new(
+            gpu,
+            &scene.head,
+            &scene.texture,
+            scene.skin,
+            format,
+            samples,
+        )
+    }
+
+    /// [`HeadRenderer::for_scene`] for a window's surface (its format and MSAA).
+    pub fn for_surface(screen: &WindowSurface, scene: &HeadScene) -> Self {
+        Self::for_scene(&screen.gpu, scene, screen.format(), screen.samples)
+    }
+
     pub fn new(
         gpu: &Gpu,
         head: &HeadMesh,
@@ -196,15 +215,7 @@ impl HeadRenderer {
         });
         let texture_view = upload_texture(gpu, texture);
 
-        let HeadPipelines {
-            layout0,
-            write_layout,
-            read_layout,
-            shaded,
-            wire,
-            positions_pass,
-            compute,
-        } = HeadPipelines::new(device, format, samples);
+        let pipelines = HeadPipelines::new(device, format, samples);
         let positions = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("deformed positions"),
             size: (basis.n_vertices().max(1) * 16) as u64,
@@ -221,17 +232,14 @@ impl HeadRenderer {
                 }],
             })
         };
-        let write_positions = positions_group(&write_layout, 0);
-        let read_positions = positions_group(&read_layout, 1);
+        let write_positions = positions_group(&pipelines.write_layout, 0);
+        let read_positions = positions_group(&pipelines.read_layout, 1);
         let buffers = [&uniforms, &base, &deltas, &active, &fan_offsets, &fan_pairs];
-        let bind_group = head_bind_group(device, &layout0, buffers, &texture_view, &sampler);
+        let bind_group =
+            head_bind_group(device, &pipelines.layout0, buffers, &texture_view, &sampler);
         HeadRenderer {
-            shaded,
-            wire,
-            positions_pass,
-            compute,
+            pipelines,
             bind_group,
-            layout0,
             positions,
             write_positions,
             read_positions,
@@ -269,7 +277,7 @@ impl HeadRenderer {
         ];
         self.bind_group = head_bind_group(
             device,
-            &self.layout0,
+            &self.pipelines.layout0,
             buffers,
             &self.texture_view,
             &self.sampler,
@@ -359,7 +367,7 @@ impl HeadRenderer {
             label: Some("deform positions"),
             timestamp_writes: None,
         });
-        pass.set_pipeline(&self.positions_pass);
+        pass.set_pipeline(&self.pipelines.positions_pass);
         pass.set_bind_group(0, &self.bind_group, &[]);
         pass.set_bind_group(1, &self.write_positions, &[]);
         pass.dispatch_workgroups(self.n_vertices.div_ceil(64), 1, 1);
@@ -370,13 +378,13 @@ impl HeadRenderer {
         pass.set_bind_group(0, &self.bind_group, &[]);
         pass.set_bind_group(1, &self.read_positions, &[]);
         if wireframe != Wireframe::Only {
-            pass.set_pipeline(&self.shaded);
+            pass.set_pipeline(&self.pipelines.shaded);
             pass.set_vertex_buffer(0, self.vertex_attrs.slice(..));
             pass.set_index_buffer(self.indices.slice(..), wgpu::IndexFormat::Uint32);
             pass.draw_indexed(0..self.n_indices, 0, 0..1);
         }
         if wireframe != Wireframe::Off {
-            pass.set_pipeline(&self.wire);
+            pass.set_pipeline(&self.pipelines.wire);
             pass.set_index_buffer(self.edges.slice(..), wgpu::IndexFormat::Uint32);
             pass.draw_indexed(0..self.n_edge_indices, 0, 0..1);
         }
@@ -419,7 +427,7 @@ impl HeadRenderer {
         });
         let group1 = gpu.device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: None,
-            layout: &self.compute.get_bind_group_layout(1),
+            layout: &self.pipelines.compute.get_bind_group_layout(1),
             entries: &[
                 wgpu::BindGroupEntry {
                     binding: 1,
@@ -434,7 +442,7 @@ impl HeadRenderer {
         let mut encoder = gpu.device.create_command_encoder(&Default::default());
         {
             let mut pass = encoder.begin_compute_pass(&Default::default());
-            pass.set_pipeline(&self.compute);
+            pass.set_pipeline(&self.pipelines.compute);
             pass.set_bind_group(0, &self.bind_group, &[]);
             pass.set_bind_group(1, &group1, &[]);
             pass.dispatch_workgroups(self.n_vertices.div_ceil(64), 1, 1);

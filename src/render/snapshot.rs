@@ -53,14 +53,7 @@ impl Snapshotter {
     ) -> Result<Self, RenderError> {
         let samples = gpu.best_sample_count(COLOR_FORMAT, options.msaa);
         let offscreen = Offscreen::new(gpu, options.width, options.height, samples)?;
-        let renderer = HeadRenderer::new(
-            gpu,
-            &scene.head,
-            &scene.texture,
-            scene.skin,
-            COLOR_FORMAT,
-            samples,
-        );
+        let renderer = HeadRenderer::for_scene(gpu, scene, COLOR_FORMAT, samples);
         Ok(Snapshotter {
             renderer,
             offscreen,

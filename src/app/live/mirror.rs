@@ -85,14 +85,7 @@ impl Live {
         self.adapter = Some(info);
         self.scene.head = self.coarse_head.subdivided(quality.smooth);
         let (gpu, format) = (&screen.gpu, screen.format());
-        let renderer = HeadRenderer::new(
-            gpu,
-            &self.scene.head,
-            &self.scene.texture,
-            self.scene.skin,
-            format,
-            screen.samples,
-        );
+        let renderer = HeadRenderer::for_surface(screen, &self.scene);
         let egui_ctx = egui::Context::default();
         let egui_state = egui_winit::State::new(
             egui_ctx.clone(),
@@ -186,14 +179,7 @@ impl Live {
         }
         if screen.samples != level.msaa() || resmooth {
             screen.set_samples(level.msaa());
-            st.renderer = HeadRenderer::new(
-                &screen.gpu,
-                &self.scene.head,
-                &self.scene.texture,
-                self.scene.skin,
-                screen.format(),
-                screen.samples,
-            );
+            st.renderer = HeadRenderer::for_surface(screen, &self.scene);
             if let Some((texture, skin)) = &self.worn {
                 st.renderer.set_texture(&screen.gpu, texture, *skin);
             }
