@@ -1,15 +1,16 @@
 //! Finding faces in photos for the landmarks: a cascade's false boxes do not hide the face
-//! from the next cascade, rolled faces are found in turned views, and a photo without a
-//! face gives no confident face.
+//! from the next cascade, rolled faces are found in turned views (by any cascade of the
+//! chain), a tilted face is searched again turned with it while an upright one is searched
+//! once, and a photo without a face gives no confident face.
 
 mod common;
 
 use std::path::PathBuf;
 
-use facemirror::asm::{nme, read_pts};
+use facemirror::asm::{nme, read_pts, ImagePyramid};
 use facemirror::detect::{equalize_hist, to_gray};
 use facemirror::imageio::{load_rgb, rotate_rgb};
-use facemirror::track::{matching_face, matching_fit};
+use facemirror::track::{matching_face, matching_fit, rect_f64, shape_roll, SETTLE_TURN_DEG};
 use facemirror::track::{FaceLandmarker, ImageLandmarks, ACCEPT_CONFIDENCE};
 
 fn val(name: &str) -> PathBuf {
@@ -74,6 +75,80 @@ fn a_rolled_face_is_found_in_a_turned_view_and_an_upright_one_still_upright() {
     assert!(
         e < 0.08 && e < 1.5 * e0 + 0.01,
         "NME {e:.4} (upright {e0:.4})"
+    );
+}
+
+#[test]
+fn a_rolled_face_only_a_later_cascade_finds_is_found_turned_by_it() {
+    let lm = landmarker();
+    let f = val("helen_train_1195037433_1.jpg");
+    let (turned, to_turned) = rotate_rgb(&load_rgb(&f).unwrap(), 30.0);
+    let truth: Vec<[f64; 2]> = read_pts(&f.with_extension("pts"))
+        .unwrap()
+        .into_iter()
+        .map(&to_turned)
+        .collect();
+    // The premise: no cascade finds the face upright at 30°.
+    let chain = lm.chain.detect_first(&equalize_hist(&to_gray(&turned)));
+    assert!(
+        chain
+            .as_ref()
+            .is_none_or(|d| matching_face(&d.faces, &truth).is_none()),
+        "{chain:?}"
+    );
+    let found = lm.run_rgb(&turned);
+    let i = matching_fit(&found.faces, &truth).expect("found in a turned view");
+    let face = &found.faces[i];
+    assert_ne!(face.cascade, 0, "found by a later cascade of the chain");
+    let e = nme(&face.fit.points, &truth);
+    assert!(e < 0.08, "NME {e:.4}");
+}
+
+/// The single search from the box a face was found in, as the photo pass runs it first.
+fn single_search(
+    lm: &FaceLandmarker,
+    img: &image::RgbImage,
+    found: &ImageLandmarks,
+    i: usize,
+) -> Vec<[f64; 2]> {
+    let face = &found.faces[i];
+    let pyr = ImagePyramid::new(&to_gray(img));
+    let start = lm
+        .model
+        .start_from_box(rect_f64(face.face_box), face.cascade);
+    lm.model.search(&pyr, &start, 0).points
+}
+
+#[test]
+fn a_tilted_face_is_searched_again_turned_with_it_and_an_upright_one_once() {
+    let lm = landmarker();
+    let f = val("helen_train_1063957157_1.jpg");
+    let rgb = load_rgb(&f).unwrap();
+    let truth = read_pts(&f.with_extension("pts")).unwrap();
+    // Upright: the search turns the shape less than the threshold, and its result stands.
+    let found = lm.run_rgb(&rgb);
+    let i = matching_fit(&found.faces, &truth).expect("found upright");
+    let once = single_search(&lm, &rgb, &found, i);
+    assert!(shape_roll(&once).to_degrees().abs() <= SETTLE_TURN_DEG);
+    assert_eq!(
+        found.faces[i].fit.points, once,
+        "an upright face is searched once"
+    );
+    // Tilted by 20°: the cascade still sees it upright, in a box that is not turned; the
+    // search from it stops half way, and the second search, turned with the face, lands.
+    let (turned, to_turned) = rotate_rgb(&rgb, 20.0);
+    let truth20: Vec<[f64; 2]> = truth.iter().map(|&p| to_turned(p)).collect();
+    let found = lm.run_rgb(&turned);
+    let i = matching_fit(&found.faces, &truth20).expect("found tilted");
+    let first = nme(&single_search(&lm, &turned, &found, i), &truth20);
+    let settled = nme(&found.faces[i].fit.points, &truth20);
+    assert!(
+        first > 0.1,
+        "the premise: one search from the box misses ({first:.4})"
+    );
+    assert!(
+        settled < 0.05,
+        "searched again: NME {settled:.4} (once: {first:.4})"
     );
 }
 

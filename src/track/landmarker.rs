@@ -6,6 +6,7 @@ use std::time::Instant;
 
 use image::{GrayImage, RgbImage};
 
+use super::tracker::shape_roll;
 use crate::asm::{bounds, default_model_paths, AsmFit, AsmModel, ImagePyramid, ModelFileError};
 use crate::detect::{
     detect, equalize_hist, to_gray, Cascade, CascadeError, DetectParams, DetectorChain, Rect,
@@ -99,8 +100,9 @@ impl FaceLandmarker {
     /// the landmark search from it is confident ([`ACCEPT_CONFIDENCE`]): a cascade that
     /// finds only false boxes (a 57-pixel box on an eye of a 230-pixel face) no longer hides
     /// the face from the next one. When no cascade finds a face, the image is searched
-    /// turned by each of [`ROLLS`] (the cascades see faces within about ±12° of upright),
-    /// then with the first cascade at its most lenient grouping. When all of it finds only
+    /// turned by each of [`ROLLS`] (the cascades see faces within about ±12° of upright)
+    /// with each cascade, then with the first cascade at its most lenient grouping. Each
+    /// box's search is [`Self::search_turned`]. When all of it finds only
     /// weak fits, the most confident is given (with its confidence) rather than nothing.
     pub fn run_gray(&self, gray: &GrayImage) -> ImageLandmarks {
         let mut times = [0.0f64; 2];
@@ -137,7 +139,11 @@ impl FaceLandmarker {
             .enumerate()
             .map(|(i, (_, c))| (i, c, self.chain.params, 0.0))
             .collect();
-        passes.extend(ROLLS.iter().map(|&r| (0, first, self.chain.params, r)));
+        // Turned views with the first cascade, then with the others: a face found upright
+        // only by a later cascade is found by it when turned, too.
+        for (i, (_, c)) in self.chain.cascades.iter().enumerate() {
+            passes.extend(ROLLS.iter().map(|&r| (i, c, self.chain.params, r)));
+        }
         passes.push((0, first, lenient, 0.0));
         if let Some(c) = &self.fallback {
             passes.push((0, c, self.chain.params, 0.0));
@@ -155,7 +161,7 @@ impl FaceLandmarker {
                     start = start.iter().map(|&p| v.to_image(p)).collect();
                     face_box = v.box_to_image(r);
                 }
-                let fit = self.model.search(&pyr, &start, 0);
+                let fit = self.search_turned(&pyr, &start, roll);
                 consider(
                     FaceLandmarks {
                         face_box,
@@ -180,6 +186,35 @@ impl FaceLandmarker {
         }
     }
 }
+
+impl FaceLandmarker {
+    /// The search from `start`, a box's start in a view turned by `roll_deg`. Where the
+    /// search turns the shape by more than [`SETTLE_TURN_DEG`] from that roll (a tilted
+    /// face in a box the detector saw more upright), the stages' descriptor grids were
+    /// turned wrongly for most of the way: it is run again from where it ended, and the
+    /// more confident of the two is kept.
+    fn search_turned(&self, pyr: &ImagePyramid, start: &[[f64; 2]], roll_deg: f64) -> AsmFit {
+        let fit = self.model.search(pyr, start, 0);
+        let turned = shape_roll(&fit.points).to_degrees() - roll_deg;
+        if turned.abs() <= SETTLE_TURN_DEG {
+            return fit;
+        }
+        let again = self
+            .model
+            .search(pyr, &self.model.start_from_shape(&fit.points), 0);
+        if again.confidence > fit.confidence {
+            again
+        } else {
+            fit
+        }
+    }
+}
+
+/// How far, in degrees, a search from a box may turn the shape before it is searched
+/// again from where it ended (see [`FaceLandmarker::search_turned`]): on faces68/val,
+/// 8° lowers the failures (NME > 0.08) from 7.5 % to 6 % and keeps the median search
+/// under 3 ms; 4° helps a little more and costs a second search on most faces.
+pub const SETTLE_TURN_DEG: f64 = 8.0;
 
 /// A face whose landmark confidence is at least this is taken as found (on faces68/val the
 /// fits from false boxes stay below 0.64, and 95 % of the good fits are above 0.7).

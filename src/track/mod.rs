@@ -20,7 +20,7 @@ pub use landmark_eval::{
 };
 pub use landmarker::{
     load_model, outline, rect_f64, FaceLandmarker, FaceLandmarks, ImageLandmarks, LandmarkerError,
-    ACCEPT_CONFIDENCE, ROLLS,
+    ACCEPT_CONFIDENCE, ROLLS, SETTLE_TURN_DEG,
 };
 pub use one_euro::{OneEuroFilter, OneEuroSettings};
 pub use tracker::{
