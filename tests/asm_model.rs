@@ -252,10 +252,14 @@ fn the_committed_model_keeps_its_accuracy_on_val() {
     let dir = faces("val")[0].parent().unwrap().to_path_buf();
     let s = evaluate(&lm, &dir, None, 0.0).unwrap();
     assert_eq!(s.faces, 200);
-    // Measured: mean 0.0440, 7.5 % failures, 5 faces not found (the README's table);
-    // the bounds sit just above.
+    // Measured: mean 0.0464, median 0.0383, 4.5 % failures, AUC 0.475, 5 faces not found
+    // (the README's table); the bounds sit just above. The mean counts found faces only
+    // and holds one wild fit (NME 1.05) of a face the model before this one did not find
+    // at all (0.0412 without it): the median, failures and AUC guard the many.
     assert!(s.mean <= MEAN_BOUND, "mean NME {:.4}", s.mean);
+    assert!(s.median <= MEDIAN_BOUND, "median NME {:.4}", s.median);
     assert!(s.fail_008 <= FAIL_BOUND, "failure rate {:.3}", s.fail_008);
+    assert!(s.auc_008 >= AUC_BOUND, "AUC {:.3}", s.auc_008);
     assert!(
         s.detection_failures <= 6,
         "{} faces not found",
@@ -263,8 +267,10 @@ fn the_committed_model_keeps_its_accuracy_on_val() {
     );
 }
 
-const MEAN_BOUND: f64 = 0.045;
-const FAIL_BOUND: f64 = 0.085;
+const MEAN_BOUND: f64 = 0.047;
+const MEDIAN_BOUND: f64 = 0.039;
+const FAIL_BOUND: f64 = 0.055;
+const AUC_BOUND: f64 = 0.47;
 
 /// The small model with two tree levels trained on 60 of its training faces.
 fn small_model_with_trees() -> &'static (AsmModel, Vec<facemirror::asm::TrainSample>) {

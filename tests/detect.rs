@@ -177,7 +177,8 @@ proptest! {
     fn mangled_cascades_never_panic(edits in proptest::collection::vec((0usize..1_000_000, 0usize..6, "[-0-9a-z<>/ .]{0,4}"), 1..5)) {
         let mut text = cascade_text("lbp");
         for (at, kind, s) in edits {
-            let mut i = at % text.len();
+            // An earlier edit may have emptied the text.
+            let mut i = at % text.len().max(1);
             while !text.is_char_boundary(i) { i -= 1; }
             match kind {
                 0 => text.truncate(i),

@@ -57,7 +57,7 @@ impl Default for AsmSettings {
             shape_limit: 3.0,
             ridge: 0.3,
             mirror: true,
-            starts_per_face: 6,
+            starts_per_face: 10,
             track_stages: 3,
             seed: 1,
         }
