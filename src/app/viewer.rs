@@ -5,7 +5,7 @@
 //! wheel zooms, `R` resets the view, `W` cycles the wireframe, `S` saves a PNG
 //! screenshot, `Space` pauses the demo, `Esc` or `Q` quits.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::{Duration, Instant, SystemTime};
 
 use winit::event_loop::EventLoop;
@@ -122,13 +122,9 @@ fn headless_fallback(
     };
     let image = render_image(&gpu, scene, &params, &camera, SnapshotOptions::default())?;
     let path = PathBuf::from("facemirror-head.png");
-    save_png(&image, &path)?;
+    save_screenshot(image.into(), &path)?;
     crate::say!("wrote {} ({})", path.display(), gpu.describe())?;
     Ok(())
-}
-
-fn save_png(image: &image::RgbaImage, path: &Path) -> Result<(), ViewerError> {
-    Ok(save_screenshot(image.clone().into(), path)?)
 }
 
 struct Viewer {

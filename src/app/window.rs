@@ -236,27 +236,22 @@ impl<A: WindowApp> Runner<'_, A> {
         let Some(frame) = self.app.frame(screen, self.fps.rate) else {
             return;
         };
-        let shown = match screen.next_frame() {
-            Some(out) => {
-                let buffers = self
-                    .app
-                    .encode(screen, &frame, &screen.targets, &out.texture);
-                screen.gpu.queue.submit(buffers);
-                (Instant::now(), Some(out))
-            }
-            None => (Instant::now(), None),
+        let out = screen.next_frame();
+        if let Some(out) = &out {
+            let buffers = self
+                .app
+                .encode(screen, &frame, &screen.targets, &out.texture);
+            screen.gpu.queue.submit(buffers);
+        }
+        let at = Presented {
+            started,
+            submitted: Instant::now(),
+            shown: out.is_some(),
         };
-        let (submitted, out) = shown;
-        let shown = out.is_some();
         if let Some(out) = out {
             screen.present(out);
             self.fps.tick();
         }
-        let at = Presented {
-            started,
-            submitted,
-            shown,
-        };
         let after = self.app.presented(screen, &frame, at);
         if after.screenshot || std::mem::take(&mut self.screenshot_wanted) {
             let path = screenshot_path();

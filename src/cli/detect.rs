@@ -61,8 +61,6 @@ pub enum DetectCmdError {
     #[error(transparent)]
     CreateFolder(#[from] facemirror::fileio::CreateFolderError),
     #[error(transparent)]
-    Drawing(#[from] facemirror::fileio::DrawingError),
-    #[error(transparent)]
     SomeFailed(#[from] facemirror::fileio::SomeFailed),
     #[error("cannot start {0} threads")]
     Threads(u32, #[source] rayon::ThreadPoolBuildError),

@@ -195,23 +195,19 @@ pub enum OscFormatArg {
     Native,
 }
 
-fn parse_target(s: &str) -> Result<SendTarget, String> {
-    SendTarget::parse(s)
-}
-
 /// Sending the tracked face to other programs.
 #[derive(Debug, Clone, Args, Default)]
 pub struct SendArgs {
     /// Send the VMC protocol (VSeeFace, VNyan, Warudo, ...) to [HOST:]PORT.
     #[arg(long, value_name = "[HOST:]PORT", num_args = 0..=1,
-          default_missing_value = "127.0.0.1:39539", value_parser = parse_target)]
+          default_missing_value = "127.0.0.1:39539", value_parser = SendTarget::parse)]
     pub vmc: Option<SendTarget>,
     /// The blendshape names --vmc sends.
     #[arg(long, value_enum, default_value_t = BlendshapeArg::Both)]
     pub blendshapes: BlendshapeArg,
     /// Send OSC messages (see --osc-format) to [HOST:]PORT.
     #[arg(long, value_name = "[HOST:]PORT", num_args = 0..=1,
-          default_missing_value = "127.0.0.1:8338", value_parser = parse_target)]
+          default_missing_value = "127.0.0.1:8338", value_parser = SendTarget::parse)]
     pub osc: Option<SendTarget>,
     /// The messages --osc sends.
     #[arg(long, value_enum, default_value_t = OscFormatArg::Faceosc)]

@@ -14,17 +14,6 @@ pub struct SendOptions {
     pub osc_format: OscFormat,
 }
 
-impl Default for SendOptions {
-    fn default() -> Self {
-        SendOptions {
-            vmc: None,
-            vmc_format: OscFormat::Vmc(super::BlendshapeSet::Both),
-            osc: None,
-            osc_format: OscFormat::FaceOsc,
-        }
-    }
-}
-
 impl SendOptions {
     /// Starts a sender for each target given.
     pub fn start(&self, model: &CandideModel) -> Result<Senders, SendError> {

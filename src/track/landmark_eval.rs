@@ -15,6 +15,7 @@ use crate::asm::{nme, read_pts, FaceBox, PtsError, TrainSample};
 use crate::detect::{equalize_hist, to_gray, DetectorChain, Rect};
 use crate::draw::DrawnNames;
 use crate::imageio::{expand_inputs, load_rgb, ImageLoadError, InputsError};
+use crate::summary::median;
 
 /// Why annotated photos could not be evaluated or loaded.
 #[derive(Debug, thiserror::Error)]
@@ -92,10 +93,6 @@ pub struct EvalSummary {
     pub median_landmarks_ms: f64,
 }
 
-fn median(mut v: Vec<f64>) -> f64 {
-    crate::summary::median(&mut v)
-}
-
 impl EvalSummary {
     /// `errors[i]` is a face's NME, `None` for a face not detected (an error of ∞);
     /// `ms[i]` the detect and landmark milliseconds of each face found.
@@ -118,14 +115,14 @@ impl EvalSummary {
         EvalSummary {
             faces: errors.len(),
             mean: found.iter().sum::<f64>() / found.len().max(1) as f64,
-            median: median(e.clone()),
+            median: median(&mut e.clone()),
             fail_008: fail(0.08),
             fail_010: fail(0.10),
             auc_008: auc,
             detection_failures: errors.iter().filter(|e| e.is_none()).count(),
-            median_ms: median(ms.iter().map(|m| m.0 + m.1).collect()),
-            median_detect_ms: median(ms.iter().map(|m| m.0).collect()),
-            median_landmarks_ms: median(ms.iter().map(|m| m.1).collect()),
+            median_ms: median(&mut ms.iter().map(|m| m.0 + m.1).collect::<Vec<_>>()),
+            median_detect_ms: median(&mut ms.iter().map(|m| m.0).collect::<Vec<_>>()),
+            median_landmarks_ms: median(&mut ms.iter().map(|m| m.1).collect::<Vec<_>>()),
         }
     }
 }

@@ -16,6 +16,7 @@ use crate::capture::{open_input, CaptureError};
 use crate::data::{DataDirs, DataNotFound};
 use crate::detect::to_gray;
 use crate::fit::CandideFitter;
+use crate::summary::median;
 
 /// Why a trial could not run.
 #[derive(Debug, thiserror::Error)]
@@ -65,10 +66,6 @@ pub fn trial_settings(smooth: bool) -> TrackerSettings {
     }
 }
 
-fn median(mut v: Vec<f64>) -> f64 {
-    crate::summary::median(&mut v)
-}
-
 /// Tracks a video and measures it against its reference; also the median track ms.
 /// `on_frame` sees the tracker and each result as they come.
 pub fn eval_clip(
@@ -92,7 +89,7 @@ pub fn eval_clip(
         on_frame(&t, &r);
         ours.push(tracked_frame(model, &r));
     }
-    Ok((measure_clip(&ours, &reference), median(ms)))
+    Ok((measure_clip(&ours, &reference), median(&mut ms)))
 }
 
 /// Tracks a moving sequence and measures it against its truth; also the median track
@@ -114,7 +111,10 @@ pub fn eval_sequence(
         ours.push(r.success.then_some(r.points));
         truth.push(seq.truth(i));
     }
-    (measure_sequence(&ours, &truth, &STILL, CUT), median(ms))
+    (
+        measure_sequence(&ours, &truth, &STILL, CUT),
+        median(&mut ms),
+    )
 }
 
 /// An annotated photo and its 68 points.
