@@ -5,8 +5,12 @@
 //! `|XW − Y|² + λ|W|²`: `W = (XᵀX + λI)⁻¹XᵀY` (primal, an `f × f` system) or, equally,
 //! `W = Xᵀ(XXᵀ + λI)⁻¹Y` (dual, `n × n`). `λ` is `alpha` times the mean diagonal of
 //! `XᵀX`, so that `alpha` does not depend on the feature scale.
+//!
+//! The systems are symmetric positive definite and thousands of unknowns wide (68
+//! descriptors of 128 values), so they are solved by a blocked Cholesky factorisation
+//! whose work is in matrix products (see [`solve_spd`]).
 
-use nalgebra::DMatrix;
+use nalgebra::{DMatrix, DMatrixViewMut};
 
 /// Fitted weights: `ŷ = (x − x̄)ᵀ W + ȳ`.
 #[derive(Debug, Clone, PartialEq)]
@@ -48,18 +52,13 @@ impl Ridge {
                 a[(i, i)] += lambda;
             }
             let xty = xc.map(|v| v as f64).transpose() * &yc;
-            a.cholesky()
-                .expect("XᵀX + λI is positive definite")
-                .solve(&xty)
+            solve_spd(a, xty).expect("XᵀX + λI is positive definite")
         } else {
             let mut a = (&xc * xc.transpose()).map(|v| v as f64);
             for i in 0..n {
                 a[(i, i)] += lambda;
             }
-            let alpha_m = a
-                .cholesky()
-                .expect("XXᵀ + λI is positive definite")
-                .solve(&yc);
+            let alpha_m = solve_spd(a, yc).expect("XXᵀ + λI is positive definite");
             xc.map(|v| v as f64).transpose() * alpha_m
         };
         let mut weights = vec![0f32; features * outputs];
@@ -93,9 +92,104 @@ impl Ridge {
     }
 }
 
+/// Columns per block of [`solve_spd`]'s factorisation.
+const BLOCK: usize = 96;
+
+/// Solves `A·X = B` for symmetric positive definite `A` (its lower triangle is read), or
+/// `None` when `A` is not positive definite.
+///
+/// Right-looking blocked Cholesky `A = L·Lᵀ`: for each block of columns, factor the
+/// diagonal block `A₁₁ = L₁₁L₁₁ᵀ` directly, solve `L₂₁ = A₂₁L₁₁⁻ᵀ`, and update the rest
+/// `A₂₂ ← A₂₂ − L₂₁L₂₁ᵀ`. The update is a matrix product, `2n³/3` of the `n³/3` + `n³/3`
+/// flops, which runs at the speed of the matrix-product kernel instead of a loop over
+/// columns; then `L·Y = B` and `Lᵀ·X = Y` by substitution.
+pub fn solve_spd(mut a: DMatrix<f64>, mut b: DMatrix<f64>) -> Option<DMatrix<f64>> {
+    let n = a.nrows();
+    assert!(
+        a.is_square() && b.nrows() == n,
+        "A is n × n and B has n rows"
+    );
+    let mut k = 0;
+    while k < n {
+        let w = BLOCK.min(n - k);
+        factor_in_place(a.view_mut((k, k), (w, w)))?;
+        let rest = n - k - w;
+        if rest > 0 {
+            let l11 = a.view((k, k), (w, w)).lower_triangle();
+            // L₂₁ᵀ = L₁₁⁻¹ A₂₁ᵀ.
+            let mut l21t = a.view((k + w, k), (rest, w)).transpose();
+            if !l11.solve_lower_triangular_mut(&mut l21t) {
+                return None;
+            }
+            let l21 = l21t.transpose();
+            a.view_mut((k + w, k), (rest, w)).copy_from(&l21);
+            a.view_mut((k + w, k + w), (rest, rest))
+                .gemm(-1.0, &l21, &l21t, 1.0);
+        }
+        k += w;
+    }
+    let l = a.lower_triangle();
+    if !l.solve_lower_triangular_mut(&mut b) || !l.tr_solve_lower_triangular_mut(&mut b) {
+        return None;
+    }
+    Some(b)
+}
+
+/// Unblocked Cholesky of a small block, `L` written over its lower triangle.
+fn factor_in_place(mut a: DMatrixViewMut<'_, f64>) -> Option<()> {
+    let n = a.nrows();
+    for j in 0..n {
+        let mut d = a[(j, j)];
+        for p in 0..j {
+            d -= a[(j, p)] * a[(j, p)];
+        }
+        if !(d > 0.0) || !d.is_finite() {
+            return None;
+        }
+        let d = d.sqrt();
+        a[(j, j)] = d;
+        for i in j + 1..n {
+            let mut v = a[(i, j)];
+            for p in 0..j {
+                v -= a[(i, p)] * a[(j, p)];
+            }
+            a[(i, j)] = v / d;
+        }
+    }
+    Some(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_blocked_solve_matches_an_unblocked_cholesky() {
+        // Sizes below, at and across block edges.
+        for n in [1, 5, BLOCK, BLOCK + 1, 2 * BLOCK + 37] {
+            let mut s = 99u64 + n as u64;
+            let mut rnd = move || {
+                s = s.wrapping_mul(6364136223846793005).wrapping_add(1);
+                ((s >> 33) as f64 / (1u64 << 31) as f64) - 0.5
+            };
+            let m = DMatrix::<f64>::from_fn(n, n + 3, |_, _| rnd());
+            let a = &m * m.transpose() + DMatrix::identity(n, n) * 0.01;
+            let b = DMatrix::<f64>::from_fn(n, 3, |_, _| rnd());
+            let want = a.clone().cholesky().unwrap().solve(&b);
+            let got = solve_spd(a.clone(), b.clone()).unwrap();
+            let err = (&got - &want).abs().max() / want.abs().max();
+            assert!(err < 1e-9, "n = {n}: relative difference {err}");
+            assert!(((&a * &got) - &b).abs().max() < 1e-8, "n = {n}: A·X ≠ B");
+        }
+    }
+
+    #[test]
+    fn a_matrix_that_is_not_positive_definite_is_refused() {
+        let mut a = DMatrix::<f64>::identity(2 * BLOCK, 2 * BLOCK);
+        a[(BLOCK + 3, BLOCK + 3)] = -1.0;
+        assert!(solve_spd(a, DMatrix::zeros(2 * BLOCK, 1)).is_none());
+        assert!(solve_spd(DMatrix::from_element(1, 1, f64::NAN), DMatrix::zeros(1, 1)).is_none());
+    }
 
     fn data(n: usize, f: usize) -> (Vec<f32>, Vec<f32>) {
         // y₀ = 2x₀ − x₂ + 3, y₁ = x₁ + 0.5x₃.
