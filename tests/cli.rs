@@ -132,6 +132,15 @@ fn nonsense_sizes_and_views_are_refused() {
     );
     let out = facemirror(&["render", "--out", &tmp("x.png"), "--msaa", "3"]);
     assert_eq!(out.status.code(), Some(2));
+    // Descriptor steps of train-asm: refused before any face is read.
+    for steps in ["2.5,0", "2,-1", "2,x", "100"] {
+        let out = facemirror(&["train-asm", "--out", &tmp("m.bin"), "--steps", steps]);
+        assert_eq!(out.status.code(), Some(2), "--steps {steps}");
+        assert!(
+            String::from_utf8_lossy(&out.stderr).contains("--steps"),
+            "--steps {steps}"
+        );
+    }
 }
 
 #[test]

@@ -1,11 +1,14 @@
 //! Finding faces in photos for the landmarks: a cascade's false boxes do not hide the face
 //! from the next cascade, rolled faces are found in turned views (by any cascade of the
 //! chain), a tilted face is searched again turned with it while an upright one is searched
-//! once, and a photo without a face gives no confident face.
+//! once, a photo without a face gives no confident face, and over the val photos the
+//! confidence of a face and the quality of a point rank bad fits below good ones.
 
 mod common;
 
 use std::path::PathBuf;
+
+use rayon::prelude::*;
 
 use facemirror::asm::{nme, read_pts, ImagePyramid};
 use facemirror::detect::{equalize_hist, to_gray};
@@ -175,4 +178,95 @@ fn a_photo_without_a_face_gives_no_confident_face() {
             .collect::<Vec<_>>()
     );
     assert!(found.faces.len() <= 1, "at most the best weak fit is given");
+}
+
+/// The share of (good, bad) pairs in which the good one scores higher (ties count half):
+/// the area under the ROC curve of `score` telling the two apart.
+fn ranked_above(good: &[f64], bad: &[f64]) -> f64 {
+    let mut wins = 0.0;
+    for g in good {
+        for b in bad {
+            wins += if g > b {
+                1.0
+            } else if g == b {
+                0.5
+            } else {
+                0.0
+            };
+        }
+    }
+    wins / (good.len() * bad.len()).max(1) as f64
+}
+
+#[test]
+fn confidence_ranks_bad_fits_below_good_ones_and_quality_bad_points_below_good_ones() {
+    let dir = common::data()
+        .find("faces68/val.manifest.txt", "")
+        .unwrap()
+        .with_file_name("val");
+    let files = facemirror::track::annotated_images(&dir).unwrap();
+    let lm = landmarker();
+    // Per found face: (confidence, NME, per point (quality, error / eye-corner distance)).
+    type Found = (f64, f64, Vec<(f64, f64)>);
+    let found: Vec<Found> = files
+        .par_iter()
+        .filter_map(|f| {
+            let truth = read_pts(&f.with_extension("pts")).unwrap();
+            let res = lm.run_rgb(&load_rgb(f).unwrap());
+            let fit = &res.faces[matching_fit(&res.faces, &truth)?].fit;
+            let eyes = (truth[36][0] - truth[45][0]).hypot(truth[36][1] - truth[45][1]);
+            let points = fit
+                .points
+                .iter()
+                .zip(&truth)
+                .zip(&fit.quality)
+                .map(|((p, q), &quality)| (quality, (p[0] - q[0]).hypot(p[1] - q[1]) / eyes))
+                .collect();
+            Some((fit.confidence, nme(&fit.points, &truth), points))
+        })
+        .collect();
+    assert!(
+        found.len() >= 190,
+        "{} of {} faces found",
+        found.len(),
+        files.len()
+    );
+
+    // Fits under 0.04 against fits over 0.06: enough of each (109 and 26 with the
+    // committed model) that one face does not decide.
+    let good: Vec<f64> = found.iter().filter(|f| f.1 < 0.04).map(|f| f.0).collect();
+    let bad: Vec<f64> = found.iter().filter(|f| f.1 > 0.06).map(|f| f.0).collect();
+    assert!(
+        good.len() >= 80 && bad.len() >= 15,
+        "{} good, {} bad",
+        good.len(),
+        bad.len()
+    );
+    // Measured 0.855 with the committed model.
+    let auc = ranked_above(&good, &bad);
+    assert!(
+        auc >= 0.8,
+        "confidence ranks a good face above a bad one in {auc:.3} of pairs"
+    );
+
+    // Within each landmark of the fitted faces, the quarter of lowest quality is further
+    // from the truth than the quarter of highest (measured 0.051 against 0.036).
+    let (mut low, mut high) = (0.0, 0.0);
+    for k in 0..68 {
+        let mut at_k: Vec<(f64, f64)> = found
+            .iter()
+            .filter(|f| f.1 < 0.08)
+            .map(|f| f.2[k])
+            .collect();
+        at_k.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let q = at_k.len() / 4;
+        low += at_k[..q].iter().map(|p| p.1).sum::<f64>() / q as f64;
+        high += at_k[at_k.len() - q..].iter().map(|p| p.1).sum::<f64>() / q as f64;
+    }
+    assert!(
+        low > 1.2 * high,
+        "point error of the lowest-quality quarter {:.4}, of the highest {:.4}",
+        low / 68.0,
+        high / 68.0
+    );
 }

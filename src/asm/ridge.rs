@@ -143,7 +143,7 @@ fn factor_in_place(mut a: DMatrixViewMut<'_, f64>) -> Option<()> {
         for p in 0..j {
             d -= a[(j, p)] * a[(j, p)];
         }
-        if !(d > 0.0) || !d.is_finite() {
+        if d <= 0.0 || !d.is_finite() {
             return None;
         }
         let d = d.sqrt();

@@ -60,6 +60,10 @@ pub struct TrainArgs {
     /// Train on the first N faces only (sorted by name).
     #[arg(long, value_name = "N")]
     pub limit: Option<usize>,
+    /// Descriptor grid spacing of each stage, coarse to fine, reference-frame pixels
+    /// (default: 2.5,2.0,1.5,1.2,1.0).
+    #[arg(long, value_delimiter = ',', value_name = "STEPS", value_parser = crate::cli::parse_step)]
+    pub steps: Vec<f64>,
     /// Starting shapes per face.
     #[arg(long, default_value_t = AsmSettings::default().starts_per_face)]
     pub starts: usize,
@@ -268,6 +272,11 @@ pub fn run_train(
         Some(base) => AsmModel::load(base)?,
         None => {
             let settings = AsmSettings {
+                steps: if args.steps.is_empty() {
+                    AsmSettings::default().steps
+                } else {
+                    args.steps.clone()
+                },
                 starts_per_face: args.starts.max(1),
                 ridge: args.ridge,
                 variance_share: args.variance_share.clamp(0.5, 1.0),

@@ -90,6 +90,20 @@ pub fn parse_degrees(s: &str) -> Result<f64, String> {
     Ok(v)
 }
 
+/// Parses a descriptor step of the landmark model: reference-frame pixels in (0, 64].
+pub fn parse_step(s: &str) -> Result<f64, String> {
+    let v: f64 = s
+        .trim()
+        .parse()
+        .map_err(|_| format!("`{s}`: not a step in pixels"))?;
+    if !(v > 0.0 && v <= 64.0) {
+        return Err(format!(
+            "`{s}`: a step must be above 0 and at most 64 pixels"
+        ));
+    }
+    Ok(v)
+}
+
 /// Parses a multisample count: 1 (off) or 4.
 pub fn parse_msaa(s: &str) -> Result<u32, String> {
     match s.trim() {
