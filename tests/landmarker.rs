@@ -10,18 +10,39 @@ use std::path::PathBuf;
 
 use rayon::prelude::*;
 
-use facemirror::asm::{nme, read_pts, ImagePyramid};
+use facemirror::asm::{nme, point_errors, read_pts, ImagePyramid};
 use facemirror::detect::{equalize_hist, to_gray};
 use facemirror::imageio::{load_rgb, rotate_rgb};
 use facemirror::track::{matching_face, matching_fit, rect_f64, shape_roll, SETTLE_TURN_DEG};
 use facemirror::track::{FaceLandmarker, ImageLandmarks, ACCEPT_CONFIDENCE};
 
-fn val(name: &str) -> PathBuf {
-    common::data()
-        .find("faces68/val.manifest.txt", "")
-        .unwrap()
-        .with_file_name("val")
-        .join(name)
+fn val_dir() -> PathBuf {
+    facemirror::track::faces68_dir(&common::data(), "val").unwrap()
+}
+
+/// A val photo and its true points.
+fn val_photo(name: &str) -> (image::RgbImage, Vec<[f64; 2]>) {
+    let f = val_dir().join(name);
+    (
+        load_rgb(&f).unwrap(),
+        read_pts(&f.with_extension("pts")).unwrap(),
+    )
+}
+
+/// The premise of a turned-view test: no cascade of the chain finds the face upright in
+/// `img` (whose true points are `truth`).
+fn assert_no_cascade_finds_it_upright(
+    lm: &FaceLandmarker,
+    img: &image::RgbImage,
+    truth: &[[f64; 2]],
+) {
+    let chain = lm.chain.detect_first(&equalize_hist(&to_gray(img)));
+    assert!(
+        chain
+            .as_ref()
+            .is_none_or(|d| matching_face(&d.faces, truth).is_none()),
+        "{chain:?}"
+    );
 }
 
 fn landmarker() -> FaceLandmarker {
@@ -36,9 +57,7 @@ fn matched_error(found: &ImageLandmarks, truth: &[[f64; 2]]) -> Option<f64> {
 #[test]
 fn false_boxes_of_one_cascade_do_not_hide_the_face_from_the_next() {
     let lm = landmarker();
-    let f = val("helen_train_1357085028_1.jpg");
-    let rgb = load_rgb(&f).unwrap();
-    let truth = read_pts(&f.with_extension("pts")).unwrap();
+    let (rgb, truth) = val_photo("helen_train_1357085028_1.jpg");
     // The premise: the first cascade that finds anything finds only a small box on the face.
     let first = lm
         .chain
@@ -57,22 +76,14 @@ fn false_boxes_of_one_cascade_do_not_hide_the_face_from_the_next() {
 #[test]
 fn a_rolled_face_is_found_in_a_turned_view_and_an_upright_one_still_upright() {
     let lm = landmarker();
-    let f = val("lfpw_train_image_0039.jpg");
-    let rgb = load_rgb(&f).unwrap();
-    let truth = read_pts(&f.with_extension("pts")).unwrap();
+    let (rgb, truth) = val_photo("lfpw_train_image_0039.jpg");
     let upright = lm.run_rgb(&rgb);
     let e0 = matched_error(&upright, &truth).expect("found upright");
     assert!(e0 < 0.08, "upright NME {e0:.4}");
     let (turned, to_turned) = rotate_rgb(&rgb, 30.0);
     let truth30: Vec<[f64; 2]> = truth.iter().map(|&p| to_turned(p)).collect();
     // The premise: no cascade finds the face at 30° upright.
-    let chain = lm.chain.detect_first(&equalize_hist(&to_gray(&turned)));
-    assert!(
-        chain
-            .as_ref()
-            .is_none_or(|d| matching_face(&d.faces, &truth30).is_none()),
-        "{chain:?}"
-    );
+    assert_no_cascade_finds_it_upright(&lm, &turned, &truth30);
     let found = lm.run_rgb(&turned);
     let e = matched_error(&found, &truth30).expect("found turned");
     assert!(
@@ -84,21 +95,11 @@ fn a_rolled_face_is_found_in_a_turned_view_and_an_upright_one_still_upright() {
 #[test]
 fn a_rolled_face_only_a_later_cascade_finds_is_found_turned_by_it() {
     let lm = landmarker();
-    let f = val("helen_train_1195037433_1.jpg");
-    let (turned, to_turned) = rotate_rgb(&load_rgb(&f).unwrap(), 30.0);
-    let truth: Vec<[f64; 2]> = read_pts(&f.with_extension("pts"))
-        .unwrap()
-        .into_iter()
-        .map(&to_turned)
-        .collect();
+    let (rgb, truth) = val_photo("helen_train_1195037433_1.jpg");
+    let (turned, to_turned) = rotate_rgb(&rgb, 30.0);
+    let truth: Vec<[f64; 2]> = truth.into_iter().map(&to_turned).collect();
     // The premise: no cascade finds the face upright at 30°.
-    let chain = lm.chain.detect_first(&equalize_hist(&to_gray(&turned)));
-    assert!(
-        chain
-            .as_ref()
-            .is_none_or(|d| matching_face(&d.faces, &truth).is_none()),
-        "{chain:?}"
-    );
+    assert_no_cascade_finds_it_upright(&lm, &turned, &truth);
     let found = lm.run_rgb(&turned);
     let i = matching_fit(&found.faces, &truth).expect("found in a turned view");
     let face = &found.faces[i];
@@ -125,9 +126,7 @@ fn single_search(
 #[test]
 fn a_tilted_face_is_searched_again_turned_with_it_and_an_upright_one_once() {
     let lm = landmarker();
-    let f = val("helen_train_1063957157_1.jpg");
-    let rgb = load_rgb(&f).unwrap();
-    let truth = read_pts(&f.with_extension("pts")).unwrap();
+    let (rgb, truth) = val_photo("helen_train_1063957157_1.jpg");
     // Upright: the search turns the shape less than the threshold, and its result stands.
     let found = lm.run_rgb(&rgb);
     let i = matching_fit(&found.faces, &truth).expect("found upright");
@@ -200,11 +199,7 @@ fn ranked_above(good: &[f64], bad: &[f64]) -> f64 {
 
 #[test]
 fn confidence_ranks_bad_fits_below_good_ones_and_quality_bad_points_below_good_ones() {
-    let dir = common::data()
-        .find("faces68/val.manifest.txt", "")
-        .unwrap()
-        .with_file_name("val");
-    let files = facemirror::track::annotated_images(&dir).unwrap();
+    let files = facemirror::track::annotated_images(&val_dir()).unwrap();
     let lm = landmarker();
     // Per found face: (confidence, NME, per point (quality, error / eye-corner distance)).
     type Found = (f64, f64, Vec<(f64, f64)>);
@@ -214,13 +209,11 @@ fn confidence_ranks_bad_fits_below_good_ones_and_quality_bad_points_below_good_o
             let truth = read_pts(&f.with_extension("pts")).unwrap();
             let res = lm.run_rgb(&load_rgb(f).unwrap());
             let fit = &res.faces[matching_fit(&res.faces, &truth)?].fit;
-            let eyes = (truth[36][0] - truth[45][0]).hypot(truth[36][1] - truth[45][1]);
             let points = fit
-                .points
+                .quality
                 .iter()
-                .zip(&truth)
-                .zip(&fit.quality)
-                .map(|((p, q), &quality)| (quality, (p[0] - q[0]).hypot(p[1] - q[1]) / eyes))
+                .copied()
+                .zip(point_errors(&fit.points, &truth))
                 .collect();
             Some((fit.confidence, nme(&fit.points, &truth), points))
         })

@@ -94,17 +94,20 @@ pub fn bounds(shape: &[[f64; 2]]) -> ([f64; 2], [f64; 2]) {
         })
 }
 
-/// Normalised mean error: mean point distance over the outer-eye-corner distance.
-pub fn nme(found: &[[f64; 2]], truth: &[[f64; 2]]) -> f64 {
+/// Each point's distance from its true position over the outer-eye-corner distance.
+pub fn point_errors(found: &[[f64; 2]], truth: &[[f64; 2]]) -> Vec<f64> {
     let (l, r) = OUTER_EYE_CORNERS;
     let iod = (truth[l][0] - truth[r][0])
         .hypot(truth[l][1] - truth[r][1])
         .max(1e-9);
-    let mean = found
+    found
         .iter()
         .zip(truth)
-        .map(|(p, q)| (p[0] - q[0]).hypot(p[1] - q[1]))
-        .sum::<f64>()
-        / truth.len().max(1) as f64;
-    mean / iod
+        .map(|(p, q)| (p[0] - q[0]).hypot(p[1] - q[1]) / iod)
+        .collect()
+}
+
+/// Normalised mean error: mean point distance over the outer-eye-corner distance.
+pub fn nme(found: &[[f64; 2]], truth: &[[f64; 2]]) -> f64 {
+    point_errors(found, truth).iter().sum::<f64>() / truth.len().max(1) as f64
 }

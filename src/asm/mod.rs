@@ -16,7 +16,8 @@ mod trees;
 pub use descriptor::{describe, FloatImage, ImagePyramid, DESCRIPTOR_LEN};
 pub use file::{default_model_paths, ModelFileError, MODEL_VERSION};
 pub use landmarks::{
-    bounds, mirror_shape, nme, normals, CONTOURS, JAW_POINTS, MIRROR, N_POINTS, OUTER_EYE_CORNERS,
+    bounds, mirror_shape, nme, normals, point_errors, CONTOURS, JAW_POINTS, MIRROR, N_POINTS,
+    OUTER_EYE_CORNERS,
 };
 pub use model::{AsmFit, AsmModel, AsmSettings, BoxMap, CascadeMap, FaceBox, Stage, TrainSample};
 pub use pca::{to_points, to_vector, ShapeModel};

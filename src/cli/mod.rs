@@ -50,58 +50,59 @@ pub fn parse_size(s: &str) -> Result<(u32, u32), String> {
 /// every adapter offers.
 pub const MAX_IMAGE_SIDE: u32 = 8192;
 
-/// Parses a frame rate: a finite number of frames per second in (0, 1000].
-pub fn parse_fps(s: &str) -> Result<f64, String> {
-    let v: f64 = s
-        .trim()
-        .parse()
-        .map_err(|_| format!("`{s}`: not a number of frames per second"))?;
-    if !(v.is_finite() && v > 0.0 && v <= 1000.0) {
-        return Err(format!(
-            "`{s}`: the frame rate must be above 0 and at most 1000"
-        ));
+/// Parses a finite number that `within` accepts; `what` names the number in the error of
+/// text that is not one, `range` says what is accepted.
+fn parse_number(
+    s: &str,
+    what: &str,
+    within: impl Fn(f64) -> bool,
+    range: &str,
+) -> Result<f64, String> {
+    let v: f64 = s.trim().parse().map_err(|_| format!("`{s}`: not {what}"))?;
+    if !(v.is_finite() && within(v)) {
+        return Err(format!("`{s}`: {range}"));
     }
     Ok(v)
+}
+
+/// Parses a frame rate: a finite number of frames per second in (0, 1000].
+pub fn parse_fps(s: &str) -> Result<f64, String> {
+    parse_number(
+        s,
+        "a number of frames per second",
+        |v| v > 0.0 && v <= 1000.0,
+        "the frame rate must be above 0 and at most 1000",
+    )
 }
 
 /// Parses a duration in seconds: finite, from 0 to a year.
 pub fn parse_seconds(s: &str) -> Result<f64, String> {
-    let v: f64 = s
-        .trim()
-        .parse()
-        .map_err(|_| format!("`{s}`: not a number of seconds"))?;
-    if !(v.is_finite() && (0.0..=3.2e7).contains(&v)) {
-        return Err(format!(
-            "`{s}`: seconds must be from 0 to 32000000 (a year)"
-        ));
-    }
-    Ok(v)
+    parse_number(
+        s,
+        "a number of seconds",
+        |v| (0.0..=3.2e7).contains(&v),
+        "seconds must be from 0 to 32000000 (a year)",
+    )
 }
 
 /// Parses an angle in degrees, −360 to 360.
 pub fn parse_degrees(s: &str) -> Result<f64, String> {
-    let v: f64 = s
-        .trim()
-        .parse()
-        .map_err(|_| format!("`{s}`: not a number of degrees"))?;
-    if !(v.is_finite() && (-360.0..=360.0).contains(&v)) {
-        return Err(format!("`{s}`: degrees must be from -360 to 360"));
-    }
-    Ok(v)
+    parse_number(
+        s,
+        "a number of degrees",
+        |v| (-360.0..=360.0).contains(&v),
+        "degrees must be from -360 to 360",
+    )
 }
 
 /// Parses a descriptor step of the landmark model: reference-frame pixels in (0, 64].
 pub fn parse_step(s: &str) -> Result<f64, String> {
-    let v: f64 = s
-        .trim()
-        .parse()
-        .map_err(|_| format!("`{s}`: not a step in pixels"))?;
-    if !(v > 0.0 && v <= 64.0) {
-        return Err(format!(
-            "`{s}`: a step must be above 0 and at most 64 pixels"
-        ));
-    }
-    Ok(v)
+    parse_number(
+        s,
+        "a step in pixels",
+        |v| v > 0.0 && v <= 64.0,
+        "a step must be above 0 and at most 64 pixels",
+    )
 }
 
 /// Parses a multisample count: 1 (off) or 4.

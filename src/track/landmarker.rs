@@ -185,9 +185,7 @@ impl FaceLandmarker {
             landmarks_ms: times[1],
         }
     }
-}
 
-impl FaceLandmarker {
     /// The search from `start`, a box's start in a view turned by `roll_deg`. Where the
     /// search turns the shape by more than [`SETTLE_TURN_DEG`] from that roll (a tilted
     /// face in a box the detector saw more upright), the stages' descriptor grids were
