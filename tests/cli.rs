@@ -132,7 +132,8 @@ fn nonsense_sizes_and_views_are_refused() {
     );
     let out = facemirror(&["render", "--out", &tmp("x.png"), "--msaa", "3"]);
     assert_eq!(out.status.code(), Some(2));
-    // Descriptor steps of train-asm: refused before any face is read.
+    // Descriptor steps of train-asm: refused before any face is read (the steps taken are
+    // in `train_asm_trains_the_stages_its_steps_name`).
     for steps in ["2.5,0", "2,-1", "2,x", "100"] {
         let out = facemirror(&["train-asm", "--out", &tmp("m.bin"), "--steps", steps]);
         assert_eq!(out.status.code(), Some(2), "--steps {steps}");
@@ -943,4 +944,30 @@ fn arguments_out_of_range_name_their_range() {
         "below --min-size",
     );
     assert_fails_with(&["track", "--input", "x", "--every", "-1"], "'-1'");
+}
+
+#[test]
+fn train_asm_trains_the_stages_its_steps_name() {
+    let out_path = tmp("steps.bin");
+    let out = facemirror(&[
+        "train-asm",
+        "--limit",
+        "8",
+        "--starts",
+        "2",
+        "--steps",
+        "2.0,1.0",
+        "--quiet",
+        "--out",
+        &out_path,
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let model = facemirror::asm::AsmModel::load(Path::new(&out_path)).unwrap();
+    assert_eq!(model.settings.steps, vec![2.0, 1.0]);
+    assert_eq!(model.stages.len(), 2);
+    assert_eq!(model.stages[0].step, 2.0);
 }
