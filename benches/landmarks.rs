@@ -1,6 +1,7 @@
-//! Criterion benchmarks of the landmark search with the committed model, on one core: from
-//! a detector box (all stages), from the previous frame's similarity (the tracker's call: all stages), and
-//! the image pyramid both need.
+//! Criterion benchmarks of the landmark search with the committed model, on one core: the
+//! network from a detector box (two passes), from the previous frame's similarity (the
+//! tracker's call: one pass), the ridge stages alone (the model before the network) and
+//! the image pyramid all need.
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use facemirror::asm::{read_pts, ImagePyramid};
@@ -9,7 +10,7 @@ use facemirror::detect::to_gray;
 use facemirror::track::{rect_f64, FaceLandmarker};
 
 fn benches(c: &mut Criterion) {
-    let lm = FaceLandmarker::new(None).expect("assets/asm68.bin");
+    let lm = FaceLandmarker::new(None).expect("assets/asm68.bin and cnn68.bin");
     let path = DataDirs::new(None)
         .find("faces68/val.manifest.txt", "")
         .expect("faces68")
@@ -42,8 +43,13 @@ fn benches(c: &mut Criterion) {
     });
     group.bench_function(
         "search from the previous shape's similarity (tracking)",
-        |b| b.iter(|| lm.model.search(&pyr, &tracked_start, 0)),
+        |b| b.iter(|| lm.model.track_search(&pyr, &tracked_start, 0)),
     );
+    let mut ridge = lm.model.clone();
+    ridge.cnn = None;
+    group.bench_function("ridge stages alone from box", |b| {
+        b.iter(|| ridge.search(&pyr, &start, 0))
+    });
     group.finish();
 }
 

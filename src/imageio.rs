@@ -398,3 +398,46 @@ mod tests {
         assert_eq!(decode_rgb(&with_orientation(&plain, 1)).unwrap(), as_stored);
     }
 }
+
+/// How [`relight_rgb`] changes a photo's light, to measure landmarks under poor light.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Light {
+    /// The photo as it is.
+    #[default]
+    Unchanged,
+    /// A dim room: a quarter of the light, then sensor noise (σ = 3 grey levels) and
+    /// rounding to whole levels, so the face's detail sits in a few noisy levels.
+    Dim,
+    /// A lamp beside the face: the light falls from 1.25× at the right edge to 0.25× at
+    /// the left, so one side of the face is bright and the other dark.
+    Lamp,
+}
+
+/// The photo under `light`; the noise is seeded by `seed`, so a photo is relit the same
+/// way every run.
+///
+/// ```
+/// use facemirror::imageio::{relight_rgb, Light};
+/// let img = image::RgbImage::from_pixel(4, 1, image::Rgb([200, 200, 200]));
+/// let lamp = relight_rgb(&img, Light::Lamp, 1);
+/// assert_eq!(lamp.get_pixel(0, 0)[0], 50);
+/// assert_eq!(lamp.get_pixel(3, 0)[0], 250);
+/// assert_eq!(relight_rgb(&img, Light::Unchanged, 1), img);
+/// ```
+pub fn relight_rgb(img: &RgbImage, light: Light, seed: u64) -> RgbImage {
+    let w = (img.width().max(2) - 1) as f64;
+    let mut noise = crate::noise::Gaussian::new(seed);
+    let mut out = img.clone();
+    for (x, _, px) in out.enumerate_pixels_mut() {
+        for c in px.0.iter_mut() {
+            let v = *c as f64;
+            let lit = match light {
+                Light::Unchanged => v,
+                Light::Dim => 0.25 * v + 3.0 * noise.next(),
+                Light::Lamp => v * (0.25 + x as f64 / w),
+            };
+            *c = lit.round().clamp(0.0, 255.0) as u8;
+        }
+    }
+    out
+}

@@ -13,6 +13,7 @@ pub mod draw;
 pub mod fileio;
 pub mod fit;
 pub mod imageio;
+pub mod noise;
 pub mod render;
 pub mod scene;
 pub mod send;

@@ -51,7 +51,7 @@ pub enum ModelFileError {
 }
 
 /// FNV-1a, 64 bits.
-fn checksum(bytes: &[u8]) -> u64 {
+pub(super) fn checksum(bytes: &[u8]) -> u64 {
     bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, &b| {
         (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3)
     })
@@ -107,14 +107,21 @@ impl Writer {
     }
 }
 
-struct Reader<'a> {
+pub(super) struct Reader<'a> {
     bytes: &'a [u8],
     at: usize,
     path: &'a Path,
 }
 
-impl Reader<'_> {
-    fn take(&mut self, n: usize, what: &'static str) -> Result<&[u8], ModelFileError> {
+impl<'a> Reader<'a> {
+    /// A reader of `bytes` from the start; `path` names the file in errors.
+    pub(super) fn new(bytes: &'a [u8], path: &'a Path) -> Reader<'a> {
+        Reader { bytes, at: 0, path }
+    }
+    pub(super) fn at_end(&self) -> bool {
+        self.at == self.bytes.len()
+    }
+    pub(super) fn take(&mut self, n: usize, what: &'static str) -> Result<&[u8], ModelFileError> {
         let end = self.at.checked_add(n).filter(|&e| e <= self.bytes.len());
         let end = end.ok_or_else(|| ModelFileError::Truncated {
             path: self.path.to_path_buf(),
@@ -124,7 +131,7 @@ impl Reader<'_> {
         self.at = end;
         Ok(s)
     }
-    fn u32(&mut self, what: &'static str) -> Result<u32, ModelFileError> {
+    pub(super) fn u32(&mut self, what: &'static str) -> Result<u32, ModelFileError> {
         Ok(u32::from_le_bytes(
             self.take(4, what)?.try_into().expect("4 bytes"),
         ))
@@ -146,7 +153,7 @@ impl Reader<'_> {
     fn f64(&mut self, what: &'static str) -> Result<f64, ModelFileError> {
         Ok(self.f64s(1, what)?[0])
     }
-    fn f32s(&mut self, n: usize, what: &'static str) -> Result<Vec<f32>, ModelFileError> {
+    pub(super) fn f32s(&mut self, n: usize, what: &'static str) -> Result<Vec<f32>, ModelFileError> {
         let b = self.take(n.saturating_mul(4), what)?;
         let v: Vec<f32> = b
             .chunks_exact(4)
@@ -253,7 +260,7 @@ impl Reader<'_> {
             levels: out,
         })
     }
-    fn invalid(&self, what: String) -> ModelFileError {
+    pub(super) fn invalid(&self, what: String) -> ModelFileError {
         ModelFileError::Invalid {
             path: self.path.to_path_buf(),
             what,
@@ -497,6 +504,8 @@ impl AsmModel {
             trained_faces,
             trained_boxes,
             refiner,
+            cnn: None,
+            blend_ridge: false,
         })
     }
 

@@ -1,6 +1,7 @@
 //! Active Shape Model: iBUG `.pts` files, Procrustes alignment, the PCA shape model,
 //! landmark descriptors, the trained cascade of shape-constrained updates, and its file.
 
+mod cnn;
 mod descriptor;
 mod draws;
 mod file;
@@ -13,6 +14,7 @@ mod ridge;
 mod train;
 mod trees;
 
+pub use cnn::{default_cnn_paths, LandmarkCnn, Layer, LayerKind, CNN_VERSION};
 pub use descriptor::{describe, FloatImage, ImagePyramid, DESCRIPTOR_LEN};
 pub use file::{default_model_paths, ModelFileError, MODEL_VERSION};
 pub use landmarks::{

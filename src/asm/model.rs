@@ -14,6 +14,7 @@
 
 use nalgebra::{DMatrix, DVector};
 
+use super::cnn::{LandmarkCnn, CNN_PASSES, TRACK_CNN_PASSES};
 use super::descriptor::{describe, ImagePyramid, DESCRIPTOR_LEN};
 use super::pca::{to_points, to_vector, ShapeModel};
 use super::procrustes::{align, align_weighted, move_in_frame, Similarity};
@@ -130,6 +131,13 @@ pub struct AsmModel {
     pub trained_boxes: u32,
     /// Regression-tree levels run after the ridge stages, if trained.
     pub refiner: Option<TreeRefiner>,
+    /// The convolutional network that places the points in place of the ridge stages,
+    /// when one is attached (its own file: [`LandmarkCnn::load`]); the descriptors
+    /// still give the confidence.
+    pub cnn: Option<LandmarkCnn>,
+    /// With a network: also run the ridge stages from the network's points and give the
+    /// mean of the two.
+    pub blend_ridge: bool,
 }
 
 /// Result of a search.
@@ -319,12 +327,43 @@ impl AsmModel {
     /// its final move, a fraction of a pixel, of the result), which saves a descriptor
     /// pass per search.
     pub fn search(&self, pyr: &ImagePyramid, start: &[[f64; 2]], first: usize) -> AsmFit {
+        self.search_passes(pyr, start, first, CNN_PASSES)
+    }
+
+    /// [`Self::search`] as the tracker runs it every frame: from the last frame's face,
+    /// whose similarity is already close, the network runs once.
+    pub fn track_search(&self, pyr: &ImagePyramid, start: &[[f64; 2]], first: usize) -> AsmFit {
+        self.search_passes(pyr, start, first, TRACK_CNN_PASSES)
+    }
+
+    fn search_passes(
+        &self,
+        pyr: &ImagePyramid,
+        start: &[[f64; 2]],
+        first: usize,
+        passes: usize,
+    ) -> AsmFit {
         let end = self
             .refiner
             .as_ref()
             .map_or(self.stages.len(), |r| r.settings.ridge_stages);
-        let (mut shape, mut last_feats) = self.run_ridge(pyr, start, first, end);
-        if let Some(r) = &self.refiner {
+        let (mut shape, mut last_feats) = match &self.cnn {
+            Some(net) if self.blend_ridge => {
+                // The network's points and the ridge stages' from the network's similarity
+                // err in different ways: their mean is better than either.
+                let from_net = net.search(pyr, start, passes);
+                let (ridge, _) = self.run_ridge(pyr, &self.start_from_shape(&from_net), 0, end);
+                let blend = from_net
+                    .iter()
+                    .zip(&ridge)
+                    .map(|(a, b)| [0.5 * (a[0] + b[0]), 0.5 * (a[1] + b[1])])
+                    .collect();
+                (blend, None)
+            }
+            Some(net) => (net.search(pyr, start, passes), None),
+            None => self.run_ridge(pyr, start, first, end),
+        };
+        if let (Some(r), None) = (&self.refiner, &self.cnn) {
             shape = r.refine(pyr, &self.reference, &shape);
             last_feats = None;
         }
@@ -352,7 +391,10 @@ impl AsmModel {
             points: shape,
             quality,
             confidence,
-            stages: self.stages.len() - first.min(self.stages.len()),
+            stages: match &self.cnn {
+                Some(_) => passes,
+                None => self.stages.len() - first.min(self.stages.len()),
+            },
         }
     }
 }

@@ -162,6 +162,8 @@ impl AsmModel {
             trained_faces: samples.len() as u32,
             trained_boxes: maps.iter().map(|m| m.faces).sum(),
             refiner: None,
+            cnn: None,
+            blend_ridge: false,
         };
         for &step in &settings.steps {
             // Features and targets of every start, in a fixed order.

@@ -37,7 +37,8 @@ pub struct EvalTrackArgs {
     /// No One-Euro smoothing of the landmarks (the parameters are fitted to them).
     #[arg(long)]
     pub no_smoothing: bool,
-    /// Landmark model (default: assets/asm68.bin).
+    /// Landmark model: a network file (in front of the default ASM) or an ASM file alone
+    /// (default: assets/cnn68.bin in front of assets/asm68.bin).
     #[arg(long, value_name = "FILE")]
     pub model: Option<PathBuf>,
 }

@@ -10,8 +10,8 @@ use facemirror::detect::{CascadeError, DetectorChain, DEFAULT_CHAIN};
 use facemirror::draw::DrawnNames;
 use facemirror::imageio::{expand_inputs, for_each_image, InputsError};
 use facemirror::track::{
-    annotated_images, draw_landmarks, evaluate, faces68_dir, load_training_faces, FaceLandmarker,
-    LandmarkEvalError, LandmarkerError,
+    aflw_held_out, annotated_images, by_yaw_bin, draw_landmarks, evaluate_images, faces68_dir,
+    load_training_faces, yaw_bins, FaceLandmarker, LandmarkEvalError, LandmarkerError,
 };
 
 #[derive(Debug, Clone, clap::Args)]
@@ -19,7 +19,8 @@ pub struct LandmarksArgs {
     /// Images, or folders of images (JPEG, PNG).
     #[arg(required = true, value_name = "IMAGES")]
     pub inputs: Vec<PathBuf>,
-    /// Landmark model (default: assets/asm68.bin).
+    /// Landmark model: a network file (in front of the default ASM) or an ASM file alone
+    /// (default: assets/cnn68.bin in front of assets/asm68.bin).
     #[arg(long, value_name = "FILE")]
     pub model: Option<PathBuf>,
     /// Accepted for compatibility: the output is always JSON lines.
@@ -35,7 +36,8 @@ pub struct EvalArgs {
     /// Folder of images with iBUG .pts files beside them (default: faces68/val).
     #[arg(long, value_name = "DIR")]
     pub data: Option<PathBuf>,
-    /// Landmark model (default: assets/asm68.bin).
+    /// Landmark model: a network file (in front of the default ASM) or an ASM file alone
+    /// (default: assets/cnn68.bin in front of assets/asm68.bin).
     #[arg(long, value_name = "FILE")]
     pub model: Option<PathBuf>,
     /// Print the results as one JSON object instead of a table.
@@ -44,9 +46,35 @@ pub struct EvalArgs {
     /// Also write each image with its found (green) and true (red) points.
     #[arg(long, value_name = "DIR")]
     pub draw: Option<PathBuf>,
+    /// Relight every photo first (after --rotate): `dim` (a quarter of the light, sensor
+    /// noise) or `lamp` (light falling off from one side of the face to the other).
+    #[arg(long, value_enum, default_value_t = LightArg::Unchanged)]
+    pub light: LightArg,
+    /// In an AFLW2000-3D folder, every face (by default only those the network was not
+    /// trained on).
+    #[arg(long)]
+    pub all_faces: bool,
     /// Turn every photo (and its points) by this many degrees first, clockwise on screen.
     #[arg(long, value_name = "DEG", default_value_t = 0.0, value_parser = crate::cli::parse_degrees)]
     pub rotate: f64,
+}
+
+/// `--light`.
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+pub enum LightArg {
+    Unchanged,
+    Dim,
+    Lamp,
+}
+
+impl From<LightArg> for facemirror::imageio::Light {
+    fn from(l: LightArg) -> Self {
+        match l {
+            LightArg::Unchanged => Self::Unchanged,
+            LightArg::Dim => Self::Dim,
+            LightArg::Lamp => Self::Lamp,
+        }
+    }
 }
 
 #[derive(Debug, Clone, clap::Args)]
@@ -190,13 +218,27 @@ pub fn run_eval(
         None => faces68_dir(data, "val")?,
     };
     make_dir(&args.draw)?;
-    let s = evaluate(&lm, &dir, args.draw.as_deref(), args.rotate)?;
+    let bins = yaw_bins(&dir);
+    let mut files = annotated_images(&dir)?;
+    if bins.is_some() && !args.all_faces {
+        // AFLW2000-3D: only the faces the network did not learn from.
+        files.retain(|f| aflw_held_out(&f.file_stem().unwrap_or_default().to_string_lossy()));
+    }
+    let (s, results) = evaluate_images(
+        &lm,
+        &files,
+        args.draw.as_deref(),
+        args.rotate,
+        args.light.into(),
+    )?;
+    let per_bin = bins.map(|b| by_yaw_bin(&results, &b)).unwrap_or_default();
     if args.json {
         facemirror::say!(
             "{}",
             json!({
                 "data": dir.display().to_string(),
                 "rotate_degrees": args.rotate,
+                "light": format!("{:?}", args.light).to_lowercase(),
                 "faces": s.faces,
                 "nme_mean": s.mean,
                 "nme_median": s.median,
@@ -207,12 +249,25 @@ pub fn run_eval(
                 "median_ms": s.median_ms,
                 "median_detect_ms": s.median_detect_ms,
                 "median_landmarks_ms": s.median_landmarks_ms,
+                "yaw_bins": per_bin.iter().map(|b| json!({
+                    "yaw": b.bin,
+                    "faces": b.faces,
+                    "found": b.found,
+                    "box_error_mean": b.mean,
+                    "box_error_median": b.median,
+                })).collect::<Vec<_>>(),
             })
         )?;
     } else {
         facemirror::say!("{} ({} faces)", dir.display(), s.faces)?;
+        if !per_bin.is_empty() && !args.all_faces {
+            facemirror::say!("  the AFLW2000-3D faces held out of the network's training")?;
+        }
         if args.rotate != 0.0 {
             facemirror::say!("  every photo turned by {}°", args.rotate)?;
+        }
+        if !matches!(args.light, LightArg::Unchanged) {
+            facemirror::say!("  every photo relit: {:?}", args.light)?;
         }
         facemirror::say!("  NME = mean point error / outer-eye-corner distance (points 37, 46)")?;
         facemirror::say!("  mean NME (detected faces)   {:.4}", s.mean)?;
@@ -231,6 +286,19 @@ pub fn run_eval(
             s.median_detect_ms,
             s.median_landmarks_ms
         )?;
+        if !per_bin.is_empty() {
+            facemirror::say!("  by |yaw|: error = mean point error / √(w·h) of the true points' box")?;
+            for b in &per_bin {
+                facemirror::say!(
+                    "  {:>5}°  {:>4} faces  found {:5.1} %  mean {:.4}  median {:.4}",
+                    b.bin,
+                    b.faces,
+                    100.0 * b.found,
+                    b.mean,
+                    b.median
+                )?;
+            }
+        }
     }
     Ok(())
 }

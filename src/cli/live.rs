@@ -24,7 +24,8 @@ pub struct LiveArgs {
     /// Frame rate of an image folder given as --input.
     #[arg(long, default_value_t = 30.0, value_parser = parse_fps)]
     pub fps: f64,
-    /// Landmark model (default: assets/asm68.bin).
+    /// Landmark model: a network file (in front of the default ASM) or an ASM file alone
+    /// (default: assets/cnn68.bin in front of assets/asm68.bin).
     #[arg(long, value_name = "FILE")]
     pub model: Option<PathBuf>,
     /// Calibrate the SUs on the first N tracked frames (0: only with the button).

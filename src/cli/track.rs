@@ -57,7 +57,8 @@ pub struct TrackArgs {
     pub gltf: Option<PathBuf>,
     #[command(flatten)]
     pub smooth: crate::cli::SmoothArgs,
-    /// Landmark model (default: assets/asm68.bin).
+    /// Landmark model: a network file (in front of the default ASM) or an ASM file alone
+    /// (default: assets/cnn68.bin in front of assets/asm68.bin).
     #[arg(long, value_name = "FILE")]
     pub model: Option<PathBuf>,
     /// No progress bar.

@@ -11,10 +11,10 @@ use std::path::{Path, PathBuf};
 use rayon::prelude::*;
 
 use super::landmarker::{outline, rect_f64, FaceLandmarker, FaceLandmarks, ImageLandmarks};
-use crate::asm::{nme, read_pts, FaceBox, PtsError, TrainSample};
+use crate::asm::{bounds, nme, read_pts, FaceBox, PtsError, TrainSample};
 use crate::detect::{equalize_hist, to_gray, DetectorChain, Rect};
 use crate::draw::DrawnNames;
-use crate::imageio::{expand_inputs, load_rgb, ImageLoadError, InputsError};
+use crate::imageio::{expand_inputs, load_rgb, relight_rgb, ImageLoadError, InputsError, Light};
 use crate::summary::median;
 
 /// Why annotated photos could not be evaluated or loaded.
@@ -145,6 +145,15 @@ pub fn draw_landmarks(
     img
 }
 
+/// One annotated face's result: its NME and its mean point error over the size `√(w·h)`
+/// of its true points' bounding box (the measure of AFLW2000-3D), `None` when not found.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FaceResult {
+    pub image: PathBuf,
+    pub nme: Option<f64>,
+    pub box_error: Option<f64>,
+}
+
 /// Evaluates `lm` on every annotated image of `dir`, each photo first turned by
 /// `rotate` degrees (clockwise on screen) with its points; draws into `draw_dir` if given.
 pub fn evaluate(
@@ -153,11 +162,23 @@ pub fn evaluate(
     draw_dir: Option<&Path>,
     rotate: f64,
 ) -> Result<EvalSummary, LandmarkEvalError> {
-    let files = annotated_images(dir)?;
-    let names = DrawnNames::new(&files);
+    Ok(evaluate_images(lm, &annotated_images(dir)?, draw_dir, rotate, Light::Unchanged)?.0)
+}
+
+/// [`evaluate`] on the annotated images `files`, each also relit by `light` (after the
+/// turn), with each face's result.
+pub fn evaluate_images(
+    lm: &FaceLandmarker,
+    files: &[PathBuf],
+    draw_dir: Option<&Path>,
+    rotate: f64,
+    light: Light,
+) -> Result<(EvalSummary, Vec<FaceResult>), LandmarkEvalError> {
+    let names = DrawnNames::new(files);
     let mut errors = Vec::new();
+    let mut results = Vec::new();
     let mut ms = Vec::new();
-    for f in &files {
+    for f in files {
         let mut truth = read_pts(&f.with_extension("pts"))?;
         let mut rgb = load_rgb(f)?;
         if rotate != 0.0 {
@@ -165,9 +186,20 @@ pub fn evaluate(
             truth = truth.into_iter().map(&to_turned).collect();
             rgb = turned;
         }
+        if light != Light::Unchanged {
+            rgb = relight_rgb(&rgb, light, results.len() as u64 + 1);
+        }
         let res = lm.run_rgb(&rgb);
         let hit = matching_fit(&res.faces, &truth);
-        errors.push(hit.map(|i| nme(&res.faces[i].fit.points, &truth)));
+        let found = hit.map(|i| &res.faces[i].fit.points);
+        errors.push(found.map(|p| nme(p, &truth)));
+        let (lo, hi) = bounds(&truth);
+        let size = ((hi[0] - lo[0]) * (hi[1] - lo[1])).max(1e-9).sqrt();
+        results.push(FaceResult {
+            image: f.clone(),
+            nme: *errors.last().expect("just pushed"),
+            box_error: found.map(|p| mean(&point_errors_px(p, &truth)) / size),
+        });
         if hit.is_some() {
             ms.push((
                 res.detect_ms,
@@ -183,7 +215,84 @@ pub fn evaluate(
             crate::fileio::save_drawing(&drawn.into(), &d.join(names.get(f)))?;
         }
     }
-    Ok(EvalSummary::new(&errors, &ms))
+    Ok((EvalSummary::new(&errors, &ms), results))
+}
+
+fn point_errors_px(found: &[[f64; 2]], truth: &[[f64; 2]]) -> Vec<f64> {
+    found
+        .iter()
+        .zip(truth)
+        .map(|(a, b)| (a[0] - b[0]).hypot(a[1] - b[1]))
+        .collect()
+}
+
+fn mean(v: &[f64]) -> f64 {
+    v.iter().sum::<f64>() / v.len().max(1) as f64
+}
+
+/// Whether an AFLW2000-3D face (`aflw_imageNNNNN`) is in the part the network holds
+/// out of training (`tools/train_cnn.py`: file numbers whose hundreds are 3 mod 7, blocks
+/// of neighbouring numbers, so that a series of shots of one person stays on one side).
+pub fn aflw_held_out(stem: &str) -> bool {
+    stem.strip_prefix("aflw_image")
+        .and_then(|n| n.parse::<u32>().ok())
+        .is_some_and(|n| (n / 100) % 7 == 3)
+}
+
+/// Each face's |yaw| bin (`0-30`, `30-60`, `60-90`) from an AFLW2000-3D `pose.tsv`
+/// (`stem yaw pitch roll yaw_bin`), when `dir` has one.
+pub fn yaw_bins(dir: &Path) -> Option<std::collections::HashMap<String, String>> {
+    let text = std::fs::read_to_string(dir.join("aflw2000.pose.tsv")).ok()?;
+    Some(
+        text.lines()
+            .skip(1)
+            .filter_map(|l| {
+                let f: Vec<&str> = l.split('\t').collect();
+                (f.len() >= 5).then(|| (f[0].to_string(), f[4].to_string()))
+            })
+            .collect(),
+    )
+}
+
+/// Per |yaw| bin: faces, share found, mean and median of the error over `√(w·h)` of the
+/// faces found.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BinSummary {
+    pub bin: String,
+    pub faces: usize,
+    pub found: f64,
+    pub mean: f64,
+    pub median: f64,
+}
+
+/// [`BinSummary`] of each bin of `bins` that holds faces of `results`, in bin order.
+pub fn by_yaw_bin(
+    results: &[FaceResult],
+    bins: &std::collections::HashMap<String, String>,
+) -> Vec<BinSummary> {
+    let mut names: Vec<&String> = bins.values().collect();
+    names.sort_by_key(|b| b.split('-').next().and_then(|v| v.parse::<u32>().ok()));
+    names.dedup();
+    names
+        .into_iter()
+        .filter_map(|bin| {
+            let of: Vec<&FaceResult> = results
+                .iter()
+                .filter(|r| {
+                    let stem = r.image.file_stem().and_then(|s| s.to_str()).unwrap_or("");
+                    bins.get(stem) == Some(bin)
+                })
+                .collect();
+            let mut e: Vec<f64> = of.iter().filter_map(|r| r.box_error).collect();
+            (!of.is_empty()).then(|| BinSummary {
+                bin: bin.clone(),
+                faces: of.len(),
+                found: e.len() as f64 / of.len() as f64,
+                mean: mean(&e),
+                median: median(&mut e),
+            })
+        })
+        .collect()
 }
 
 /// Loads annotated faces and finds each one's box with `chain` (the box whose outline

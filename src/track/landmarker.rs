@@ -7,7 +7,10 @@ use std::time::Instant;
 use image::{GrayImage, RgbImage};
 
 use super::tracker::shape_roll;
-use crate::asm::{bounds, default_model_paths, AsmFit, AsmModel, ImagePyramid, ModelFileError};
+use crate::asm::{
+    bounds, default_cnn_paths, default_model_paths, AsmFit, AsmModel, ImagePyramid, LandmarkCnn,
+    ModelFileError,
+};
 use crate::detect::{
     detect, equalize_hist, to_gray, Cascade, CascadeError, DetectParams, DetectorChain, Rect,
     UprightView,
@@ -20,7 +23,7 @@ pub enum LandmarkerError {
     Model(#[from] ModelFileError),
     #[error(transparent)]
     Cascade(#[from] CascadeError),
-    #[error("no landmark model found (looked for {0}); train one with `facemirror train-asm`")]
+    #[error("no landmark model found (looked for {0}); train one with `facemirror train-asm` (the ASM) or `python3 tools/train_cnn.py` (the network)")]
     NoModel(String),
 }
 
@@ -51,23 +54,41 @@ pub struct FaceLandmarker {
     pub fallback: Option<Cascade>,
 }
 
-/// Loads the model at `path`, or the first of [`default_model_paths`] that exists.
+/// Loads the landmark model: with `path`, the model in that file — an ASM file alone (the
+/// ridge stages place the points, as before the network), or a network file in front of
+/// the default ASM; with `$FACEMIRROR_ASM`, that ASM alone; otherwise the first of
+/// [`default_model_paths`] that exists with the first of [`default_cnn_paths`] in front.
 pub fn load_model(path: Option<&std::path::Path>) -> Result<AsmModel, LandmarkerError> {
     if let Some(p) = path {
-        return Ok(AsmModel::load(p)?);
+        if !LandmarkCnn::is_network_file(p) {
+            return Ok(AsmModel::load(p)?);
+        }
+        let mut model = first_existing(&default_model_paths(), AsmModel::load)?;
+        model.cnn = Some(LandmarkCnn::load(p)?);
+        model.blend_ridge = std::env::var_os("FM_BLEND").is_some();
+        return Ok(model);
     }
     // A model named in the environment is as explicit as `--model`: a missing one is an
     // error, not a silent fallback to another model.
     if let Some(p) = std::env::var_os("FACEMIRROR_ASM") {
         return Ok(AsmModel::load(std::path::Path::new(&p))?);
     }
-    let candidates = default_model_paths();
+    let mut model = first_existing(&default_model_paths(), AsmModel::load)?;
+    model.cnn = Some(first_existing(&default_cnn_paths(), LandmarkCnn::load)?);
+    Ok(model)
+}
+
+/// Loads the first of `candidates` that is a file, or says where it looked.
+fn first_existing<T>(
+    candidates: &[PathBuf],
+    load: impl Fn(&std::path::Path) -> Result<T, ModelFileError>,
+) -> Result<T, LandmarkerError> {
     match candidates.iter().find(|p| p.is_file()) {
-        Some(p) => Ok(AsmModel::load(p)?),
+        Some(p) => Ok(load(p)?),
         None => Err(LandmarkerError::NoModel(
             candidates
                 .iter()
-                .map(|p: &PathBuf| p.display().to_string())
+                .map(|p| p.display().to_string())
                 .collect::<Vec<_>>()
                 .join(", "),
         )),

@@ -15,8 +15,9 @@ pub use eval::{
     ReferenceFrame, SequenceReport, TrackedFrame,
 };
 pub use landmark_eval::{
-    annotated_images, draw_landmarks, evaluate, faces68_dir, load_training_faces, matching_face,
-    matching_fit, EvalSummary, LandmarkEvalError,
+    aflw_held_out, annotated_images, by_yaw_bin, draw_landmarks, evaluate, evaluate_images,
+    faces68_dir, load_training_faces, matching_face, matching_fit, yaw_bins, BinSummary,
+    EvalSummary, FaceResult, LandmarkEvalError,
 };
 pub use landmarker::{
     load_model, outline, rect_f64, FaceLandmarker, FaceLandmarks, ImageLandmarks, LandmarkerError,

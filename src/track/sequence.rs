@@ -13,6 +13,7 @@
 //! face in the photo, roll `θ`, scale `s`, position `t`); a true point `p` lands at
 //! `q = t + s R(θ)(p − c)`.
 
+use crate::noise::Gaussian;
 use image::{GrayImage, Luma};
 
 use crate::asm::{centroid, FloatImage};
@@ -229,39 +230,6 @@ impl MovingSequence {
             let g = (a * face + (1.0 - a) * bg) * p.brightness + 3.0 * noise.next();
             Luma([g.round().clamp(0.0, 255.0) as u8])
         })
-    }
-}
-
-/// Standard normal draws (SplitMix64 + Box–Muller), seeded.
-struct Gaussian {
-    state: u64,
-    spare: Option<f64>,
-}
-
-impl Gaussian {
-    fn new(seed: u64) -> Gaussian {
-        Gaussian {
-            state: seed,
-            spare: None,
-        }
-    }
-    fn uniform(&mut self) -> f64 {
-        self.state = self.state.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.state;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^= z >> 31;
-        ((z >> 11) as f64 + 0.5) / (1u64 << 53) as f64
-    }
-    fn next(&mut self) -> f64 {
-        if let Some(s) = self.spare.take() {
-            return s;
-        }
-        let (u, v) = (self.uniform(), self.uniform());
-        let r = (-2.0 * u.ln()).sqrt();
-        let (s, c) = (std::f64::consts::TAU * v).sin_cos();
-        self.spare = Some(r * s);
-        r * c
     }
 }
 

@@ -513,7 +513,7 @@ impl<'a> Tracker<'a> {
         let t = Instant::now();
         let start = model.start_from_shape(prev);
         let first = self.settings.track_first_stage.min(model.stages.len());
-        let fit = model.search(&frame.pyr, &start, first);
+        let fit = model.track_search(&frame.pyr, &start, first);
         ms.landmarks += t.elapsed().as_secs_f64() * 1e3;
         let mut best = (bounding_box(&fit.points), fit);
         self.since_verify += 1;

@@ -42,7 +42,8 @@ pub struct LiveOptions {
     pub input: Option<PathBuf>,
     /// Frame rate of an image folder given as `input`.
     pub fps: f64,
-    /// Landmark model (default: assets/asm68.bin).
+    /// Landmark model: a network file (in front of the default ASM) or an ASM file alone
+    /// (default: assets/cnn68.bin in front of assets/asm68.bin).
     pub model: Option<PathBuf>,
     /// Calibrate the SUs on the first N tracked frames (0: only with the button).
     pub calibrate: usize,

@@ -1,0 +1,376 @@
+//! The convolutional landmark network: a face crop placed by a similarity in, 68 points out.
+//!
+//! The crop is `S × S` grey pixels (`S` = [`LandmarkCnn::crop`]) over the square
+//! `[−span, span]²` of the network's mean shape (100 units wide, centred), so crop pixel
+//! `(u, v)` shows the image at `T((u − c)/k, (v − c)/k)` with `c = (S − 1)/2`,
+//! `k = S / 2·span` and `T` the similarity that places the mean shape on the face. It is
+//! sampled from the image pyramid at the level where one crop pixel is one to two level
+//! pixels (bilinear), standardised to `(x − μ) / (σ + 4)` (σ with Bessel's correction,
+//! as PyTorch's `std`), and run through 3 × 3 convolutions with zero padding, each
+//! followed by ReLU (batch norm folded in by the trainer), and one linear layer whose 136
+//! outputs are the points' offsets, in crop pixels, from the mean shape in the crop.
+//!
+//! Each convolution is an im2col product: with `X` the `9·cᵢₙ × hw` matrix of each output
+//! pixel's 3 × 3 input neighbourhoods, the output is `W·X + b` (`W` the `cₒᵤₜ × 9·cᵢₙ`
+//! kernel matrix), then `max(0, ·)`. The trainer is `tools/train_cnn.py`.
+//!
+//! File: `b"FMCNN68\0"`, `u32` version, crop side, layer count, `f32` span, the mean
+//! shape (`68 × 2 f32`), then per layer `u32` kind (0: 3 × 3 convolution, 1: linear),
+//! inputs, outputs, stride, its weights (`f32`, PyTorch's order) and biases; then the
+//! `u64` FNV-1a checksum of everything before it, all little endian.
+
+use std::path::{Path, PathBuf};
+
+use super::descriptor::ImagePyramid;
+use super::file::{checksum, ModelFileError, Reader};
+use super::landmarks::N_POINTS;
+use super::procrustes::{align, Similarity};
+
+const MAGIC: &[u8; 8] = b"FMCNN68\0";
+/// The network file version this build reads.
+pub const CNN_VERSION: u32 = 1;
+/// Times a search from a box runs the network, each pass cropped by the last one's
+/// points ([`LandmarkCnn::search`]).
+pub const CNN_PASSES: usize = 2;
+/// Times a tracked frame runs it, from the last frame's face.
+pub const TRACK_CNN_PASSES: usize = 1;
+
+/// What one layer computes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LayerKind {
+    /// 3 × 3 convolution, zero padding 1, then ReLU.
+    Conv3x3 { stride: usize },
+    /// Fully connected, no activation.
+    Linear,
+}
+
+/// One layer's weights: `outputs × inputs·taps` row-major, and one bias per output.
+#[derive(Clone, PartialEq)]
+pub struct Layer {
+    pub kind: LayerKind,
+    pub inputs: usize,
+    pub outputs: usize,
+    pub weights: Vec<f32>,
+    pub bias: Vec<f32>,
+}
+
+/// The trained network and the crop it reads.
+#[derive(Clone, PartialEq)]
+pub struct LandmarkCnn {
+    /// Crop side, pixels.
+    pub crop: usize,
+    /// Half the crop's side in mean-shape units.
+    pub span: f64,
+    /// The mean shape the crop is placed by (100 units wide, centred).
+    pub mean: Vec<[f64; 2]>,
+    pub layers: Vec<Layer>,
+}
+
+impl std::fmt::Debug for LandmarkCnn {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let params: usize = self
+            .layers
+            .iter()
+            .map(|l| l.weights.len() + l.bias.len())
+            .sum();
+        write!(
+            f,
+            "LandmarkCnn {{ crop: {}, layers: {}, parameters: {params} }}",
+            self.crop,
+            self.layers.len()
+        )
+    }
+}
+
+/// Where the committed network is looked for: `$FACEMIRROR_CNN`, `assets/cnn68.bin`, and
+/// beside the executable.
+pub fn default_cnn_paths() -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    if let Some(p) = std::env::var_os("FACEMIRROR_CNN") {
+        out.push(PathBuf::from(p));
+    }
+    out.push(PathBuf::from("assets/cnn68.bin"));
+    out.extend(crate::data::beside_executable("assets/cnn68.bin"));
+    out
+}
+
+impl LandmarkCnn {
+    /// Whether the file at `path` starts as a network file does (an unreadable one is not).
+    pub fn is_network_file(path: &Path) -> bool {
+        use std::io::Read;
+        let mut head = [0u8; 8];
+        std::fs::File::open(path)
+            .and_then(|mut f| f.read_exact(&mut head))
+            .is_ok_and(|_| &head == MAGIC)
+    }
+
+    /// Reads a network file.
+    pub fn load(path: &Path) -> Result<LandmarkCnn, ModelFileError> {
+        let bytes = std::fs::read(path).map_err(|source| ModelFileError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Self::from_bytes(&bytes, path)
+    }
+
+    /// Parses network file bytes (`path` only names the file in errors). Every size is
+    /// checked against the layers before it, so a network that loads runs without reading
+    /// outside its buffers.
+    pub fn from_bytes(bytes: &[u8], path: &Path) -> Result<LandmarkCnn, ModelFileError> {
+        if bytes.len() < MAGIC.len() || &bytes[..MAGIC.len()] != MAGIC {
+            return Err(ModelFileError::Foreign {
+                path: path.to_path_buf(),
+            });
+        }
+        if bytes.len() < MAGIC.len() + 8 {
+            return Err(ModelFileError::Truncated {
+                path: path.to_path_buf(),
+                what: "the header",
+            });
+        }
+        let (body, sum) = bytes.split_at(bytes.len() - 8);
+        if checksum(body) != u64::from_le_bytes(sum.try_into().expect("8 bytes")) {
+            return Err(ModelFileError::Checksum {
+                path: path.to_path_buf(),
+            });
+        }
+        let mut r = Reader::new(body, path);
+        r.take(MAGIC.len(), "the header")?;
+        let version = r.u32("the header")?;
+        if version != CNN_VERSION {
+            return Err(r.invalid(format!(
+                "network version {version}, this build reads version {CNN_VERSION}"
+            )));
+        }
+        let crop = r.u32("the header")? as usize;
+        let n_layers = r.u32("the header")? as usize;
+        if !(8..=512).contains(&crop) || !(1..=64).contains(&n_layers) {
+            return Err(r.invalid(format!("a {crop}-pixel crop and {n_layers} layers")));
+        }
+        let span = r.f32s(1, "the header")?[0] as f64;
+        if span <= 0.0 {
+            return Err(r.invalid(format!("crop span {span}")));
+        }
+        let mean = r
+            .f32s(2 * N_POINTS, "the mean shape")?
+            .chunks_exact(2)
+            .map(|c| [c[0] as f64, c[1] as f64])
+            .collect();
+        let (mut channels, mut side, mut flat) = (1usize, crop, false);
+        let mut layers = Vec::with_capacity(n_layers);
+        for i in 0..n_layers {
+            const W: &str = "a layer";
+            let kind = r.u32(W)?;
+            let inputs = r.u32(W)? as usize;
+            let outputs = r.u32(W)? as usize;
+            let stride = r.u32(W)? as usize;
+            let (kind, taps) = match (kind, flat) {
+                (0, false) if (1..=2).contains(&stride) => (LayerKind::Conv3x3 { stride }, 9),
+                (1, _) => (LayerKind::Linear, 1),
+                _ => {
+                    return Err(r.invalid(format!(
+                        "layer {i}: kind {kind} with stride {stride}{}",
+                        if flat { " after a linear layer" } else { "" }
+                    )))
+                }
+            };
+            let expected = match kind {
+                LayerKind::Conv3x3 { .. } => channels,
+                LayerKind::Linear if flat => channels,
+                LayerKind::Linear => channels * side * side,
+            };
+            if inputs != expected || outputs == 0 || outputs > 4096 {
+                return Err(r.invalid(format!(
+                    "layer {i} takes {inputs} inputs to {outputs} outputs, the layer before gives {expected}"
+                )));
+            }
+            let weights = r.f32s(outputs * inputs * taps, W)?;
+            let bias = r.f32s(outputs, W)?;
+            match kind {
+                LayerKind::Conv3x3 { stride } => side = (side - 1) / stride + 1,
+                LayerKind::Linear => flat = true,
+            }
+            channels = outputs;
+            layers.push(Layer {
+                kind,
+                inputs,
+                outputs,
+                weights,
+                bias,
+            });
+        }
+        if !flat || channels != 2 * N_POINTS {
+            return Err(r.invalid(format!(
+                "the network ends in {channels} values, not the 136 coordinates of 68 points"
+            )));
+        }
+        if !r.at_end() {
+            return Err(r.invalid("bytes after the last layer".into()));
+        }
+        Ok(LandmarkCnn {
+            crop,
+            span,
+            mean,
+            layers,
+        })
+    }
+
+    /// Crop pixels per mean-shape unit.
+    fn k(&self) -> f64 {
+        self.crop as f64 / (2.0 * self.span)
+    }
+
+    /// The similarity that places the network's mean shape on `shape` (a start from a box,
+    /// a previous frame's points): what [`Self::locate`] crops by.
+    pub fn placing(&self, shape: &[[f64; 2]]) -> Similarity {
+        align(&self.mean, shape)
+    }
+
+    /// The crop for similarity `t` (mean-shape units → image pixels), standardised.
+    pub fn crop_at(&self, pyr: &ImagePyramid, t: &Similarity) -> Vec<f32> {
+        let (s, k) = (self.crop, self.k());
+        let step = t.scale() / k;
+        let level = (step.log2().floor().max(0.0) as usize).min(pyr.levels.len() - 1);
+        let img = &pyr.levels[level];
+        let f = 1.0 / (1u64 << level) as f64;
+        let c = (s as f64 - 1.0) / 2.0;
+        // Level coordinates are affine in (u, v): origin plus u·du plus v·dv.
+        let at = |u: f64, v: f64| {
+            let p = t.apply([(u - c) / k, (v - c) / k]);
+            [(p[0] + 0.5) * f - 0.5, (p[1] + 0.5) * f - 0.5]
+        };
+        let o = at(0.0, 0.0);
+        let (du, dv) = (at(1.0, 0.0), at(0.0, 1.0));
+        let (du, dv) = ([du[0] - o[0], du[1] - o[1]], [dv[0] - o[0], dv[1] - o[1]]);
+        let mut out = Vec::with_capacity(s * s);
+        for v in 0..s {
+            let row = [o[0] + v as f64 * dv[0], o[1] + v as f64 * dv[1]];
+            out.extend((0..s).map(|u| {
+                img.sample(row[0] + u as f64 * du[0], row[1] + u as f64 * du[1])
+            }));
+        }
+        standardise(&mut out);
+        out
+    }
+
+    /// The 68 points, image pixels, that the network reads in the crop placed by `t`.
+    pub fn locate(&self, pyr: &ImagePyramid, t: &Similarity) -> Vec<[f64; 2]> {
+        let out = self.forward(self.crop_at(pyr, t));
+        let (k, c) = (self.k(), (self.crop as f64 - 1.0) / 2.0);
+        self.mean
+            .iter()
+            .zip(out.chunks_exact(2))
+            .map(|(m, d)| {
+                // Crop pixels back to mean-shape units, then to the image.
+                let u = m[0] * k + c + d[0] as f64;
+                let v = m[1] * k + c + d[1] as f64;
+                t.apply([(u - c) / k, (v - c) / k])
+            })
+            .collect()
+    }
+
+    /// The points from a start shape in `passes` passes, the first cropped by the
+    /// start's similarity, each later one by the points the pass before found (a crop
+    /// centred, scaled and turned by the face itself).
+    pub fn search(&self, pyr: &ImagePyramid, start: &[[f64; 2]], passes: usize) -> Vec<[f64; 2]> {
+        let mut shape = start.to_vec();
+        for _ in 0..passes.max(1) {
+            shape = self.locate(pyr, &self.placing(&shape));
+        }
+        shape
+    }
+
+    /// Runs the layers on a standardised crop.
+    pub fn forward(&self, crop: Vec<f32>) -> Vec<f32> {
+        let mut x = crop;
+        let mut side = self.crop;
+        let mut cols = Vec::new();
+        for layer in &self.layers {
+            match layer.kind {
+                LayerKind::Conv3x3 { stride } => {
+                    let out_side = (side - 1) / stride + 1;
+                    im2col(&x, layer.inputs, side, stride, out_side, &mut cols);
+                    x = product(layer, &cols, out_side * out_side);
+                    x.iter_mut().for_each(|v| *v = v.max(0.0));
+                    side = out_side;
+                }
+                LayerKind::Linear => x = product(layer, &x, 1),
+            }
+        }
+        x
+    }
+}
+
+/// `(x − mean) / (std + 4)`, std with Bessel's correction: the trainer's normalisation,
+/// which leaves a flat crop's noise small instead of blowing it up.
+fn standardise(x: &mut [f32]) {
+    let n = x.len() as f64;
+    let mean = x.iter().map(|&v| v as f64).sum::<f64>() / n;
+    let var = x.iter().map(|&v| (v as f64 - mean).powi(2)).sum::<f64>() / (n - 1.0).max(1.0);
+    let scale = 1.0 / (var.sqrt() + 4.0);
+    x.iter_mut()
+        .for_each(|v| *v = ((*v as f64 - mean) * scale) as f32);
+}
+
+/// Writes the `9·channels × out_side²` matrix whose column `j` holds the 3 × 3
+/// neighbourhood (zero outside the image) that output pixel `j` reads, row
+/// `c·9 + ky·3 + kx` for input channel `c` and tap `(kx, ky)`.
+fn im2col(x: &[f32], channels: usize, side: usize, stride: usize, out: usize, cols: &mut Vec<f32>) {
+    let n = out * out;
+    cols.clear();
+    cols.resize(channels * 9 * n, 0.0);
+    for c in 0..channels {
+        let plane = &x[c * side * side..(c + 1) * side * side];
+        for ky in 0..3 {
+            for kx in 0..3 {
+                let row = &mut cols[((c * 9) + ky * 3 + kx) * n..][..n];
+                for oy in 0..out {
+                    let iy = (oy * stride + ky) as isize - 1;
+                    if iy < 0 || iy >= side as isize {
+                        continue;
+                    }
+                    let src = &plane[iy as usize * side..][..side];
+                    let dst = &mut row[oy * out..][..out];
+                    for (ox, d) in dst.iter_mut().enumerate() {
+                        let ix = (ox * stride + kx) as isize - 1;
+                        if ix >= 0 && ix < side as isize {
+                            *d = src[ix as usize];
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// `W·X + b` for a layer's `outputs × k` weights and a `k × n` matrix `X`.
+fn product(layer: &Layer, x: &[f32], n: usize) -> Vec<f32> {
+    let (m, k) = (layer.outputs, layer.weights.len() / layer.outputs);
+    assert_eq!(x.len(), k * n, "the layer's input has the size its file gave");
+    let mut out: Vec<f32> = layer
+        .bias
+        .iter()
+        .flat_map(|&b| std::iter::repeat_n(b, n))
+        .collect();
+    // SAFETY: the slices hold m·k, k·n and m·n values, row-major with these strides,
+    // as asserted above and built here.
+    unsafe {
+        matrixmultiply::sgemm(
+            m,
+            k,
+            n,
+            1.0,
+            layer.weights.as_ptr(),
+            k as isize,
+            1,
+            x.as_ptr(),
+            n as isize,
+            1,
+            1.0,
+            out.as_mut_ptr(),
+            n as isize,
+            1,
+        );
+    }
+    out
+}

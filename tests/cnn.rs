@@ -1,0 +1,212 @@
+//! The convolutional landmark network: Rust inference gives PyTorch's points, the file
+//! refuses damage, and the committed network is the default landmark model.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+
+use facemirror::asm::{ImagePyramid, LandmarkCnn, ModelFileError, Similarity};
+use facemirror::track::{load_model, FaceLandmarker};
+use proptest::prelude::*;
+
+fn committed() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/cnn68.bin")
+}
+
+fn network() -> LandmarkCnn {
+    LandmarkCnn::load(&committed()).expect("assets/cnn68.bin is committed")
+}
+
+fn val_gray(stem: &str) -> image::GrayImage {
+    let photo = common::data()
+        .find(&format!("faces68/val/{stem}.jpg"), "")
+        .expect("faces68/val in ../shared/data");
+    facemirror::detect::to_gray(&facemirror::imageio::load_rgb(&photo).unwrap())
+}
+
+#[test]
+fn rust_inference_gives_the_points_pytorch_gave() {
+    // Written by tools/train_cnn.py with the committed weights: the same crop of one val
+    // photo through PyTorch, so this checks the crop sampling, the standardisation, the
+    // folded batch norm, the padding, the strides and the flattening order at once.
+    let text = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/cnn_reference.json"),
+    )
+    .unwrap();
+    let r: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let s: Vec<f64> = serde_json::from_value(r["similarity"].clone()).unwrap();
+    let want: Vec<[f64; 2]> = serde_json::from_value(r["points"].clone()).unwrap();
+    let t = Similarity {
+        a: s[0],
+        b: s[1],
+        t: [s[2], s[3]],
+    };
+    let net = network();
+    let pyr = ImagePyramid::new(&val_gray(r["photo"].as_str().unwrap()));
+    let got = net.locate(&pyr, &t);
+    let worst = got
+        .iter()
+        .zip(&want)
+        .map(|(g, w)| (g[0] - w[0]).hypot(g[1] - w[1]))
+        .fold(0.0, f64::max);
+    assert!(worst < 0.02, "largest difference from PyTorch {worst:.4} px");
+    // Not a network that ignores its input: a crop shifted by 10 pixels moves the points
+    // back onto the face, by about the shift.
+    let moved = Similarity {
+        t: [s[2] + 10.0, s[3]],
+        ..t
+    };
+    let again = net.locate(&pyr, &moved);
+    let mean_dx: f64 = again.iter().zip(&got).map(|(a, g)| a[0] - g[0]).sum::<f64>() / 68.0;
+    assert!(mean_dx.abs() < 3.0, "the points follow the face, not the crop: {mean_dx:.2}");
+}
+
+#[test]
+fn the_default_model_is_the_network_and_an_asm_file_loads_alone() {
+    let default = load_model(None).unwrap();
+    assert!(default.cnn.is_some(), "the network is the default");
+    let asm = load_model(Some(
+        &Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/asm68.bin"),
+    ))
+    .unwrap();
+    assert!(asm.cnn.is_none(), "--model with the ASM file gives the old model");
+    let named = load_model(Some(&committed())).unwrap();
+    assert!(named.cnn.is_some(), "--model with a network file puts it in front");
+    assert!(FaceLandmarker::new(None).unwrap().model.cnn.is_some());
+}
+
+fn refuse(bytes: &[u8]) -> ModelFileError {
+    LandmarkCnn::from_bytes(bytes, Path::new("net.bin")).expect_err("damaged file accepted")
+}
+
+/// Re-seals bytes with a valid checksum, so that the parser itself is exercised.
+fn reseal(mut body: Vec<u8>) -> Vec<u8> {
+    let sum = body.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, &b| {
+        (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3)
+    });
+    body.extend_from_slice(&sum.to_le_bytes());
+    body
+}
+
+#[test]
+fn damaged_or_foreign_network_files_are_refused_with_a_reason() {
+    let bytes = std::fs::read(committed()).unwrap();
+    let mut flipped = bytes.clone();
+    flipped[bytes.len() / 2] ^= 0x10;
+    assert!(matches!(refuse(&flipped), ModelFileError::Checksum { .. }));
+    assert!(matches!(refuse(b"FMASM68\0xxxxxxxx"), ModelFileError::Foreign { .. }));
+    assert!(matches!(refuse(&[]), ModelFileError::Foreign { .. }));
+    let mut newer = bytes[..bytes.len() - 8].to_vec();
+    newer[8] = 9;
+    let e = refuse(&reseal(newer));
+    assert!(e.to_string().contains("network version 9"), "{e}");
+    assert!(e.to_string().contains("net.bin"), "{e}");
+    let missing = LandmarkCnn::load(Path::new("/nonexistent/cnn.bin")).unwrap_err();
+    assert!(missing.to_string().contains("/nonexistent/cnn.bin"), "{missing}");
+    let mut wide = bytes[..bytes.len() - 8].to_vec();
+    // The first layer's input count (after magic, 3 u32, span, 136 f32 and its kind).
+    let first_inputs = 8 + 12 + 4 + 136 * 4 + 4;
+    wide[first_inputs..first_inputs + 4].copy_from_slice(&3u32.to_le_bytes());
+    let e = refuse(&reseal(wide));
+    assert!(e.to_string().contains("layer 0 takes 3 inputs"), "{e}");
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(48))]
+    /// Any header byte changed, or the file cut anywhere, and resealed: refused, or a
+    /// network whose every layer fits the one before, so inference reads only its own
+    /// buffers and gives 68 finite points.
+    #[test]
+    fn mangled_network_files_are_refused_or_run_within_their_buffers(
+        at in 8usize..2000,
+        value in any::<u8>(),
+        cut in 0usize..3_000_000,
+    ) {
+        let bytes = std::fs::read(committed()).unwrap();
+        let mut body = bytes[..bytes.len() - 8].to_vec();
+        body[at] = value;
+        if let Ok(net) = LandmarkCnn::from_bytes(&reseal(body.clone()), Path::new("n.bin")) {
+            let mut side = net.crop;
+            let mut values = net.crop * net.crop;
+            for l in &net.layers {
+                match l.kind {
+                    facemirror::asm::LayerKind::Conv3x3 { stride } => {
+                        prop_assert_eq!(l.inputs * side * side, values);
+                        side = (side - 1) / stride + 1;
+                        values = l.outputs * side * side;
+                    }
+                    facemirror::asm::LayerKind::Linear => {
+                        prop_assert_eq!(l.inputs, values);
+                        values = l.outputs;
+                    }
+                }
+            }
+            prop_assert_eq!(values, 136);
+            let out = net.forward(vec![0.5; net.crop * net.crop]);
+            prop_assert_eq!(out.len(), 136);
+        }
+        body.truncate(cut.min(body.len()));
+        let r = LandmarkCnn::from_bytes(&reseal(body), Path::new("n.bin"));
+        if cut < bytes.len() - 8 {
+            prop_assert!(r.is_err());
+        }
+    }
+}
+
+fn val_files() -> Vec<PathBuf> {
+    let dir = facemirror::track::faces68_dir(&common::data(), "val").unwrap();
+    facemirror::track::annotated_images(&dir).unwrap()
+}
+
+#[test]
+fn a_dim_room_or_a_lamp_beside_the_face_costs_little_accuracy() {
+    use facemirror::imageio::Light;
+    use facemirror::track::evaluate_images;
+    let lm = FaceLandmarker::new(None).unwrap();
+    // Every second val photo: 100 faces.
+    let files: Vec<PathBuf> = val_files().into_iter().step_by(2).collect();
+    let run = |light| evaluate_images(&lm, &files, None, 0.0, light).unwrap().0;
+    let (lit, dim, lamp) = (run(Light::Unchanged), run(Light::Dim), run(Light::Lamp));
+    for (name, s) in [("dim", &dim), ("lamp", &lamp)] {
+        assert!(
+            s.median <= RELIT_RATIO * lit.median,
+            "{name}: median NME {:.4} against {:.4} unlit",
+            s.median,
+            lit.median
+        );
+        assert!(s.fail_008 <= RELIT_FAIL, "{name}: {:.3} failures", s.fail_008);
+    }
+    // The relit photos are darker where the face is, so this is not the same photo twice.
+    assert_ne!(dim, lit);
+}
+
+#[test]
+fn turned_heads_are_found_and_placed_in_every_yaw_bin() {
+    use facemirror::track::{aflw_held_out, by_yaw_bin, evaluate_images, yaw_bins};
+    let dir = common::data()
+        .find("aflw2000/aflw2000.pose.tsv", "")
+        .unwrap()
+        .with_file_name("");
+    let bins = yaw_bins(&dir).expect("the pose table");
+    let files: Vec<PathBuf> = facemirror::track::annotated_images(&dir)
+        .unwrap()
+        .into_iter()
+        .filter(|f| aflw_held_out(&f.file_stem().unwrap().to_string_lossy()))
+        .collect();
+    assert!(files.len() >= 150, "{} held-out faces", files.len());
+    let lm = FaceLandmarker::new(None).unwrap();
+    let (_, results) = evaluate_images(&lm, &files, None, 0.0, Default::default()).unwrap();
+    let per_bin = by_yaw_bin(&results, &bins);
+    assert_eq!(per_bin.len(), 3, "{per_bin:?}");
+    for (b, (found, error)) in per_bin.iter().zip(YAW_BOUNDS) {
+        assert!(b.found >= found, "{}°: {:.3} found", b.bin, b.found);
+        assert!(b.mean <= error, "{}°: mean error {:.4}", b.bin, b.mean);
+    }
+}
+
+/// Relit val photos against the same photos unlit (issue 28 asks for within 1.15×).
+const RELIT_RATIO: f64 = 1.15;
+const RELIT_FAIL: f64 = 0.05;
+/// Per |yaw| bin of the held-out AFLW2000-3D faces: (share found at least, mean error
+/// over √(w·h) at most).
+const YAW_BOUNDS: [(f64, f64); 3] = [(0.95, 0.04), (0.70, 0.09), (0.30, 0.25)];

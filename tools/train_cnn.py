@@ -1,0 +1,453 @@
+#!/usr/bin/env python3
+"""Trains facemirror's convolutional landmark model (`assets/cnn68.bin`) on 2 CPU cores.
+
+Install once (not needed to build or run facemirror):
+
+    pip install torch numpy pillow tqdm
+
+Run from the repository root:
+
+    python3 tools/train_cnn.py --out assets/cnn68.bin
+
+The network sees a 112 x 112 grey crop of the face, placed by a similarity from the
+mean shape (the face's position, size and roll, as a detector box or the last frame's
+points give it) and standardised to zero mean and unit variance; it regresses the 68
+points' offsets from the mean shape in the crop. Crops are sampled exactly as facemirror
+samples them at run time (`src/asm/cnn.rs`): from a pyramid of 2 x 2 box halvings, at the
+level where one crop pixel is one to two level pixels, bilinear, clamped at the border.
+
+Training faces: ../shared/data/faces68/train (300-W) and ../shared/data/aflw2000
+(AFLW2000-3D, every head turn) less its validation blocks (numbers whose hundreds are
+3 mod 7, as `facemirror eval` holds them out); turned faces are shown more often;
+faces68/val is kept for choosing. Everything is seeded: the same command gives
+the same weights file on the same machine and library versions.
+"""
+
+import argparse
+import io
+import math
+import os
+import struct
+import sys
+import time
+
+import numpy as np
+import torch
+import torch.nn as nn
+import torch.nn.functional as F
+from PIL import Image, ImageFilter
+from tqdm import tqdm
+
+CROP = 112
+# Half the crop's side in mean-shape units (the mean shape is 100 units wide).
+SPAN = 72.0
+K = CROP / (2 * SPAN)  # crop pixels per mean-shape unit
+MIRROR = [16, 15, 14, 13, 12, 11, 10, 9, 8, 7, 6, 5, 4, 3, 2, 1, 0,
+          26, 25, 24, 23, 22, 21, 20, 19, 18, 17, 27, 28, 29, 30, 35, 34, 33, 32, 31,
+          45, 44, 43, 42, 47, 46, 39, 38, 37, 36, 41, 40,
+          54, 53, 52, 51, 50, 49, 48, 59, 58, 57, 56, 55, 64, 63, 62, 61, 60, 67, 66, 65]
+# (out channels, stride) of the 3 x 3 convolutions; each is followed by batch norm
+# (folded into it on export) and ReLU; then one linear layer to the 136 outputs.
+LAYERS = [(8, 1), (16, 2), (32, 2), (32, 1), (64, 2), (64, 1), (128, 2), (128, 1)]
+MAGIC = b"FMCNN68\0"
+
+
+def read_pts(path):
+    with open(path) as f:
+        lines = f.read().split("{")[1].split("}")[0].split()
+    v = np.array([float(x) for x in lines], dtype=np.float64).reshape(-1, 2)
+    return v - 1.0  # 1-based file, 0-based pixel centres
+
+
+def gray_of(path):
+    rgb = np.asarray(Image.open(path).convert("RGB"), dtype=np.uint32)
+    g = (rgb[..., 0] * 9798 + rgb[..., 1] * 19235 + rgb[..., 2] * 3735 + (1 << 14)) >> 15
+    return g.astype(np.float32)
+
+
+def pyramid(img):
+    levels = [img]
+    while True:
+        last = levels[-1]
+        h, w = last.shape[0] // 2, last.shape[1] // 2
+        if min(w, h) < 16 or len(levels) >= 8:
+            break
+        l = last[: 2 * h, : 2 * w]
+        levels.append(0.25 * (l[0::2, 0::2] + l[0::2, 1::2] + l[1::2, 0::2] + l[1::2, 1::2]))
+    return levels
+
+
+def align(src, dst):
+    """Least-squares similarity (a, b, tx, ty) with dst ~ [[a, -b], [b, a]] src + t."""
+    cs, cd = src.mean(0), dst.mean(0)
+    x, y = src - cs, dst - cd
+    xx = (x ** 2).sum()
+    a = (x * y).sum() / xx
+    b = (x[:, 0] * y[:, 1] - x[:, 1] * y[:, 0]).sum() / xx
+    t = cd - np.array([a * cs[0] - b * cs[1], b * cs[0] + a * cs[1]])
+    return a, b, t[0], t[1]
+
+
+def mean_shape(shapes):
+    """Procrustes mean, centred, 100 units wide."""
+    ref = shapes[0] - shapes[0].mean(0)
+    for _ in range(5):
+        acc = np.zeros_like(ref)
+        for s in shapes:
+            a, b, tx, ty = align(s, ref)
+            acc += s @ np.array([[a, b], [-b, a]]) + [tx, ty]
+        ref = acc / len(shapes)
+        ref -= ref.mean(0)
+        ref *= 100.0 / (ref[:, 0].max() - ref[:, 0].min())
+    return ref
+
+
+def crop_grid():
+    c = (CROP - 1) / 2.0
+    v, u = np.mgrid[0:CROP, 0:CROP].astype(np.float64)
+    return (u - c) / K, (v - c) / K  # mean-shape units
+
+
+GRID_U, GRID_V = crop_grid()
+
+
+def sample_crop(levels, sim):
+    """The crop for similarity `sim` (mean-shape units -> image pixels), as src/asm/cnn.rs."""
+    a, b, tx, ty = sim
+    step = math.hypot(a, b) / K
+    level = min(max(int(math.floor(math.log2(max(step, 1e-9)))), 0), len(levels) - 1)
+    img = levels[level]
+    f = 1.0 / (1 << level)
+    x = (a * GRID_U - b * GRID_V + tx + 0.5) * f - 0.5
+    y = (b * GRID_U + a * GRID_V + ty + 0.5) * f - 0.5
+    h, w = img.shape
+    x = np.clip(x, 0, w - 1)
+    y = np.clip(y, 0, h - 1)
+    x0 = np.floor(x).astype(np.int64)
+    y0 = np.floor(y).astype(np.int64)
+    x1 = np.minimum(x0 + 1, w - 1)
+    y1 = np.minimum(y0 + 1, h - 1)
+    fx = (x - x0).astype(np.float32)
+    fy = (y - y0).astype(np.float32)
+    top = img[y0, x0] + (img[y0, x1] - img[y0, x0]) * fx
+    bot = img[y1, x0] + (img[y1, x1] - img[y1, x0]) * fx
+    return top + (bot - top) * fy
+
+
+def to_crop(sim, pts):
+    a, b, tx, ty = sim
+    d = pts - [tx, ty]
+    n = a * a + b * b
+    r = np.stack([(a * d[:, 0] + b * d[:, 1]) / n, (-b * d[:, 0] + a * d[:, 1]) / n], 1)
+    return r * K + (CROP - 1) / 2.0
+
+
+def load_set(paths, desc):
+    out = []
+    for jpg in tqdm(paths, desc=desc, leave=False):
+        pts = read_pts(jpg[:-4] + ".pts")
+        out.append((pyramid(gray_of(jpg)), pts, os.path.basename(jpg)[:-4]))
+    return out
+
+
+def faces_in(folder, keep=lambda stem: True):
+    names = sorted(n for n in os.listdir(folder) if n.endswith(".jpg"))
+    return [os.path.join(folder, n) for n in names if keep(n[:-4])]
+
+
+def yaw_bins(aflw):
+    """stem -> |yaw| bin of every AFLW2000-3D face."""
+    with open(os.path.join(aflw, "aflw2000.pose.tsv")) as f:
+        rows = [l.rstrip("\n").split("\t") for l in f.readlines()[1:]]
+    return {r[0]: r[4] for r in rows if len(r) >= 5}
+
+
+def aflw_is_val(stem):
+    return (int(stem.split("image")[1]) // 100) % 7 == 3
+
+
+class Net(nn.Module):
+    def __init__(self):
+        super().__init__()
+        layers, cin = [], 1
+        for cout, stride in LAYERS:
+            layers += [nn.Conv2d(cin, cout, 3, stride, 1, bias=False), nn.BatchNorm2d(cout),
+                       nn.ReLU(inplace=True)]
+            cin = cout
+        self.features = nn.Sequential(*layers)
+        side = CROP
+        for _, s in LAYERS:
+            side = (side + 2 - 3) // s + 1
+        self.side = side
+        self.head = nn.Linear(cin * side * side, 136)
+        nn.init.zeros_(self.head.weight)
+        nn.init.zeros_(self.head.bias)
+
+    def forward(self, x):
+        return self.head(self.features(x).flatten(1))
+
+
+def standardise(x):
+    m = x.mean(dim=(1, 2, 3), keepdim=True)
+    s = x.std(dim=(1, 2, 3), keepdim=True)
+    return (x - m) / (s + 4.0)
+
+
+class Augmenter:
+    """Draws one training crop: the face's similarity perturbed as loose detector boxes
+    and turned faces give it, mirrored half the time, then the light and the camera."""
+
+    def __init__(self, mean, seed):
+        self.mean = mean
+        self.rng = np.random.default_rng(seed)
+
+    def similarity(self, pts, kind):
+        """`kind` 0: a detector box's start (roll anywhere within +-35 degrees half the time,
+        as turned faces in upright boxes give); 1: a start from the network's own points or
+        the last frame's (the second pass, tracking); 2: a loose box."""
+        r = self.rng
+        a, b, tx, ty = align(self.mean, pts)
+        scale, angle = math.hypot(a, b), math.atan2(b, a)
+        if kind == 1:
+            dth, ds = r.normal(0, math.radians(2)), math.exp(r.normal(0, 0.02))
+            shift = r.normal(0, 1.5, 2) * scale
+        else:
+            spread = 2.0 if kind == 2 else 1.0
+            if r.random() < 0.5:
+                dth = r.normal(0, math.radians(8))
+            else:
+                dth = r.uniform(-math.radians(35), math.radians(35))
+            ds = math.exp(r.normal(0, 0.08 * spread))
+            shift = r.normal(0, 6.0 * spread, 2) * scale
+        ang, sc = angle + dth, scale * ds
+        return sc * math.cos(ang), sc * math.sin(ang), tx + shift[0], ty + shift[1]
+
+    def photometric(self, crop):
+        r = self.rng
+        img = crop
+        if r.random() < 0.3:  # a lamp beside the face: light falling off across it
+            th = r.uniform(0, 2 * math.pi)
+            g = (np.cos(th) * GRID_U + np.sin(th) * GRID_V) / SPAN
+            img = img * np.clip(1.0 + r.uniform(0.3, 0.9) * g, 0.1, 2.0)
+        if r.random() < 0.25:  # a dim room: little light, then sensor noise and rounding
+            img = img * r.uniform(0.08, 0.4)
+            img = img + r.normal(0, r.uniform(1.0, 4.0), img.shape)
+            img = np.round(np.clip(img, 0, 255))
+        if r.random() < 0.5:  # gamma
+            img = 255.0 * (np.clip(img, 0, 255) / 255.0) ** math.exp(r.normal(0, 0.35))
+        if r.random() < 0.3:  # occluding patch
+            h = int(r.uniform(0.15, 0.45) * CROP)
+            w = int(r.uniform(0.15, 0.45) * CROP)
+            y, x = r.integers(0, CROP - h), r.integers(0, CROP - w)
+            img = img.copy()
+            img[y:y + h, x:x + w] = r.uniform(0, 255) + r.normal(0, r.uniform(0, 30), (h, w))
+        pil = None
+        if r.random() < 0.3:  # blur
+            pil = Image.fromarray(np.clip(img, 0, 255).astype(np.uint8))
+            pil = pil.filter(ImageFilter.GaussianBlur(r.uniform(0.4, 1.6)))
+        if r.random() < 0.3:  # JPEG
+            pil = pil or Image.fromarray(np.clip(img, 0, 255).astype(np.uint8))
+            buf = io.BytesIO()
+            pil.save(buf, format="JPEG", quality=int(r.integers(15, 80)))
+            pil = Image.open(buf)
+        if pil is not None:
+            img = np.asarray(pil, dtype=np.float32)
+        if r.random() < 0.3:
+            img = img + r.normal(0, r.uniform(1, 10), img.shape)
+        return img.astype(np.float32)
+
+    def sample(self, face):
+        levels, pts, _ = face
+        u = self.rng.random()
+        sim = self.similarity(pts, 0 if u < 0.45 else 1 if u < 0.9 else 2)
+        crop = sample_crop(levels, sim)
+        target = to_crop(sim, pts)
+        if self.rng.random() < 0.5:
+            crop = crop[:, ::-1]
+            target = target[MIRROR].copy()
+            target[:, 0] = CROP - 1 - target[:, 0]
+        return self.photometric(crop), target
+
+
+def eval_crops(faces, mean, seed):
+    """Fixed crops of held-out faces, their similarity perturbed as a detector's would be."""
+    aug = Augmenter(mean, seed)
+    xs, ts, norms = [], [], []
+    for levels, pts, _ in faces:
+        a, b, tx, ty = align(mean, pts)
+        s = math.hypot(a, b)
+        r = aug.rng
+        th = math.atan2(b, a) + r.normal(0, math.radians(5))
+        sc = s * math.exp(r.normal(0, 0.06))
+        sh = r.normal(0, 4.0, 2) * s
+        sim = (sc * math.cos(th), sc * math.sin(th), tx + sh[0], ty + sh[1])
+        xs.append(sample_crop(levels, sim))
+        ts.append(to_crop(sim, pts))
+        lo, hi = pts.min(0), pts.max(0)
+        # the last: image pixels per crop pixel
+        norms.append((np.linalg.norm(pts[36] - pts[45]), math.sqrt((hi - lo).prod()), sc / K))
+    return np.stack(xs), np.stack(ts), np.array(norms)
+
+
+def evaluate(net, crops, targets, norms, base):
+    net.eval()
+    with torch.no_grad():
+        x = standardise(torch.from_numpy(crops[:, None]))
+        out = net(x).numpy().reshape(-1, 68, 2) + base
+    net.train()
+    err = np.linalg.norm(out - targets, axis=2).mean(1)  # crop pixels
+    img_err = err * norms[:, 2]  # crop pixels -> image pixels
+    return img_err / norms[:, 0], img_err / norms[:, 1]
+
+
+def wing(x, w=4.0, eps=1.0):
+    c = w - w * math.log(1 + w / eps)
+    ax = x.abs()
+    return torch.where(ax < w, w * torch.log(1 + ax / eps), ax - c)
+
+
+def fnv1a64(data):
+    """FNV-1a, 64 bits, the checksum facemirror checks (src/asm/file.rs)."""
+    h = 0xCBF29CE484222325
+    for b in data:
+        h = ((h ^ b) * 0x100000001B3) & 0xFFFFFFFFFFFFFFFF
+    return h
+
+
+def export(net, mean, path):
+    """Writes the weights with batch norm folded into the convolutions (little endian)."""
+    net.eval()
+    mods = list(net.features)
+    blobs = []
+    i = 0
+    for cout, stride in LAYERS:
+        conv, bn = mods[i], mods[i + 1]
+        i += 3
+        g = bn.weight / torch.sqrt(bn.running_var + bn.eps)
+        w = conv.weight * g[:, None, None, None]
+        bias = bn.bias - bn.running_mean * g
+        blobs.append((0, w.shape[1], cout, stride, w, bias))
+    blobs.append((1, net.head.in_features, 136, 0, net.head.weight, net.head.bias))
+    f = io.BytesIO()
+    if True:
+        f.write(MAGIC)
+        f.write(struct.pack("<III", 1, CROP, len(blobs)))
+        f.write(struct.pack("<f", SPAN))
+        f.write(mean.astype("<f4").tobytes())
+        for kind, cin, cout, stride, w, b in blobs:
+            f.write(struct.pack("<IIII", kind, cin, cout, stride))
+            f.write(w.detach().numpy().astype("<f4").tobytes())
+            f.write(b.detach().numpy().astype("<f4").tobytes())
+    body = f.getvalue()
+    tmp = path + ".tmp"
+    with open(tmp, "wb") as out:
+        out.write(body)
+        out.write(struct.pack("<Q", fnv1a64(body)))
+    os.replace(tmp, path)
+    net.train()
+
+
+def write_reference(net, mean, face, path):
+    """What PyTorch finds on one val photo, for the Rust inference test (tests/cnn.rs)."""
+    import json
+    levels, pts, stem = face
+    sim = align(mean, pts)
+    crop = sample_crop(levels, sim)
+    net.eval()
+    with torch.no_grad():
+        x = standardise(torch.from_numpy(crop[None, None].copy()))
+        out = net(x).numpy().reshape(68, 2) + mean * K + (CROP - 1) / 2.0
+    net.train()
+    a, b, tx, ty = sim
+    r = (out - (CROP - 1) / 2.0) / K
+    img = np.stack([a * r[:, 0] - b * r[:, 1] + tx, b * r[:, 0] + a * r[:, 1] + ty], 1)
+    with open(path, "w") as f:
+        json.dump({"photo": stem, "similarity": [a, b, tx, ty],
+                   "crop_mean": float(crop.mean()), "points": img.tolist()}, f, indent=1)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--data", default=os.environ.get("FACEMIRROR_DATA", "../shared/data"))
+    ap.add_argument("--out", default="assets/cnn68.bin")
+    ap.add_argument("--reference", default="tests/data/cnn_reference.json",
+                    help="where PyTorch's points on one val photo go, for tests/cnn.rs")
+    ap.add_argument("--epochs", type=int, default=120)
+    ap.add_argument("--batch", type=int, default=64)
+    ap.add_argument("--lr", type=float, default=2e-3)
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--no-aflw", action="store_true", help="train on faces68/train alone")
+    ap.add_argument("--limit", type=int, default=0, help="first N training faces (a quick run)")
+    args = ap.parse_args()
+    torch.manual_seed(args.seed)
+    torch.set_num_threads(args.threads)
+    torch.use_deterministic_algorithms(True)
+
+    f68 = os.path.join(args.data, "faces68")
+    aflw = os.path.join(args.data, "aflw2000")
+    train_paths = faces_in(os.path.join(f68, "train"))
+    if not args.no_aflw:
+        train_paths += faces_in(aflw, lambda s: not aflw_is_val(s))
+    if args.limit:
+        train_paths = train_paths[: args.limit]
+    train = load_set(train_paths, "train faces")
+    val = load_set(faces_in(os.path.join(f68, "val")), "faces68/val")
+    aval = load_set(faces_in(aflw, aflw_is_val), "aflw2000 val")
+    print(f"{len(train)} training faces, {len(val)} faces68/val, {len(aval)} aflw2000 val",
+          flush=True)
+
+    mean = mean_shape([p for _, p, n in train if not n.startswith("aflw")] or
+                      [p for _, p, _ in train])
+    base = (mean * K + (CROP - 1) / 2.0).astype(np.float32)
+    vx, vt, vn = eval_crops(val, mean, 7)
+    ax, at, an = eval_crops(aval, mean, 8)
+
+    net = Net()
+    net = net.to(memory_format=torch.channels_last)
+    opt = torch.optim.AdamW(net.parameters(), lr=args.lr, weight_decay=1e-4)
+    # Turned faces are few (446 of the AFLW2000-3D faces past 30 degrees of yaw against
+    # ~2500 near-frontal ones): each epoch shows those past 30 degrees twice, past 60
+    # three times.
+    bins = yaw_bins(aflw)
+    repeats = {"30-60": 2, "60-90": 3}
+    epoch_faces = [i for i, (_, _, n) in enumerate(train) for _ in range(repeats.get(bins.get(n), 1))]
+    print(f"{len(epoch_faces)} crops an epoch", flush=True)
+    steps_per_epoch = len(epoch_faces) // args.batch
+    total = steps_per_epoch * args.epochs
+    sched = torch.optim.lr_scheduler.OneCycleLR(opt, args.lr, total_steps=total,
+                                                pct_start=0.05)
+    aug = Augmenter(mean, args.seed)
+    order_rng = np.random.default_rng(args.seed + 1)
+    base_t = torch.from_numpy(base.reshape(-1))
+    started = time.time()
+    for epoch in range(args.epochs):
+        order = [epoch_faces[i] for i in order_rng.permutation(len(epoch_faces))]
+        losses = []
+        bar = tqdm(range(steps_per_epoch), desc=f"epoch {epoch + 1}/{args.epochs}",
+                   leave=False, file=sys.stderr)
+        for s in bar:
+            batch = [aug.sample(train[i]) for i in order[s * args.batch:(s + 1) * args.batch]]
+            x = torch.from_numpy(np.stack([b[0] for b in batch])[:, None])
+            x = standardise(x).contiguous(memory_format=torch.channels_last)
+            t = torch.from_numpy(np.stack([b[1] for b in batch]).reshape(len(batch), -1)
+                                 .astype(np.float32)) - base_t
+            loss = wing(net(x) - t).mean()
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            sched.step()
+            losses.append(loss.item())
+            bar.set_postfix(loss=f"{np.mean(losses[-20:]):.3f}")
+        v, _ = evaluate(net, vx, vt, vn, base)
+        _, a = evaluate(net, ax, at, an, base)
+        print(f"epoch {epoch + 1}: loss {np.mean(losses):.3f}  faces68/val NME mean "
+              f"{v.mean():.4f} median {np.median(v):.4f} fail>0.08 {(v > 0.08).mean():.3f}  "
+              f"aflw val /sqrt(wh) {a.mean():.4f}  {time.time() - started:.0f} s", flush=True)
+        export(net, mean, args.out)
+        write_reference(net, mean, val[0], args.reference)
+    print(f"wrote {args.out} in {time.time() - started:.0f} s")
+
+
+if __name__ == "__main__":
+    main()
