@@ -34,4 +34,3 @@ impl Gaussian {
         r * c
     }
 }
-

@@ -173,15 +173,6 @@ fn damaged_or_foreign_files_are_refused_with_a_reason() {
     );
 }
 
-/// Re-seals bytes with a valid checksum, so that the parser itself is exercised.
-fn reseal(mut body: Vec<u8>) -> Vec<u8> {
-    let sum = body.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, &b| {
-        (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3)
-    });
-    body.extend_from_slice(&sum.to_le_bytes());
-    body
-}
-
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(48))]
     #[test]
@@ -193,13 +184,13 @@ proptest! {
         let bytes = small_model().to_bytes();
         let mut body = bytes[..bytes.len() - 8].to_vec();
         body[at] = value;
-        let changed = AsmModel::from_bytes(&reseal(body.clone()), Path::new("m.bin"));
+        let changed = AsmModel::from_bytes(&common::reseal(body.clone()), Path::new("m.bin"));
         if let Ok(m) = changed {
             // A change the format cannot see (a byte of a number) still gives a model.
             prop_assert_eq!(m.reference.len(), 68);
         }
         body.truncate(cut.min(body.len()));
-        let r = AsmModel::from_bytes(&reseal(body), Path::new("m.bin"));
+        let r = AsmModel::from_bytes(&common::reseal(body), Path::new("m.bin"));
         if cut < bytes.len() - 8 {
             prop_assert!(r.is_err());
         }
@@ -223,7 +214,7 @@ proptest! {
         // Half the edits land in the header and settings, half anywhere.
         let pos = if far % 2 == 0 { 12 + at % 600 } else { far % (body.len() - 8) };
         body[pos..pos + 8].copy_from_slice(&value.to_le_bytes());
-        if let Ok(m) = AsmModel::from_bytes(&reseal(body), Path::new("m.bin")) {
+        if let Ok(m) = AsmModel::from_bytes(&common::reseal(body), Path::new("m.bin")) {
             let photo = faces("val")[3].clone();
             let gray = facemirror::detect::to_gray(&facemirror::imageio::load_rgb(&photo).unwrap());
             let (w, h) = (gray.width() as f64, gray.height() as f64);
@@ -248,29 +239,40 @@ fn a_model_naming_a_file_as_its_cascade_is_refused() {
 
 #[test]
 fn the_committed_model_keeps_its_accuracy_on_val() {
-    let lm = FaceLandmarker::new(None).expect("assets/asm68.bin is committed");
+    let lm = FaceLandmarker::new(None).expect("assets/asm68.bin and cnn68.bin are committed");
     let dir = faces("val")[0].parent().unwrap().to_path_buf();
     let s = evaluate(&lm, &dir, None, 0.0).unwrap();
     assert_eq!(s.faces, 200);
-    // Measured: mean 0.0464, median 0.0383, 4.5 % failures, AUC 0.475, 5 faces not found
-    // (the README's table); the bounds sit just above. The mean counts found faces only
-    // and holds one wild fit (NME 1.05) of a face the model before this one did not find
-    // at all (0.0412 without it): the median, failures and AUC guard the many.
+    // Measured with the network and the ridge stages blended: mean 0.0387, median 0.0375,
+    // 4.0 % failures, AUC 0.501, 6 faces not found (the README's table); the bounds sit
+    // just above, and below the ridge stages alone (0.0464, 0.0383, 4.5 %, 0.475).
     assert!(s.mean <= MEAN_BOUND, "mean NME {:.4}", s.mean);
     assert!(s.median <= MEDIAN_BOUND, "median NME {:.4}", s.median);
     assert!(s.fail_008 <= FAIL_BOUND, "failure rate {:.3}", s.fail_008);
     assert!(s.auc_008 >= AUC_BOUND, "AUC {:.3}", s.auc_008);
     assert!(
-        s.detection_failures <= 6,
+        s.detection_failures <= 7,
         "{} faces not found",
         s.detection_failures
     );
 }
 
-const MEAN_BOUND: f64 = 0.047;
-const MEDIAN_BOUND: f64 = 0.039;
-const FAIL_BOUND: f64 = 0.055;
-const AUC_BOUND: f64 = 0.47;
+#[test]
+fn the_ridge_stages_alone_stay_loadable_and_keep_their_accuracy() {
+    let asm = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/asm68.bin");
+    let lm = FaceLandmarker::new(Some(&asm)).unwrap();
+    assert!(lm.model.cnn.is_none());
+    let dir = faces("val")[0].parent().unwrap().to_path_buf();
+    let s = evaluate(&lm, &dir, None, 0.0).unwrap();
+    // Measured: mean 0.0464, median 0.0383, 4.5 % failures, AUC 0.475.
+    assert!(s.median <= 0.039, "median NME {:.4}", s.median);
+    assert!(s.auc_008 >= 0.47, "AUC {:.3}", s.auc_008);
+}
+
+const MEAN_BOUND: f64 = 0.041;
+const MEDIAN_BOUND: f64 = 0.0385;
+const FAIL_BOUND: f64 = 0.05;
+const AUC_BOUND: f64 = 0.49;
 
 /// The small model with two tree levels trained on 60 of its training faces.
 fn small_model_with_trees() -> &'static (AsmModel, Vec<facemirror::asm::TrainSample>) {

@@ -125,24 +125,28 @@ fn single_search(
 
 #[test]
 fn a_tilted_face_is_searched_again_turned_with_it_and_an_upright_one_once() {
-    let lm = landmarker();
+    // The ridge stages alone: their descriptor grids turn with the box, so a face tilted
+    // in an upright box needs the second, turned search.
+    let asm = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/asm68.bin");
+    let ridge = FaceLandmarker::new(Some(&asm)).unwrap();
     let (rgb, truth) = val_photo("helen_train_1063957157_1.jpg");
     // Upright: the search turns the shape less than the threshold, and its result stands.
-    let found = lm.run_rgb(&rgb);
+    let found = ridge.run_rgb(&rgb);
     let i = matching_fit(&found.faces, &truth).expect("found upright");
-    let once = single_search(&lm, &rgb, &found, i);
+    let once = single_search(&ridge, &rgb, &found, i);
     assert!(shape_roll(&once).to_degrees().abs() <= SETTLE_TURN_DEG);
     assert_eq!(
         found.faces[i].fit.points, once,
         "an upright face is searched once"
     );
     // Tilted by 20°: the cascade still sees it upright, in a box that is not turned; the
-    // search from it stops half way, and the second search, turned with the face, lands.
+    // ridge stages' search from it stops half way, and the second search, turned with the
+    // face, lands. The network (the default) reads the tilted face in the upright crop.
     let (turned, to_turned) = rotate_rgb(&rgb, 20.0);
     let truth20: Vec<[f64; 2]> = truth.iter().map(|&p| to_turned(p)).collect();
-    let found = lm.run_rgb(&turned);
+    let found = ridge.run_rgb(&turned);
     let i = matching_fit(&found.faces, &truth20).expect("found tilted");
-    let first = nme(&single_search(&lm, &turned, &found, i), &truth20);
+    let first = nme(&single_search(&ridge, &turned, &found, i), &truth20);
     let settled = nme(&found.faces[i].fit.points, &truth20);
     assert!(
         first > 0.1,
@@ -152,6 +156,11 @@ fn a_tilted_face_is_searched_again_turned_with_it_and_an_upright_one_once() {
         settled < 0.05,
         "searched again: NME {settled:.4} (once: {first:.4})"
     );
+    let lm = landmarker();
+    let found = lm.run_rgb(&turned);
+    let i = matching_fit(&found.faces, &truth20).expect("found tilted");
+    let e = nme(&found.faces[i].fit.points, &truth20);
+    assert!(e < 0.05, "the default model on the tilted face: NME {e:.4}");
 }
 
 #[test]

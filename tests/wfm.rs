@@ -166,6 +166,10 @@ fn mangle() -> impl Strategy<Value = Mangle> {
 }
 
 fn apply(text: &str, m: &Mangle) -> String {
+    // An earlier mangle of the same case may have cut the text to nothing.
+    if text.is_empty() {
+        return String::new();
+    }
     let mut lines: Vec<String> = text.lines().map(String::from).collect();
     let n = lines.len();
     match m {

@@ -22,7 +22,7 @@
 use std::path::{Path, PathBuf};
 
 use super::descriptor::ImagePyramid;
-use super::file::{checksum, ModelFileError, Reader};
+use super::file::{asset_paths, checksum, ModelFileError, Reader};
 use super::landmarks::N_POINTS;
 use super::procrustes::{align, Similarity};
 
@@ -85,13 +85,7 @@ impl std::fmt::Debug for LandmarkCnn {
 /// Where the committed network is looked for: `$FACEMIRROR_CNN`, `assets/cnn68.bin`, and
 /// beside the executable.
 pub fn default_cnn_paths() -> Vec<PathBuf> {
-    let mut out = Vec::new();
-    if let Some(p) = std::env::var_os("FACEMIRROR_CNN") {
-        out.push(PathBuf::from(p));
-    }
-    out.push(PathBuf::from("assets/cnn68.bin"));
-    out.extend(crate::data::beside_executable("assets/cnn68.bin"));
-    out
+    asset_paths("FACEMIRROR_CNN", "assets/cnn68.bin")
 }
 
 impl LandmarkCnn {
@@ -245,9 +239,9 @@ impl LandmarkCnn {
         let mut out = Vec::with_capacity(s * s);
         for v in 0..s {
             let row = [o[0] + v as f64 * dv[0], o[1] + v as f64 * dv[1]];
-            out.extend((0..s).map(|u| {
-                img.sample(row[0] + u as f64 * du[0], row[1] + u as f64 * du[1])
-            }));
+            out.extend(
+                (0..s).map(|u| img.sample(row[0] + u as f64 * du[0], row[1] + u as f64 * du[1])),
+            );
         }
         standardise(&mut out);
         out
@@ -346,7 +340,11 @@ fn im2col(x: &[f32], channels: usize, side: usize, stride: usize, out: usize, co
 /// `W·X + b` for a layer's `outputs × k` weights and a `k × n` matrix `X`.
 fn product(layer: &Layer, x: &[f32], n: usize) -> Vec<f32> {
     let (m, k) = (layer.outputs, layer.weights.len() / layer.outputs);
-    assert_eq!(x.len(), k * n, "the layer's input has the size its file gave");
+    assert_eq!(
+        x.len(),
+        k * n,
+        "the layer's input has the size its file gave"
+    );
     let mut out: Vec<f32> = layer
         .bias
         .iter()

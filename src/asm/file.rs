@@ -153,7 +153,11 @@ impl<'a> Reader<'a> {
     fn f64(&mut self, what: &'static str) -> Result<f64, ModelFileError> {
         Ok(self.f64s(1, what)?[0])
     }
-    pub(super) fn f32s(&mut self, n: usize, what: &'static str) -> Result<Vec<f32>, ModelFileError> {
+    pub(super) fn f32s(
+        &mut self,
+        n: usize,
+        what: &'static str,
+    ) -> Result<Vec<f32>, ModelFileError> {
         let b = self.take(n.saturating_mul(4), what)?;
         let v: Vec<f32> = b
             .chunks_exact(4)
@@ -574,11 +578,16 @@ fn check_ranges(s: &AsmSettings, cascades: &[CascadeMap]) -> Result<(), String> 
 /// `$FACEMIRROR_ASM`, `assets/asm68.bin` in the working directory, then beside the
 /// executable (in the checkout it was built in).
 pub fn default_model_paths() -> Vec<PathBuf> {
+    asset_paths("FACEMIRROR_ASM", "assets/asm68.bin")
+}
+
+/// `$env` if set, then `asset` in the working directory, then beside the executable.
+pub(super) fn asset_paths(env: &str, asset: &str) -> Vec<PathBuf> {
     let mut out = Vec::new();
-    if let Some(p) = std::env::var_os("FACEMIRROR_ASM") {
+    if let Some(p) = std::env::var_os(env) {
         out.push(PathBuf::from(p));
     }
-    out.push(PathBuf::from("assets/asm68.bin"));
-    out.extend(crate::data::beside_executable("assets/asm68.bin"));
+    out.push(PathBuf::from(asset));
+    out.extend(crate::data::beside_executable(asset));
     out
 }

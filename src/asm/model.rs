@@ -351,6 +351,9 @@ impl AsmModel {
             Some(net) if self.blend_ridge => {
                 // The network's points and the ridge stages' from the network's similarity
                 // err in different ways: their mean is better than either.
+                // Confidence is read at the mean itself: from the descriptors the last
+                // ridge stage read, as the ridge stages alone do, 0.5 % more faces68/val
+                // faces fail (a false box's fit accepted).
                 let from_net = net.search(pyr, start, passes);
                 let (ridge, _) = self.run_ridge(pyr, &self.start_from_shape(&from_net), 0, end);
                 let blend = from_net

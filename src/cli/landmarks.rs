@@ -287,7 +287,9 @@ pub fn run_eval(
             s.median_landmarks_ms
         )?;
         if !per_bin.is_empty() {
-            facemirror::say!("  by |yaw|: error = mean point error / √(w·h) of the true points' box")?;
+            facemirror::say!(
+                "  by |yaw|: error = mean point error / √(w·h) of the true points' box"
+            )?;
             for b in &per_bin {
                 facemirror::say!(
                     "  {:>5}°  {:>4} faces  found {:5.1} %  mean {:.4}  median {:.4}",

@@ -162,7 +162,14 @@ pub fn evaluate(
     draw_dir: Option<&Path>,
     rotate: f64,
 ) -> Result<EvalSummary, LandmarkEvalError> {
-    Ok(evaluate_images(lm, &annotated_images(dir)?, draw_dir, rotate, Light::Unchanged)?.0)
+    Ok(evaluate_images(
+        lm,
+        &annotated_images(dir)?,
+        draw_dir,
+        rotate,
+        Light::Unchanged,
+    )?
+    .0)
 }
 
 /// [`evaluate`] on the annotated images `files`, each also relit by `light` (after the

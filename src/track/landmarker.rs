@@ -58,6 +58,8 @@ pub struct FaceLandmarker {
 /// ridge stages place the points, as before the network), or a network file in front of
 /// the default ASM; with `$FACEMIRROR_ASM`, that ASM alone; otherwise the first of
 /// [`default_model_paths`] that exists with the first of [`default_cnn_paths`] in front.
+/// With a network, the points are the mean of the network's and the ridge stages' from
+/// the network's similarity ([`AsmModel::blend_ridge`]).
 pub fn load_model(path: Option<&std::path::Path>) -> Result<AsmModel, LandmarkerError> {
     if let Some(p) = path {
         if !LandmarkCnn::is_network_file(p) {
@@ -65,7 +67,7 @@ pub fn load_model(path: Option<&std::path::Path>) -> Result<AsmModel, Landmarker
         }
         let mut model = first_existing(&default_model_paths(), AsmModel::load)?;
         model.cnn = Some(LandmarkCnn::load(p)?);
-        model.blend_ridge = std::env::var_os("FM_BLEND").is_some();
+        model.blend_ridge = true;
         return Ok(model);
     }
     // A model named in the environment is as explicit as `--model`: a missing one is an
@@ -75,6 +77,7 @@ pub fn load_model(path: Option<&std::path::Path>) -> Result<AsmModel, Landmarker
     }
     let mut model = first_existing(&default_model_paths(), AsmModel::load)?;
     model.cnn = Some(first_existing(&default_cnn_paths(), LandmarkCnn::load)?);
+    model.blend_ridge = true;
     Ok(model)
 }
 

@@ -144,3 +144,13 @@ pub fn talking_frames(name: &str) -> PathBuf {
     }
     dir
 }
+
+/// Bytes of a model file (the ASM's or the network's) sealed with the FNV-1a 64 checksum
+/// they end in, so that a test's change reaches the parser instead of the checksum.
+pub fn reseal(mut body: Vec<u8>) -> Vec<u8> {
+    let sum = body.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, &b| {
+        (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3)
+    });
+    body.extend_from_slice(&sum.to_le_bytes());
+    body
+}
