@@ -433,7 +433,7 @@ pub fn relight_rgb(img: &RgbImage, light: Light, seed: u64) -> RgbImage {
             let v = *c as f64;
             let lit = match light {
                 Light::Unchanged => v,
-                Light::Dim => 0.25 * v + 3.0 * noise.next(),
+                Light::Dim => 0.25 * v + 3.0 * noise.normal(),
                 Light::Lamp => v * (0.25 + x as f64 / w),
             };
             *c = lit.round().clamp(0.0, 255.0) as u8;

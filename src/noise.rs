@@ -23,7 +23,7 @@ impl Gaussian {
         ((z >> 11) as f64 + 0.5) / (1u64 << 53) as f64
     }
     /// One standard normal draw.
-    pub fn next(&mut self) -> f64 {
+    pub fn normal(&mut self) -> f64 {
         if let Some(s) = self.spare.take() {
             return s;
         }

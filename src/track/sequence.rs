@@ -227,7 +227,7 @@ impl MovingSequence {
             } else {
                 0.0
             };
-            let g = (a * face + (1.0 - a) * bg) * p.brightness + 3.0 * noise.next();
+            let g = (a * face + (1.0 - a) * bg) * p.brightness + 3.0 * noise.normal();
             Luma([g.round().clamp(0.0, 255.0) as u8])
         })
     }
@@ -269,7 +269,7 @@ mod tests {
     #[test]
     fn noise_has_sigma_three() {
         let mut g = Gaussian::new(7);
-        let v: Vec<f64> = (0..20000).map(|_| 3.0 * g.next()).collect();
+        let v: Vec<f64> = (0..20000).map(|_| 3.0 * g.normal()).collect();
         let m = v.iter().sum::<f64>() / v.len() as f64;
         let sd = (v.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / v.len() as f64).sqrt();
         assert!(
