@@ -22,7 +22,7 @@
 use std::path::{Path, PathBuf};
 
 use super::descriptor::ImagePyramid;
-use super::file::{asset_paths, checksum, ModelFileError, Reader};
+use super::file::{asset_paths, sealed_body, ModelFileError, Reader};
 use super::landmarks::N_POINTS;
 use super::procrustes::{align, Similarity};
 
@@ -122,13 +122,7 @@ impl LandmarkCnn {
                 what: "the header",
             });
         }
-        let (body, sum) = bytes.split_at(bytes.len() - 8);
-        if checksum(body) != u64::from_le_bytes(sum.try_into().expect("8 bytes")) {
-            return Err(ModelFileError::Checksum {
-                path: path.to_path_buf(),
-            });
-        }
-        let mut r = Reader::new(body, path);
+        let mut r = Reader::new(sealed_body(bytes, path)?, path);
         r.take(MAGIC.len(), "the header")?;
         let version = r.u32("the header")?;
         if version != CNN_VERSION {
@@ -250,16 +244,12 @@ impl LandmarkCnn {
     /// The 68 points, image pixels, that the network reads in the crop placed by `t`.
     pub fn locate(&self, pyr: &ImagePyramid, t: &Similarity) -> Vec<[f64; 2]> {
         let out = self.forward(self.crop_at(pyr, t));
-        let (k, c) = (self.k(), (self.crop as f64 - 1.0) / 2.0);
+        // An offset of d crop pixels is d/k mean-shape units.
+        let k = self.k();
         self.mean
             .iter()
             .zip(out.chunks_exact(2))
-            .map(|(m, d)| {
-                // Crop pixels back to mean-shape units, then to the image.
-                let u = m[0] * k + c + d[0] as f64;
-                let v = m[1] * k + c + d[1] as f64;
-                t.apply([(u - c) / k, (v - c) / k])
-            })
+            .map(|(m, d)| t.apply([m[0] + d[0] as f64 / k, m[1] + d[1] as f64 / k]))
             .collect()
     }
 

@@ -51,7 +51,19 @@ pub enum ModelFileError {
 }
 
 /// FNV-1a, 64 bits.
-pub(super) fn checksum(bytes: &[u8]) -> u64 {
+/// The bytes before a file's trailing `u64` checksum, if it matches them (the caller has
+/// checked that there are more than 8).
+pub(super) fn sealed_body<'a>(bytes: &'a [u8], path: &Path) -> Result<&'a [u8], ModelFileError> {
+    let (body, tail) = bytes.split_at(bytes.len() - 8);
+    if checksum(body) != u64::from_le_bytes(tail.try_into().expect("8 bytes")) {
+        return Err(ModelFileError::Checksum {
+            path: path.to_path_buf(),
+        });
+    }
+    Ok(body)
+}
+
+fn checksum(bytes: &[u8]) -> u64 {
     bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, &b| {
         (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3)
     })
@@ -350,10 +362,7 @@ impl AsmModel {
                 what: "the header",
             });
         }
-        let (body, tail) = bytes.split_at(bytes.len() - 8);
-        if checksum(body) != u64::from_le_bytes(tail.try_into().expect("8 bytes")) {
-            return Err(ModelFileError::Checksum { path: p() });
-        }
+        let body = sealed_body(bytes, path)?;
         let mut r = Reader {
             bytes: body,
             at: 12,
