@@ -194,8 +194,28 @@ fn a_dim_room_or_a_lamp_beside_the_face_costs_little_accuracy() {
             s.fail_008
         );
     }
-    // The relit photos are darker where the face is, so this is not the same photo twice.
-    assert_ne!(dim, lit);
+    // The photos measured are relit: a dim one holds about a quarter of the light, a lamp's
+    // left edge a quarter and its right edge more than all of it.
+    let rgb = facemirror::imageio::load_rgb(&files[0]).unwrap();
+    let mean = |img: &image::RgbImage, x0: u32, x1: u32| {
+        let v: Vec<f64> = img
+            .enumerate_pixels()
+            .filter(|(x, _, _)| (x0..x1).contains(x))
+            .map(|(_, _, p)| p[0] as f64)
+            .collect();
+        v.iter().sum::<f64>() / v.len() as f64
+    };
+    let w = rgb.width();
+    let dimmed = facemirror::imageio::relight_rgb(&rgb, Light::Dim, 1);
+    let lit_by_lamp = facemirror::imageio::relight_rgb(&rgb, Light::Lamp, 1);
+    let ratio = mean(&dimmed, 0, w) / mean(&rgb, 0, w);
+    assert!((0.2..0.32).contains(&ratio), "dim: {ratio:.3} of the light");
+    let left = mean(&lit_by_lamp, 0, w / 10) / mean(&rgb, 0, w / 10);
+    let right = mean(&lit_by_lamp, w - w / 10, w) / mean(&rgb, w - w / 10, w);
+    assert!(
+        left < 0.4 && right > 1.0,
+        "lamp: {left:.2} left, {right:.2} right"
+    );
 }
 
 #[test]
