@@ -298,27 +298,45 @@ fn standardise(x: &mut [f32]) {
 
 /// Writes the `9·channels × out_side²` matrix whose column `j` holds the 3 × 3
 /// neighbourhood (zero outside the image) that output pixel `j` reads, row
-/// `c·9 + ky·3 + kx` for input channel `c` and tap `(kx, ky)`.
+/// `c·9 + ky·3 + kx` for input channel `c` and tap `(kx, ky)`, into `cols` (every value
+/// written, so a buffer kept from the last layer needs no clearing).
+///
+/// Output column `ox` of tap `kx` reads input column `ox·stride + kx − 1`, which lies
+/// inside the row for `ox` in `[lo, hi)`: `lo` is 1 for `kx = 0` (it would read column
+/// −1), and `hi` the first `ox` past the row's end. The span between is a copy (stride 1)
+/// or a gather of every second value (stride 2), with no test per value.
 fn im2col(x: &[f32], channels: usize, side: usize, stride: usize, out: usize, cols: &mut Vec<f32>) {
     let n = out * out;
-    cols.clear();
     cols.resize(channels * 9 * n, 0.0);
+    let cols = &mut cols[..channels * 9 * n];
     for c in 0..channels {
         let plane = &x[c * side * side..(c + 1) * side * side];
         for ky in 0..3 {
             for kx in 0..3 {
                 let row = &mut cols[((c * 9) + ky * 3 + kx) * n..][..n];
-                for oy in 0..out {
-                    let iy = (oy * stride + ky) as isize - 1;
-                    if iy < 0 || iy >= side as isize {
+                let lo = usize::from(kx == 0);
+                // One past the largest ox with ox·stride + kx − 1 ≤ side − 1.
+                let hi = (side + 1 - kx).div_ceil(stride).min(out);
+                for (oy, dst) in row.chunks_exact_mut(out).enumerate() {
+                    let iy = oy * stride + ky;
+                    if iy == 0 || iy > side {
+                        dst.fill(0.0);
                         continue;
                     }
-                    let src = &plane[iy as usize * side..][..side];
-                    let dst = &mut row[oy * out..][..out];
-                    for (ox, d) in dst.iter_mut().enumerate() {
-                        let ix = (ox * stride + kx) as isize - 1;
-                        if ix >= 0 && ix < side as isize {
-                            *d = src[ix as usize];
+                    let src = &plane[(iy - 1) * side..][..side];
+                    dst[..lo].fill(0.0);
+                    dst[hi..].fill(0.0);
+                    let first = lo * stride + kx - 1;
+                    let span = &mut dst[lo..hi];
+                    if stride == 1 {
+                        span.copy_from_slice(&src[first..first + span.len()]);
+                    } else {
+                        let len = span.len();
+                        if len > 0 {
+                            let s = &src[first..=first + stride * (len - 1)];
+                            for (i, d) in span.iter_mut().enumerate() {
+                                *d = s[stride * i];
+                            }
                         }
                     }
                 }

@@ -327,13 +327,16 @@ impl AsmModel {
     /// its final move, a fraction of a pixel, of the result), which saves a descriptor
     /// pass per search.
     pub fn search(&self, pyr: &ImagePyramid, start: &[[f64; 2]], first: usize) -> AsmFit {
-        self.search_passes(pyr, start, first, CNN_PASSES)
+        self.search_passes(pyr, start, first, CNN_PASSES, true)
     }
 
     /// [`Self::search`] as the tracker runs it every frame: from the last frame's face,
-    /// whose similarity is already close, the network runs once.
+    /// whose similarity is already close, the network runs once, and the confidence is
+    /// read from the descriptors the last ridge stage sampled rather than by a descriptor
+    /// pass at the blended points (a sixth of the frame's descriptors; on the clips and
+    /// moving sequences of `eval-track` the same figures to ±0.0002).
     pub fn track_search(&self, pyr: &ImagePyramid, start: &[[f64; 2]], first: usize) -> AsmFit {
-        self.search_passes(pyr, start, first, TRACK_CNN_PASSES)
+        self.search_passes(pyr, start, first, TRACK_CNN_PASSES, false)
     }
 
     fn search_passes(
@@ -342,6 +345,7 @@ impl AsmModel {
         start: &[[f64; 2]],
         first: usize,
         passes: usize,
+        confidence_at_blend: bool,
     ) -> AsmFit {
         let end = self
             .refiner
@@ -351,17 +355,17 @@ impl AsmModel {
             Some(net) if self.blend_ridge => {
                 // The network's points and the ridge stages' from the network's similarity
                 // err in different ways: their mean is better than either.
-                // Confidence is read at the mean itself: from the descriptors the last
-                // ridge stage read, as the ridge stages alone do, 0.5 % more faces68/val
-                // faces fail (a false box's fit accepted).
+                // A photo's confidence is read at the mean itself: from the descriptors the
+                // last ridge stage read, as the ridge stages alone do, 0.5 % more
+                // faces68/val faces fail (a false box's fit accepted).
                 let from_net = net.search(pyr, start, passes);
-                let (ridge, _) = self.run_ridge(pyr, &self.start_from_shape(&from_net), 0, end);
+                let (ridge, last) = self.run_ridge(pyr, &self.start_from_shape(&from_net), 0, end);
                 let blend = from_net
                     .iter()
                     .zip(&ridge)
                     .map(|(a, b)| [0.5 * (a[0] + b[0]), 0.5 * (a[1] + b[1])])
                     .collect();
-                (blend, None)
+                (blend, last.filter(|_| !confidence_at_blend))
             }
             Some(net) => (net.search(pyr, start, passes), None),
             None => self.run_ridge(pyr, start, first, end),

@@ -8,9 +8,13 @@
 //!
 //! The systems are symmetric positive definite and thousands of unknowns wide (68
 //! descriptors of 128 values), so they are solved by a blocked Cholesky factorisation
-//! whose work is in matrix products (see [`solve_spd`]).
+//! whose work is in matrix products (see [`solve_spd`]). The products are split by
+//! columns between rayon's threads, each block one single-threaded product: the matrix
+//! kernel's own threads are off, because the network's small products at run time are
+//! slower on two threads than on one.
 
-use nalgebra::{DMatrix, DMatrixViewMut};
+use nalgebra::{DMatrix, DMatrixView, DMatrixViewMut};
+use rayon::prelude::*;
 
 /// Fitted weights: `ŷ = (x − x̄)ᵀ W + ȳ`.
 #[derive(Debug, Clone, PartialEq)]
@@ -47,14 +51,15 @@ impl Ridge {
         let trace: f64 = xc.iter().map(|&v| (v as f64) * (v as f64)).sum();
         let lambda = (alpha * trace / features.max(1) as f64).max(1e-9);
         let w: DMatrix<f64> = if n >= features {
-            let mut a = (xc.transpose() * &xc).map(|v| v as f64);
+            let mut a = tr_mul_par(&xc, &xc).map(|v| v as f64);
             for i in 0..features {
                 a[(i, i)] += lambda;
             }
             let xty = xc.map(|v| v as f64).transpose() * &yc;
             solve_spd(a, xty).expect("XᵀX + λI is positive definite")
         } else {
-            let mut a = (&xc * xc.transpose()).map(|v| v as f64);
+            let xt = xc.transpose();
+            let mut a = tr_mul_par(&xt, &xt).map(|v| v as f64);
             for i in 0..n {
                 a[(i, i)] += lambda;
             }
@@ -125,8 +130,7 @@ pub fn solve_spd(mut a: DMatrix<f64>, mut b: DMatrix<f64>) -> Option<DMatrix<f64
             }
             let l21 = l21t.transpose();
             a.view_mut((k + w, k), (rest, w)).copy_from(&l21);
-            a.view_mut((k + w, k + w), (rest, rest))
-                .gemm(-1.0, &l21, &l21t, 1.0);
+            update_par(a.view_mut((k + w, k + w), (rest, rest)), &l21, &l21t);
         }
         k += w;
     }
@@ -134,6 +138,58 @@ pub fn solve_spd(mut a: DMatrix<f64>, mut b: DMatrix<f64>) -> Option<DMatrix<f64
         return None;
     }
     Some(b)
+}
+
+/// Column ranges splitting `n` columns into one block per rayon thread (one block for
+/// a narrow matrix, where threads cost more than they give).
+fn column_blocks(n: usize) -> Vec<std::ops::Range<usize>> {
+    let blocks = rayon::current_num_threads().clamp(1, (n / 64).max(1));
+    (0..blocks)
+        .map(|i| i * n / blocks..(i + 1) * n / blocks)
+        .collect()
+}
+
+/// `AᵀB`, its column blocks computed in parallel. Each element is one product's, in the
+/// same order whatever the thread count, so training stays deterministic.
+fn tr_mul_par(a: &DMatrix<f32>, b: &DMatrix<f32>) -> DMatrix<f32> {
+    let blocks: Vec<DMatrix<f32>> = column_blocks(b.ncols())
+        .into_par_iter()
+        .map(|r| a.tr_mul(&b.columns(r.start, r.len())))
+        .collect();
+    let mut out = DMatrix::zeros(a.ncols(), b.ncols());
+    let mut at = 0;
+    for m in blocks {
+        out.columns_mut(at, m.ncols()).copy_from(&m);
+        at += m.ncols();
+    }
+    out
+}
+
+/// `C ← C − L·Lᵀ` (`lt` = `Lᵀ`), the factorisation's trailing update, by column blocks
+/// of `C` in parallel.
+fn update_par(c: DMatrixViewMut<'_, f64>, l: &DMatrix<f64>, lt: &DMatrix<f64>) {
+    let parts = column_blocks(lt.ncols()).len();
+    update_parts(c, l, lt.columns(0, lt.ncols()), parts);
+}
+
+/// [`update_par`] on `parts` blocks of columns, halving until each thread has one.
+fn update_parts(
+    mut c: DMatrixViewMut<'_, f64>,
+    l: &DMatrix<f64>,
+    lt: DMatrixView<'_, f64>,
+    parts: usize,
+) {
+    if parts <= 1 {
+        c.gemm(-1.0, l, &lt, 1.0);
+        return;
+    }
+    let h = c.ncols() * (parts / 2) / parts;
+    let (left, right) = c.columns_range_pair_mut(..h, h..);
+    let (lt_left, lt_right) = (lt.columns(0, h), lt.columns(h, lt.ncols() - h));
+    rayon::join(
+        || update_parts(left, l, lt_left, parts / 2),
+        || update_parts(right, l, lt_right, parts - parts / 2),
+    );
 }
 
 /// Unblocked Cholesky of a small block, `L` written over its lower triangle.
