@@ -93,14 +93,16 @@ fn assert_parity(name: &str) {
         p.decode_mismatch, 0,
         "{name}: JPEG decoding or grayscale differs from OpenCV's"
     );
-    assert!(
-        p.matched as f64 >= 0.99 * p.reference as f64,
-        "{name}: only {} of {} OpenCV boxes matched",
-        p.matched,
-        p.reference
+    // What the README says: every box of ours is one of OpenCV's, to the pixel, and
+    // none is missing or extra.
+    assert_eq!(
+        p.identical, p.reference,
+        "{name}: {} of {} OpenCV boxes found identically ({} at IoU >= 0.9)",
+        p.identical, p.reference, p.matched
     );
-    assert!(
-        p.extra as f64 <= 0.01 * p.reference as f64,
+    assert_eq!(
+        (p.extra, p.ours),
+        (0, p.reference),
         "{name}: {} boxes OpenCV does not have",
         p.extra
     );

@@ -48,9 +48,10 @@ pub fn output_dir() -> PathBuf {
     d
 }
 
-/// Compares `actual` with `tests/golden/NAME.png`. A missing reference is written and the
-/// check passes; on a mismatch the actual and the difference images are saved in
-/// `tests/output/` and the test fails. Lavapipe is deterministic on one machine, but
+/// Compares `actual` with `tests/golden/NAME.png`. A missing reference fails the test;
+/// with `FACEMIRROR_BLESS=1` the reference is written (new, or over one that differs)
+/// instead, the one way references are made. On a mismatch the actual and the
+/// difference images are saved in `tests/output/` and the test fails. Lavapipe is deterministic on one machine, but
 /// driver versions differ in rasterisation details, hence the tolerance: a pixel counts
 /// as different past 40/255 in any channel, and at most 0.5 % may differ with a mean
 /// absolute difference of at most 2/255.
@@ -58,10 +59,19 @@ pub fn assert_golden(name: &str, actual: &RgbaImage) {
     let golden = Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("tests/golden")
         .join(format!("{name}.png"));
-    if !golden.exists() {
+    if std::env::var_os("FACEMIRROR_BLESS").is_some_and(|v| v == "1") {
         actual.save(&golden).expect("write the golden image");
-        eprintln!("wrote missing golden image {}", golden.display());
+        eprintln!("wrote golden image {}", golden.display());
         return;
+    }
+    if !golden.exists() {
+        let out = output_dir().join(format!("{name}-actual.png"));
+        actual.save(&out).expect("write the actual image");
+        panic!(
+            "{name}: no golden image {} (the render is in {}); run the test with FACEMIRROR_BLESS=1 to write it",
+            golden.display(),
+            out.display()
+        );
     }
     let expected = image::open(&golden)
         .expect("read the golden image")
