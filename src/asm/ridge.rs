@@ -152,9 +152,12 @@ fn column_blocks(n: usize) -> Vec<std::ops::Range<usize>> {
 /// `AᵀB`, its column blocks computed in parallel. Each element is one product's, in the
 /// same order whatever the thread count, so training stays deterministic.
 fn tr_mul_par(a: &DMatrix<f32>, b: &DMatrix<f32>) -> DMatrix<f32> {
+    // `Aᵀ` itself, not `tr_mul`: nalgebra's `tr_mul` is a dot product per element,
+    // while a product of two matrices runs on matrixmultiply's blocked kernel.
+    let at = a.transpose();
     let blocks: Vec<DMatrix<f32>> = column_blocks(b.ncols())
         .into_par_iter()
-        .map(|r| a.tr_mul(&b.columns(r.start, r.len())))
+        .map(|r| &at * b.columns(r.start, r.len()))
         .collect();
     let mut out = DMatrix::zeros(a.ncols(), b.ncols());
     let mut at = 0;
