@@ -142,12 +142,27 @@ impl Residuals for Problem<'_> {
             ];
             r[row] = w * (normal[0] * (m[0] - o[0]) + normal[1] * (m[1] - o[1]));
             if let Some(j) = jac.as_deref_mut() {
+                // r = n·(m − o) = n·(a − o), since n ⟂ b − a. With d = b − a, L = |d|,
+                // d̂ = d/L and n = perp(d̂): ∂n = (perp(∂d) − n (d̂·∂d))/L, so
+                // ∂r = n·∂a + ∂n·(a − o). While o projects inside the segment this equals
+                // n·((1 − t)∂a + t∂b) (m − o lies along n, and ∂n ⟂ n); where t is
+                // clamped at an end it does not, and the normal's turn counts.
                 site_jac(a, &mut buf);
                 site_jac(b, &mut buf_b);
+                let d = [q[b][0] - q[a][0], q[b][1] - q[a][1]];
+                let len = d[0].hypot(d[1]).max(1e-12);
+                let dh = [d[0] / len, d[1] / len];
+                let ao = [q[a][0] - o[0], q[a][1] - o[1]];
                 for c in 0..n {
-                    let d0 = (1.0 - t) * buf[c][0] + t * buf_b[c][0];
-                    let d1 = (1.0 - t) * buf[c][1] + t * buf_b[c][1];
-                    j[(row, c)] = w * (normal[0] * d0 + normal[1] * d1);
+                    let da = buf[c];
+                    let dd = [buf_b[c][0] - da[0], buf_b[c][1] - da[1]];
+                    let along = dh[0] * dd[0] + dh[1] * dd[1];
+                    let dn = [
+                        (-dd[1] - normal[0] * along) / len,
+                        (dd[0] - normal[1] * along) / len,
+                    ];
+                    j[(row, c)] =
+                        w * (normal[0] * da[0] + normal[1] * da[1] + dn[0] * ao[0] + dn[1] * ao[1]);
                 }
             }
             row += 1;
@@ -285,4 +300,166 @@ pub(super) fn nearest_segment(q: &[[f64; 2]], o: [f64; 2]) -> (usize, f64, [f64;
         }
     }
     (best.1, best.2, best.3)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::candide::CandideModel;
+    use crate::fit::FitSettings;
+
+    /// The analytic Jacobian against central differences of the residuals, column by
+    /// column; the largest difference relative to the column's largest value. The step
+    /// is 10⁻³ of each value: the sites are summed in `f32`, whose rounding (10⁻⁷)
+    /// would swamp a smaller step's difference.
+    fn worst_column_error(p: &impl Residuals, theta: &DVector<f64>) -> (usize, f64) {
+        let m = p.residual_count();
+        let mut r = DVector::zeros(m);
+        let mut jac = DMatrix::zeros(m, theta.len());
+        p.evaluate(theta, &mut r, Some(&mut jac));
+        let mut worst = (0, 0.0);
+        for c in 0..theta.len() {
+            let h = 1e-3 * (1.0 + theta[c].abs());
+            let (mut hi, mut lo) = (theta.clone(), theta.clone());
+            hi[c] += h;
+            lo[c] -= h;
+            let (mut rh, mut rl) = (DVector::zeros(m), DVector::zeros(m));
+            p.evaluate(&hi, &mut rh, None);
+            p.evaluate(&lo, &mut rl, None);
+            let numeric = (rh - rl) / (2.0 * h);
+            let analytic = jac.column(c);
+            let err = (&numeric - analytic).amax() / analytic.amax().max(1e-9);
+            if err > worst.1 {
+                worst = (c, err);
+            }
+        }
+        worst
+    }
+
+    /// A fitter, a pose with every angle turned, AUs and SUs off zero, and observations
+    /// near the projection: jaw points beside the outline, some beyond its ends (where
+    /// the nearest segment's end, not its inside, is nearest).
+    fn setup() -> (CandideFitter, Vec<[f64; 2]>, DVector<f64>, Vec<usize>) {
+        let dirs = crate::data::DataDirs::new(None);
+        let model = CandideModel::load(&dirs.candide().expect("the CANDIDE-3 model"))
+            .expect("CANDIDE-3 loads");
+        let f = CandideFitter::new(&model, FitSettings::tracking(&model));
+        let sus = vec![0, 2, 5];
+        let n = POSE_LEN + f.settings.driven_aus.len() + sus.len();
+        let mut theta = DVector::from_fn(n, |i, _| 0.13 + 0.07 * ((i * 7) % 5) as f64);
+        theta[0] = 0.21;
+        theta[1] = -0.34;
+        theta[2] = 0.12;
+        theta[3] = 140.0;
+        theta[4] = 320.0;
+        theta[5] = 240.0;
+        let zero_au = vec![0.0; f.n_au];
+        let zero_su = vec![0.0; f.n_su];
+        let q = {
+            let p = problem(&f, &[], &sus, &zero_au, &zero_su, None);
+            project(&theta, &p.sites(&theta))
+        };
+        let mut obs = vec![[300.0, 250.0]; 68];
+        for (k, &lm) in f.fixed_landmarks.iter().enumerate() {
+            obs[lm] = [
+                q[k][0] + 3.0 * (k as f64).sin(),
+                q[k][1] - 2.0 * (k as f64).cos(),
+            ];
+        }
+        let first = f.fixed_landmarks.len();
+        let jaw = &q[first..];
+        for (lm, o) in obs.iter_mut().take(JAW_POINTS).enumerate() {
+            let i = lm * (jaw.len() - 1) / (JAW_POINTS - 1);
+            let off = if lm % 4 == 0 { 25.0 } else { 4.0 };
+            *o = [jaw[i][0] + off, jaw[i][1] + 0.5 * off];
+        }
+        (f, obs, theta, sus)
+    }
+
+    fn problem<'a>(
+        f: &'a CandideFitter,
+        obs: &'a [[f64; 2]],
+        sus: &'a [usize],
+        fixed_au: &'a [f64],
+        fixed_su: &'a [f64],
+        temporal: Option<(&'a DVector<f64>, &'a DVector<f64>)>,
+    ) -> Problem<'a> {
+        Problem {
+            f,
+            obs,
+            aus: &f.settings.driven_aus,
+            sus,
+            fixed_au,
+            fixed_su,
+            inv_scale: 1.0 / 140.0,
+            temporal,
+            au_prior: 0.3,
+            su_prior: 0.2,
+        }
+    }
+
+    #[test]
+    fn the_frame_jacobian_matches_finite_differences() {
+        let (f, obs, theta, sus) = setup();
+        let (zero_au, zero_su) = (vec![0.0; f.n_au], vec![0.0; f.n_su]);
+        let target = theta.map(|v| v * 0.9);
+        let weights = DVector::from_element(theta.len(), 0.1);
+        let p = problem(
+            &f,
+            &obs,
+            &sus,
+            &zero_au,
+            &zero_su,
+            Some((&target, &weights)),
+        );
+        // Some jaw points must lie beyond their segment's end for the test to see the
+        // normal's turn.
+        let first = f.fixed_landmarks.len();
+        let q = project(&theta, &p.sites(&theta));
+        let clamped = (0..JAW_POINTS)
+            .filter(|&lm| {
+                let t = nearest_segment(&q[first..], obs[lm]).1;
+                t == 0.0 || t == 1.0
+            })
+            .count();
+        assert!(clamped > 0, "no jaw point lies beyond a segment's end");
+        let (c, err) = worst_column_error(&p, &theta);
+        assert!(err < 1e-3, "column {c} of the Jacobian is off by {err:.2e}");
+    }
+
+    #[test]
+    fn the_joint_su_jacobian_matches_finite_differences() {
+        let (f, obs, theta, sus) = setup();
+        let mut params = Vec::new();
+        let mut frames = Vec::new();
+        for k in 0..3 {
+            let mut p = crate::candide::Params {
+                pose: Default::default(),
+                au: vec![0.05; f.n_au],
+                su: vec![0.0; f.n_su],
+            };
+            p.pose.rotation = glam::Vec3::new(0.1 * k as f32, -0.2, 0.05);
+            p.pose.scale = 140.0;
+            p.pose.translation = glam::Vec3::new(320.0, 240.0, 0.0);
+            params.push(p);
+            frames.push(
+                obs.iter()
+                    .map(|o| [o[0] + k as f64, o[1]])
+                    .collect::<Vec<_>>(),
+            );
+        }
+        let joint = JointSuProblem {
+            fitter: &f,
+            frames: &frames,
+            params: &params,
+            aus: &f.settings.driven_aus,
+            sus: &sus,
+        };
+        let su = theta.rows(theta.len() - sus.len(), sus.len()).into_owned();
+        let (c, err) = worst_column_error(&joint, &su);
+        assert!(
+            err < 1e-3,
+            "SU column {c} of the Jacobian is off by {err:.2e}"
+        );
+    }
 }
