@@ -168,11 +168,53 @@ fn malformed_cascades_are_refused_with_a_reason() {
     assert!(missing.contains("/nonexistent/cascade.xml"), "{missing}");
 }
 
+/// Where a loaded cascade's features read, checked from the cascade's own numbers: every
+/// corner of every rectangle an evaluation reads must lie in the training window's
+/// `(W+1)×(H+1)` table, since the scan reads the integral images without bounds checks
+/// on the strength of it. Upright rectangles read their four corners; a tilted one
+/// (OpenCV's 45° rectangle, `w` along the down-right diagonal and `h` along the down-left)
+/// reads `(x, y)`, `(x + w, y + w)`, `(x − h, y + h)` and `(x + w − h, y + w + h)`; an LBP
+/// feature reads the 4 × 4 corners of its 3 × 3 blocks.
+fn reads_outside_window(c: &Cascade) -> Option<String> {
+    let (w, h) = (c.window.0 as i64, c.window.1 as i64);
+    let outside = |x: i64, y: i64| !(0..=w).contains(&x) || !(0..=h).contains(&y);
+    for (i, f) in c.haar_features.iter().enumerate() {
+        for (r, _) in &f.rects {
+            let (x, y, rw, rh) = (r.x as i64, r.y as i64, r.w as i64, r.h as i64);
+            let corners = if f.tilted {
+                [
+                    (x, y),
+                    (x + rw, y + rw),
+                    (x - rh, y + rh),
+                    (x + rw - rh, y + rw + rh),
+                ]
+            } else {
+                [(x, y), (x + rw, y), (x, y + rh), (x + rw, y + rh)]
+            };
+            if rw < 0 || rh < 0 || corners.iter().any(|&(cx, cy)| outside(cx, cy)) {
+                return Some(format!(
+                    "Haar feature {i} reads {r:?} (tilted: {}) outside {w}x{h}",
+                    f.tilted
+                ));
+            }
+        }
+    }
+    for (i, r) in c.lbp_features.iter().enumerate() {
+        let (x, y, bw, bh) = (r.x as i64, r.y as i64, r.w as i64, r.h as i64);
+        for k in 0..4 {
+            if bw < 0 || bh < 0 || outside(x + k * bw, y) || outside(x, y + k * bh) {
+                return Some(format!("LBP feature {i} reads {r:?} outside {w}x{h}"));
+            }
+        }
+    }
+    None
+}
+
 proptest! {
     #![proptest_config(ProptestConfig { cases: 300, ..ProptestConfig::default() })]
 
     /// Mangled cascades (bytes replaced, lines dropped, numbers changed) never panic the
-    /// loader, and whatever loads can be run.
+    /// loader, whatever loads reads only inside its window, and it can be run.
     #[test]
     fn mangled_cascades_never_panic(edits in proptest::collection::vec((0usize..1_000_000, 0usize..6, "[-0-9a-z<>/ .]{0,4}"), 1..5)) {
         let mut text = cascade_text("lbp");
@@ -190,6 +232,7 @@ proptest! {
             }
         }
         if let Ok(c) = Cascade::parse(&text, Path::new("mangled.xml")) {
+            prop_assert_eq!(reads_outside_window(&c), None);
             let img = image::GrayImage::from_fn(64, 64, |x, y| image::Luma([((x * 7 + y * 13) % 256) as u8]));
             let _ = detect(&c, &img, &DetectParams { min_size: 10, ..DetectParams::default() });
         }
@@ -227,7 +270,8 @@ proptest! {
 
     /// Haar cascades (stumps, two-split trees, trees, tilted features) whose rectangle
     /// numbers are changed to anything, weight 0 included, are refused or run safely:
-    /// detection with whatever loads reads only inside its integral images.
+    /// whatever loads reads only inside its window (asserted from its numbers, as the
+    /// scan's unchecked reads assume), so detection reads only inside its integral images.
     #[test]
     fn mangled_haar_rectangles_load_safely_and_run(
         which in 0usize..4,
@@ -262,6 +306,7 @@ proptest! {
             text.replace_range(r, &value);
         }
         if let Ok(c) = Cascade::parse(&text, Path::new("mangled.xml")) {
+            prop_assert_eq!(reads_outside_window(&c), None);
             let img = image::GrayImage::from_fn(96, 80, |x, y| image::Luma([((x * 7 + y * 13) % 256) as u8]));
             let _ = detect(&c, &img, &DetectParams { min_size: 10, ..DetectParams::default() });
         }
