@@ -6,17 +6,24 @@ mod cli;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use clap::{Parser, Subcommand};
+use clap::error::ErrorKind;
+use clap::parser::ValueSource;
+use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
 
 use facemirror::data::DataDirs;
 
 /// facemirror: mirror a face onto a textured 3-D CANDIDE-3 head.
+///
+/// Without a command it runs `live`, and takes `live`'s options (`facemirror --camera 1`).
 #[derive(Parser)]
-#[command(version, about)]
+#[command(version, about, allow_negative_numbers = true)]
 struct Cli {
     /// Folder holding the third-party data (candide3/, faces68/, photos/).
     #[arg(long, global = true, value_name = "DIR")]
     data: Option<PathBuf>,
+    /// The live window's options, when no command is given.
+    #[command(flatten)]
+    live: cli::live::LiveArgs,
     #[command(subcommand)]
     command: Option<Command>,
 }
@@ -71,7 +78,7 @@ enum Command {
 }
 
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    let cli = parse_cli();
     match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
         // The reader of our output went away (`| head -1`): nothing more to say.
@@ -86,17 +93,40 @@ fn main() -> ExitCode {
     }
 }
 
+/// The command line, with the live window's options refused before another command (clap
+/// would take them and the command would never see them).
+fn parse_cli() -> Cli {
+    let mut cmd = Cli::command();
+    let matches = cmd.get_matches_mut();
+    let cli = Cli::from_arg_matches(&matches).unwrap_or_else(|e| e.format(&mut cmd).exit());
+    if cli.command.is_some() {
+        let given = matches.ids().find(|id| {
+            id.as_str() != "data"
+                && matches.value_source(id.as_str()) == Some(ValueSource::CommandLine)
+        });
+        if let Some(id) = given {
+            let flag = cmd
+                .get_arguments()
+                .find(|a| a.get_id() == id)
+                .and_then(|a| a.get_long())
+                .unwrap_or(id.as_str())
+                .to_string();
+            cmd.error(
+                ErrorKind::ArgumentConflict,
+                format!(
+                    "--{flag} is an option of the live window (`facemirror` with no command), not of `{}`; a command's options go after its name",
+                    matches.subcommand_name().unwrap_or("the command")
+                ),
+            )
+            .exit();
+        }
+    }
+    cli
+}
+
 fn run(cli: Cli) -> anyhow::Result<()> {
     let data = DataDirs::new(cli.data.as_deref());
-    let command = match cli.command {
-        Some(c) => c,
-        None => match Cli::try_parse_from(["facemirror", "live"]) {
-            Ok(Cli {
-                command: Some(c), ..
-            }) => c,
-            _ => anyhow::bail!("cannot build the default command"),
-        },
-    };
+    let command = cli.command.unwrap_or(Command::Live(cli.live));
     match command {
         Command::Live(args) => facemirror::app::run_live(&data, &args.options())?,
         Command::Cameras => cli::live::list_cameras()?,

@@ -204,7 +204,9 @@ fn without_a_display_the_default_command_tracks_a_photo_and_says_why() {
     for f in ["facemirror-head.png", "facemirror-fit.png"] {
         let _ = std::fs::remove_file(dir.join(f));
     }
+    // The default command is `live`, with `live`'s options.
     let out = Command::new(env!("CARGO_BIN_EXE_facemirror"))
+        .args(["--camera", "1"])
         .current_dir(&dir)
         .env_remove("DISPLAY")
         .env_remove("WAYLAND_DISPLAY")
@@ -229,6 +231,19 @@ fn without_a_display_the_default_command_tracks_a_photo_and_says_why() {
         (fit.width(), fit.height()),
         image::image_dimensions(photo).unwrap()
     );
+}
+
+#[test]
+fn the_live_options_go_before_no_command_but_the_default_one() {
+    // Given without a command they are `live`'s; before another command they are an
+    // error, not silently dropped.
+    let out = facemirror(&["--camera", "1", "detect", "x.jpg"]);
+    assert_eq!(out.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("--camera"), "{stderr}");
+    let out = facemirror(&["--camera", "one"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("invalid value 'one' for '--camera"));
 }
 
 #[test]
