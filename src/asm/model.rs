@@ -40,8 +40,8 @@ pub struct AsmSettings {
     /// Starting shapes per training face: the detector's, the rest drawn from the spread
     /// of the detector's starts over the whole training set.
     pub starts_per_face: usize,
-    /// How many of the last stages [`AsmModel::search_from_shape`] runs (the tracker runs
-    /// every stage from the previous shape's similarity instead: see
+    /// Kept in the model file for files that carry it; nothing reads it now: the tracker
+    /// runs every stage from the previous shape's similarity (see
     /// [`AsmModel::start_from_shape`]).
     pub track_stages: usize,
     /// Seed of the training draws.
@@ -291,14 +291,6 @@ impl AsmModel {
     pub fn search_box(&self, gray: &image::GrayImage, rect: [f64; 4], cascade: usize) -> AsmFit {
         let pyr = ImagePyramid::new(gray);
         self.search(&pyr, &self.start_from_box(rect, cascade), 0)
-    }
-
-    /// Searches from a previous shape (as the tracker does every frame): only the last
-    /// [`AsmSettings::track_stages`] stages run.
-    pub fn search_from_shape(&self, gray: &image::GrayImage, shape: &[[f64; 2]]) -> AsmFit {
-        let pyr = ImagePyramid::new(gray);
-        let first = self.stages.len().saturating_sub(self.settings.track_stages);
-        self.search(&pyr, shape, first)
     }
 
     /// Runs ridge stages `first..end` from `start`; also hands back the descriptors the
