@@ -142,6 +142,42 @@ fn nonsense_sizes_and_views_are_refused() {
             "--steps {steps}"
         );
     }
+    // Training numbers that make no sense are refused with the valid range, before any
+    // face is read (`--limit 0` once trained on one face, a share of 2 was clamped).
+    for (flag, value, range) in [
+        ("--limit", "0", "at least 1"),
+        ("--starts", "0", "at least 1"),
+        ("--variance-share", "2", "at most 1"),
+        ("--variance-share", "0", "above 0"),
+        ("--ridge", "-1", "above 0"),
+    ] {
+        let out = facemirror(&["train-asm", "--out", &tmp("m.bin"), flag, value]);
+        assert_eq!(out.status.code(), Some(2), "{flag} {value}");
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            stderr.contains(flag) && stderr.contains(range),
+            "{flag} {value}: {stderr}"
+        );
+    }
+}
+
+#[test]
+fn eval_track_refuses_a_reference_without_faces() {
+    // An empty reference gave a table of NaN and exit 0.
+    let empty = tmp("empty-reference.jsonl");
+    std::fs::write(&empty, "").unwrap();
+    let clip = common::data().find("video/talking_cap12.mp4", "").unwrap();
+    assert_fails_with(
+        &[
+            "eval-track",
+            "--input",
+            clip.to_str().unwrap(),
+            "--reference",
+            &empty,
+            "--no-sequences",
+        ],
+        "empty-reference.jsonl: no frame with a face",
+    );
 }
 
 #[test]

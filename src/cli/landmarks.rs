@@ -85,21 +85,21 @@ pub struct TrainArgs {
     /// Where to write the model.
     #[arg(long, value_name = "FILE", default_value = "assets/asm68.bin")]
     pub out: PathBuf,
-    /// Train on the first N faces only (sorted by name).
-    #[arg(long, value_name = "N")]
+    /// Train on the first N faces only (sorted by name; at least 1).
+    #[arg(long, value_name = "N", value_parser = crate::cli::parse_count)]
     pub limit: Option<usize>,
     /// Descriptor grid spacing of each stage, coarse to fine, reference-frame pixels
     /// (default: 2.5,2.0,1.5,1.2,1.0).
     #[arg(long, value_delimiter = ',', value_name = "STEPS", value_parser = crate::cli::parse_step)]
     pub steps: Vec<f64>,
-    /// Starting shapes per face.
-    #[arg(long, default_value_t = AsmSettings::default().starts_per_face)]
+    /// Starting shapes per face (at least 1).
+    #[arg(long, default_value_t = AsmSettings::default().starts_per_face, value_parser = crate::cli::parse_count)]
     pub starts: usize,
-    /// Ridge strength.
-    #[arg(long, default_value_t = AsmSettings::default().ridge)]
+    /// Ridge strength (above 0).
+    #[arg(long, default_value_t = AsmSettings::default().ridge, value_parser = crate::cli::parse_ridge)]
     pub ridge: f64,
-    /// Share of shape variance the PCA shape model keeps.
-    #[arg(long, default_value_t = AsmSettings::default().variance_share)]
+    /// Share of shape variance the PCA shape model keeps, in (0, 1].
+    #[arg(long, default_value_t = AsmSettings::default().variance_share, value_parser = crate::cli::parse_share)]
     pub variance_share: f64,
     /// Keep the ridge stages of this model and train only its regression trees.
     #[arg(long, value_name = "MODEL")]
@@ -316,7 +316,7 @@ pub fn run_train(
     };
     let mut files = annotated_images(&dir)?;
     if let Some(n) = args.limit {
-        files.truncate(n.max(1));
+        files.truncate(n);
     }
     let chain = DetectorChain::load(&DEFAULT_CHAIN, Default::default())?;
     let bar = |len: usize, what: &str| {
@@ -347,9 +347,9 @@ pub fn run_train(
                 } else {
                     args.steps.clone()
                 },
-                starts_per_face: args.starts.max(1),
+                starts_per_face: args.starts,
                 ridge: args.ridge,
-                variance_share: args.variance_share.clamp(0.5, 1.0),
+                variance_share: args.variance_share,
                 max_modes: 136,
                 ..AsmSettings::default()
             };

@@ -105,6 +105,35 @@ pub fn parse_step(s: &str) -> Result<f64, String> {
     )
 }
 
+/// Parses a share in (0, 1].
+pub fn parse_share(s: &str) -> Result<f64, String> {
+    parse_number(
+        s,
+        "a number",
+        |v| v > 0.0 && v <= 1.0,
+        "a share must be above 0 and at most 1",
+    )
+}
+
+/// Parses a ridge strength: above 0 and at most 10⁶.
+pub fn parse_ridge(s: &str) -> Result<f64, String> {
+    parse_number(
+        s,
+        "a number",
+        |v| v > 0.0 && v <= 1e6,
+        "the ridge strength must be above 0 and at most 1000000",
+    )
+}
+
+/// Parses a count of at least one.
+pub fn parse_count(s: &str) -> Result<usize, String> {
+    match s.trim().parse::<usize>() {
+        Ok(n) if n >= 1 => Ok(n),
+        Ok(_) => Err(format!("`{s}`: must be at least 1")),
+        Err(_) => Err(format!("`{s}`: not a whole number")),
+    }
+}
+
 /// Parses a multisample count: 1 (off) or 4.
 pub fn parse_msaa(s: &str) -> Result<u32, String> {
     match s.trim() {

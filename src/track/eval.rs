@@ -36,6 +36,8 @@ pub enum ReferenceError {
         line: usize,
         message: String,
     },
+    #[error("{path}: no frame with a face, nothing to measure against")]
+    NoFaces { path: PathBuf },
 }
 
 /// One reference frame's face points, `None` where the reference found no face.
@@ -51,11 +53,18 @@ pub fn read_reference(path: &Path) -> Result<Vec<ReferenceFrame>, ReferenceError
             source,
         }
     })?;
-    parse_reference(&text).map_err(|(line, message)| ReferenceError::Line {
+    let frames = parse_reference(&text).map_err(|(line, message)| ReferenceError::Line {
         path: path.to_path_buf(),
         line,
         message,
-    })
+    })?;
+    // An empty reference would give measures of nothing (NaN jitter, 0 % agreement).
+    if frames.iter().all(Option::is_none) {
+        return Err(ReferenceError::NoFaces {
+            path: path.to_path_buf(),
+        });
+    }
+    Ok(frames)
 }
 
 /// [`read_reference`] on text; errors are `(1-based line, message)`.
