@@ -50,7 +50,6 @@ pub enum ModelFileError {
     Invalid { path: PathBuf, what: String },
 }
 
-/// FNV-1a, 64 bits.
 /// The bytes before a file's trailing `u64` checksum, if it matches them (the caller has
 /// checked that there are more than 8).
 pub(super) fn sealed_body<'a>(bytes: &'a [u8], path: &Path) -> Result<&'a [u8], ModelFileError> {
@@ -63,6 +62,7 @@ pub(super) fn sealed_body<'a>(bytes: &'a [u8], path: &Path) -> Result<&'a [u8], 
     Ok(body)
 }
 
+/// FNV-1a, 64 bits.
 fn checksum(bytes: &[u8]) -> u64 {
     bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, &b| {
         (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3)

@@ -140,13 +140,10 @@ pub fn solve_spd(mut a: DMatrix<f64>, mut b: DMatrix<f64>) -> Option<DMatrix<f64
     Some(b)
 }
 
-/// Column ranges splitting `n` columns into one block per rayon thread (one block for
-/// a narrow matrix, where threads cost more than they give).
-fn column_blocks(n: usize) -> Vec<std::ops::Range<usize>> {
-    let blocks = rayon::current_num_threads().clamp(1, (n / 64).max(1));
-    (0..blocks)
-        .map(|i| i * n / blocks..(i + 1) * n / blocks)
-        .collect()
+/// How many column blocks to split `n` columns into: one per rayon thread, one for a
+/// narrow matrix (where threads cost more than they give).
+fn block_count(n: usize) -> usize {
+    rayon::current_num_threads().clamp(1, (n / 64).max(1))
 }
 
 /// `AᵀB`, its column blocks computed in parallel. Each element is one product's, in the
@@ -155,9 +152,13 @@ fn tr_mul_par(a: &DMatrix<f32>, b: &DMatrix<f32>) -> DMatrix<f32> {
     // `Aᵀ` itself, not `tr_mul`: nalgebra's `tr_mul` is a dot product per element,
     // while a product of two matrices runs on matrixmultiply's blocked kernel.
     let at = a.transpose();
-    let blocks: Vec<DMatrix<f32>> = column_blocks(b.ncols())
+    let (n, parts) = (b.ncols(), block_count(b.ncols()));
+    let blocks: Vec<DMatrix<f32>> = (0..parts)
         .into_par_iter()
-        .map(|r| &at * b.columns(r.start, r.len()))
+        .map(|i| {
+            let (lo, hi) = (i * n / parts, (i + 1) * n / parts);
+            &at * b.columns(lo, hi - lo)
+        })
         .collect();
     let mut out = DMatrix::zeros(a.ncols(), b.ncols());
     let mut at = 0;
@@ -171,8 +172,7 @@ fn tr_mul_par(a: &DMatrix<f32>, b: &DMatrix<f32>) -> DMatrix<f32> {
 /// `C ← C − L·Lᵀ` (`lt` = `Lᵀ`), the factorisation's trailing update, by column blocks
 /// of `C` in parallel.
 fn update_par(c: DMatrixViewMut<'_, f64>, l: &DMatrix<f64>, lt: &DMatrix<f64>) {
-    let parts = column_blocks(lt.ncols()).len();
-    update_parts(c, l, lt.columns(0, lt.ncols()), parts);
+    update_parts(c, l, lt.columns(0, lt.ncols()), block_count(lt.ncols()));
 }
 
 /// [`update_par`] on `parts` blocks of columns, halving until each thread has one.
