@@ -72,29 +72,143 @@ impl AtomicFile {
                 "it is a device or FIFO, not a file that can be replaced",
             ));
         }
-        let name = path
-            .file_name()
-            .ok_or_else(|| io::Error::other("the path names no file"))?;
-        let mut temp_name = std::ffi::OsString::from(".");
-        temp_name.push(name);
-        temp_name.push(format!(".{}.partial", std::process::id()));
-        let temp = path.with_file_name(temp_name);
-        let file = File::create(&temp)?;
+        let path = resolve_link(path);
+        let temp = temporary_beside(&path)?;
+        let file = File::create_new(&temp)?;
         Ok(AtomicFile {
-            path: path.to_path_buf(),
+            path,
             temp,
             file: Some(io::BufWriter::new(file)),
         })
     }
 
-    /// Flushes, syncs and renames the file into place.
+    /// Flushes, syncs and renames the file into place; on failure the temporary is
+    /// removed and the target left as it was.
     pub fn commit(mut self) -> io::Result<()> {
         let file = self.file.take().expect("not yet committed");
-        let file = file.into_inner().map_err(|e| e.into_error())?;
-        file.sync_all()?;
-        drop(file);
-        std::fs::rename(&self.temp, &self.path)
+        let done = file
+            .into_inner()
+            .map_err(|e| e.into_error())
+            .and_then(|f| f.sync_all())
+            .and_then(|_| replace_regular(&self.temp, &self.path));
+        if done.is_err() {
+            let _ = std::fs::remove_file(&self.temp);
+        }
+        done
     }
+}
+
+/// An output file written as the rules of [`crate::outputs`] say: a regular file (or
+/// none) through an [`AtomicFile`], a device or FIFO written through in place.
+pub enum OutputFile {
+    Replace(AtomicFile),
+    Through(io::BufWriter<File>),
+}
+
+impl OutputFile {
+    pub fn create(path: &Path) -> io::Result<OutputFile> {
+        if is_special(path) {
+            Ok(OutputFile::Through(io::BufWriter::new(open_special(path)?)))
+        } else {
+            Ok(OutputFile::Replace(AtomicFile::create(path)?))
+        }
+    }
+
+    /// Finishes the file: renamed into place, or flushed through.
+    pub fn commit(self) -> io::Result<()> {
+        match self {
+            OutputFile::Replace(f) => f.commit(),
+            OutputFile::Through(mut f) => f.flush(),
+        }
+    }
+}
+
+impl Write for OutputFile {
+    fn write(&mut self, buf: &[u8]) -> io::Result<usize> {
+        match self {
+            OutputFile::Replace(f) => f.write(buf),
+            OutputFile::Through(f) => f.write(buf),
+        }
+    }
+    fn flush(&mut self) -> io::Result<()> {
+        match self {
+            OutputFile::Replace(f) => f.flush(),
+            OutputFile::Through(f) => f.flush(),
+        }
+    }
+}
+
+/// A name no other run or file shares: `PREFIX.<pid>-<random>SUFFIX`.
+pub fn unique_name(prefix: &str, suffix: &str) -> String {
+    use std::hash::BuildHasher;
+    // Each RandomState is seeded afresh, so this differs between calls and processes.
+    let random = std::collections::hash_map::RandomState::new()
+        .hash_one(std::time::SystemTime::now()) as u32;
+    format!("{prefix}.{}-{random:08x}{suffix}", std::process::id())
+}
+
+/// Where a file for `path` is written before it is complete: a hidden name beside it,
+/// with the process id and a random part (two runs writing one target do not share it),
+/// ending in `.partial`.
+pub fn temporary_beside(path: &Path) -> io::Result<PathBuf> {
+    let name = path
+        .file_name()
+        .ok_or_else(|| io::Error::other("the path names no file"))?;
+    Ok(path.with_file_name(unique_name(
+        &format!(".{}", name.to_string_lossy()),
+        ".partial",
+    )))
+}
+
+/// The file a link points to (written through, so the link stays a link); other paths
+/// as they are.
+pub fn resolve_link(path: &Path) -> PathBuf {
+    match std::fs::symlink_metadata(path) {
+        Ok(m) if m.file_type().is_symlink() => {
+            std::fs::canonicalize(path).unwrap_or_else(|_| path.to_path_buf())
+        }
+        _ => path.to_path_buf(),
+    }
+}
+
+/// Renames the complete `temp` onto `target`, which must be absent or a regular file (a
+/// folder or a device that appeared since the run began is not replaced).
+pub fn replace_regular(temp: &Path, target: &Path) -> io::Result<()> {
+    if let Ok(m) = std::fs::symlink_metadata(target) {
+        if m.is_dir() {
+            return Err(io::Error::other("it is a folder now; nothing was replaced"));
+        }
+        if !m.is_file() && !m.file_type().is_symlink() {
+            return Err(io::Error::other(
+                "it is a device or FIFO now; nothing was replaced",
+            ));
+        }
+    }
+    std::fs::rename(temp, target)
+}
+
+/// Opens a device or FIFO for writing in place; a FIFO that nobody reads is an error,
+/// not a wait without end.
+pub fn open_special(path: &Path) -> io::Result<File> {
+    use std::os::unix::fs::OpenOptionsExt;
+    use std::os::unix::io::AsRawFd;
+    let f = File::options()
+        .write(true)
+        .custom_flags(libc::O_NONBLOCK)
+        .open(path)
+        .map_err(|e| match e.raw_os_error() {
+            Some(libc::ENXIO) => io::Error::other("it is a FIFO that no program is reading"),
+            _ => e,
+        })?;
+    // Blocking again: a reader that is slow is waited for.
+    // SAFETY: fcntl on a descriptor this function owns, with flags it read from it.
+    unsafe {
+        let flags = libc::fcntl(f.as_raw_fd(), libc::F_GETFL);
+        if flags >= 0 {
+            libc::fcntl(f.as_raw_fd(), libc::F_SETFL, flags & !libc::O_NONBLOCK);
+        }
+    }
+    Ok(f)
 }
 
 impl Write for AtomicFile {
@@ -119,7 +233,7 @@ impl Drop for AtomicFile {
 /// it would replace the device.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> io::Result<()> {
     if is_special(path) {
-        let mut f = File::options().write(true).open(path)?;
+        let mut f = open_special(path)?;
         f.write_all(bytes)?;
         return f.flush();
     }
@@ -133,8 +247,12 @@ pub fn is_special(path: &Path) -> bool {
     std::fs::metadata(path).is_ok_and(|m| !m.is_file() && !m.is_dir())
 }
 
-/// The image format an output path asks for, by its extension (PNG or JPEG).
+/// The image format an output path asks for, by its extension (PNG or JPEG; PNG for a
+/// device or FIFO, which has none).
 pub fn image_format(path: &Path) -> io::Result<image::ImageFormat> {
+    if is_special(path) {
+        return Ok(image::ImageFormat::Png);
+    }
     let ext = path
         .extension()
         .and_then(|e| e.to_str())

@@ -14,6 +14,7 @@ pub mod fileio;
 pub mod fit;
 pub mod imageio;
 pub mod noise;
+pub mod outputs;
 pub mod render;
 pub mod scene;
 pub mod send;

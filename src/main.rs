@@ -78,6 +78,7 @@ enum Command {
 }
 
 fn main() -> ExitCode {
+    quiet_vulkan_layers();
     let cli = parse_cli();
     match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
@@ -90,6 +91,19 @@ fn main() -> ExitCode {
             );
             ExitCode::FAILURE
         }
+    }
+}
+
+/// Without `XDG_RUNTIME_DIR` (a headless run, a service) Mesa's device-select Vulkan
+/// layer asks libwayland for a display anyway, and libwayland prints "error:
+/// XDG_RUNTIME_DIR is invalid" once per Vulkan instance: lines that say nothing about
+/// the run. The layer only orders adapters, which wgpu does itself. Set before any
+/// thread starts, so no other thread reads the environment meanwhile.
+fn quiet_vulkan_layers() {
+    if std::env::var_os("XDG_RUNTIME_DIR").is_none()
+        && std::env::var_os("NODEVICE_SELECT").is_none()
+    {
+        std::env::set_var("NODEVICE_SELECT", "1");
     }
 }
 

@@ -3,9 +3,12 @@
 //! encodes H.264 (yuv420p) at the input's frame rate into a temporary file, renamed into
 //! place when the encoder finishes cleanly.
 
-use std::io::Write;
+use std::io::{Read, Write};
+use std::os::unix::io::AsRawFd;
+use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, ChildStdin, Command, Stdio};
+use std::time::Duration;
 
 use image::{Rgba, RgbaImage};
 
@@ -39,28 +42,32 @@ fn even(v: u32) -> u32 {
 pub struct VideoWriter {
     child: Option<Child>,
     stdin: Option<ChildStdin>,
+    /// What the encoder says on its standard error (the last few kilobytes).
+    said: Option<std::thread::JoinHandle<String>>,
     tmp: PathBuf,
     out: PathBuf,
     pub size: (u32, u32),
     pub frames: u64,
 }
 
+/// How long the encoder may take a frame (or close the file) before it is given up on:
+/// an encoder that stops reading would otherwise hold the run for ever.
+const ENCODER_PATIENCE: Duration = Duration::from_secs(10);
+
 impl VideoWriter {
     /// Starts ffmpeg writing `size` frames at `fps` into a temporary file beside `out`.
     pub fn start(out: &Path, size: (u32, u32), fps: f64) -> Result<Self, VideoError> {
-        let name = out
-            .file_name()
-            .map(|n| n.to_string_lossy().into_owned())
-            .unwrap_or_else(|| "video".into());
-        let tmp = out.with_file_name(format!(".{name}.partial"));
-        // Fail now, with our own message, where the file cannot be made at all.
-        std::fs::File::create(&tmp).map_err(|source| VideoError::Output {
+        let output_err = |source| VideoError::Output {
             path: out.to_path_buf(),
             source,
-        })?;
+        };
+        let out = crate::fileio::resolve_link(out);
+        let tmp = crate::fileio::temporary_beside(&out).map_err(output_err)?;
+        // Fail now, with our own message, where the file cannot be made at all.
+        std::fs::File::create_new(&tmp).map_err(output_err)?;
         let spawned = Command::new("ffmpeg")
-            .args(["-hide_banner", "-loglevel", "error", "-y", "-f", "rawvideo"])
-            .args(["-pix_fmt", "rgba", "-video_size"])
+            .args(["-hide_banner", "-loglevel", "error", "-nostdin", "-y"])
+            .args(["-f", "rawvideo", "-pix_fmt", "rgba", "-video_size"])
             .arg(format!("{}x{}", size.0, size.1))
             .arg("-framerate")
             .arg(format!("{fps}"))
@@ -75,10 +82,13 @@ impl VideoWriter {
                 "-f",
                 "mp4",
             ])
-            .arg(&tmp)
+            .arg(crate::capture::ffmpeg_file(&tmp))
             .stdin(Stdio::piped())
             .stdout(Stdio::null())
             .stderr(Stdio::piped())
+            // Its own process group: a Ctrl-C in the terminal reaches only us, and we
+            // close the video properly instead of losing it with a killed encoder.
+            .process_group(0)
             .spawn();
         let mut child = match spawned {
             Ok(c) => c,
@@ -88,11 +98,32 @@ impl VideoWriter {
             }
         };
         let stdin = child.stdin.take();
+        if let Some(s) = &stdin {
+            set_nonblocking(s);
+        }
+        let said = child.stderr.take().map(|mut e| {
+            std::thread::spawn(move || {
+                let mut text = Vec::new();
+                let mut buf = [0u8; 4096];
+                while let Ok(n) = e.read(&mut buf) {
+                    if n == 0 {
+                        break;
+                    }
+                    text.extend_from_slice(&buf[..n]);
+                    // Bounded: the end of what it says is what explains a failure.
+                    if text.len() > 16 << 10 {
+                        text.drain(..text.len() - (8 << 10));
+                    }
+                }
+                String::from_utf8_lossy(&text).trim().replace('\n', "; ")
+            })
+        });
         Ok(VideoWriter {
             child: Some(child),
             stdin,
+            said,
             tmp,
-            out: out.to_path_buf(),
+            out,
             size,
             frames: 0,
         })
@@ -102,27 +133,32 @@ impl VideoWriter {
     pub fn push(&mut self, frame: &RgbaImage) -> Result<(), VideoError> {
         debug_assert_eq!(frame.dimensions(), self.size);
         let stdin = self.stdin.as_mut().expect("open until finish");
-        if stdin.write_all(frame.as_raw()).is_err() {
-            // The encoder went away: its own words say why.
-            return Err(self.failure());
+        if let Err(e) = write_patiently(stdin, frame.as_raw(), ENCODER_PATIENCE) {
+            return Err(self.failure(e));
         }
         self.frames += 1;
         Ok(())
     }
 
-    fn failure(&mut self) -> VideoError {
+    /// The encoder failed or stopped: it is ended, its temporary removed, and its own
+    /// words (or what went wrong with it) say why.
+    fn failure(&mut self, e: std::io::Error) -> VideoError {
         self.stdin = None;
-        let message = self
-            .child
-            .take()
-            .and_then(|c| c.wait_with_output().ok())
-            .map(|o| {
-                String::from_utf8_lossy(&o.stderr)
-                    .trim()
-                    .replace('\n', "; ")
-            })
-            .unwrap_or_default();
+        if let Some(mut c) = self.child.take() {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
         let _ = std::fs::remove_file(&self.tmp);
+        let said = self
+            .said
+            .take()
+            .and_then(|t| t.join().ok())
+            .unwrap_or_default();
+        let message = match e.kind() {
+            std::io::ErrorKind::TimedOut => e.to_string(),
+            _ if !said.is_empty() => said,
+            _ => e.to_string(),
+        };
         VideoError::Encoder {
             path: self.out.clone(),
             message,
@@ -132,29 +168,40 @@ impl VideoWriter {
     /// Closes the stream, waits for the encoder and moves the file into place.
     pub fn finish(mut self) -> Result<u64, VideoError> {
         self.stdin = None;
-        let Some(child) = self.child.take() else {
-            return Err(self.failure());
+        let Some(mut child) = self.child.take() else {
+            return Err(self.failure(std::io::Error::other("the encoder is gone")));
         };
-        let output = child
-            .wait_with_output()
-            .map_err(|source| VideoError::Output {
-                path: self.out.clone(),
-                source,
-            })?;
-        if !output.status.success() {
-            self.child = None;
+        let status = wait_patiently(&mut child, ENCODER_PATIENCE * 3);
+        let status = match status {
+            Ok(s) => s,
+            Err(e) => {
+                self.child = Some(child);
+                return Err(self.failure(e));
+            }
+        };
+        let said = self
+            .said
+            .take()
+            .and_then(|t| t.join().ok())
+            .unwrap_or_default();
+        if !status.success() {
             let _ = std::fs::remove_file(&self.tmp);
             return Err(VideoError::Encoder {
                 path: self.out.clone(),
-                message: String::from_utf8_lossy(&output.stderr)
-                    .trim()
-                    .replace('\n', "; "),
+                message: if said.is_empty() {
+                    format!("it ended with {status}")
+                } else {
+                    said
+                },
             });
         }
-        std::fs::rename(&self.tmp, &self.out).map_err(|source| VideoError::Output {
-            path: self.out.clone(),
-            source,
-        })?;
+        if let Err(source) = crate::fileio::replace_regular(&self.tmp, &self.out) {
+            let _ = std::fs::remove_file(&self.tmp);
+            return Err(VideoError::Output {
+                path: self.out.clone(),
+                source,
+            });
+        }
         Ok(self.frames)
     }
 }
@@ -168,6 +215,78 @@ impl Drop for VideoWriter {
             let _ = c.wait();
             let _ = std::fs::remove_file(&self.tmp);
         }
+    }
+}
+
+fn set_nonblocking(stdin: &ChildStdin) {
+    let fd = stdin.as_raw_fd();
+    // SAFETY: fcntl on the pipe this writer owns, adding one flag to those it has.
+    unsafe {
+        let flags = libc::fcntl(fd, libc::F_GETFL);
+        if flags >= 0 {
+            libc::fcntl(fd, libc::F_SETFL, flags | libc::O_NONBLOCK);
+        }
+    }
+}
+
+/// Writes all of `bytes` to a non-blocking pipe, waiting for room at most `patience` at
+/// a time: a reader that takes nothing for that long is an error, not a hang.
+fn write_patiently(
+    pipe: &mut ChildStdin,
+    mut bytes: &[u8],
+    patience: Duration,
+) -> std::io::Result<()> {
+    use std::io::ErrorKind;
+    while !bytes.is_empty() {
+        match pipe.write(bytes) {
+            Ok(0) => return Err(ErrorKind::WriteZero.into()),
+            Ok(n) => bytes = &bytes[n..],
+            Err(e) if e.kind() == ErrorKind::Interrupted => {}
+            Err(e) if e.kind() == ErrorKind::WouldBlock => {
+                let mut fd = libc::pollfd {
+                    fd: pipe.as_raw_fd(),
+                    events: libc::POLLOUT,
+                    revents: 0,
+                };
+                // SAFETY: one pollfd, alive for the call.
+                let ready = unsafe { libc::poll(&mut fd, 1, patience.as_millis() as i32) };
+                if ready == 0 {
+                    return Err(std::io::Error::new(
+                        ErrorKind::TimedOut,
+                        format!(
+                            "it took no frame for {} s (stopped or stuck); the video is not written",
+                            patience.as_secs()
+                        ),
+                    ));
+                }
+            }
+            Err(e) => return Err(e),
+        }
+    }
+    Ok(())
+}
+
+/// Waits for the child to exit, at most `patience`.
+fn wait_patiently(
+    child: &mut Child,
+    patience: Duration,
+) -> std::io::Result<std::process::ExitStatus> {
+    let until = std::time::Instant::now() + patience;
+    loop {
+        if let Some(status) = child.try_wait()? {
+            return Ok(status);
+        }
+        if std::time::Instant::now() > until {
+            return Err(std::io::Error::new(
+                std::io::ErrorKind::TimedOut,
+                format!(
+                    "it did not finish the file within {} s of its last frame",
+                    patience.as_secs()
+                ),
+            ));
+        }
+        // The encoder flushes its last frames: a few tens of milliseconds.
+        std::thread::sleep(Duration::from_millis(20));
     }
 }
 

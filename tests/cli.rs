@@ -792,9 +792,14 @@ fn failed_writes_are_errors_and_a_closed_pipe_is_quiet() {
         &["render", "--size", "32x32", "--out", o.to_str().unwrap()],
         ".png or .jpg",
     );
+    // A device is written through (never renamed over), where the format is one stream.
+    assert_fails_with(
+        &["export-gltf", "--out", "/dev/full"],
+        "No space left on device",
+    );
     assert_fails_with(
         &["export-obj", "--out", "/dev/full"],
-        "No space left on device",
+        "an .obj is written with a .mtl beside it",
     );
     assert_eq!(std::fs::read_dir(&d).unwrap().count(), 0, "no file left");
 }

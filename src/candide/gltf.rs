@@ -507,7 +507,8 @@ fn uri_component(name: &str) -> String {
 }
 
 /// Writes `path`: a `.glb`, or a `.gltf` with its buffer in a `.bin` beside it. Both are
-/// written to temporary names and renamed into place.
+/// written to temporary names and renamed into place; a device or FIFO is written a
+/// `.glb` in place.
 pub fn write_gltf(path: &Path, head: &GltfHead) -> Result<(), GltfError> {
     let (mut root, bin) = build(head)?;
     let write = |p: &Path, bytes: &[u8]| {
@@ -520,6 +521,10 @@ pub fn write_gltf(path: &Path, head: &GltfHead) -> Result<(), GltfError> {
         .extension()
         .and_then(|e| e.to_str())
         .map(str::to_ascii_lowercase);
+    let ext = match ext {
+        _ if crate::fileio::is_special(path) => Some("glb".to_string()),
+        e => e,
+    };
     match ext.as_deref() {
         Some("glb") => {
             let mut text = json::serialize::to_vec(&root).map_err(GltfError::Json)?;

@@ -14,7 +14,7 @@ use image::RgbImage;
 
 pub use camera::{list_cameras, CameraInfo, CameraRequest, Webcam};
 pub use folder::ImageFolder;
-pub use video::VideoFile;
+pub use video::{ffmpeg_file, VideoFile};
 
 /// Why frames could not be had.
 #[derive(Debug, thiserror::Error)]
@@ -31,7 +31,8 @@ pub enum CaptureError {
 #[derive(Debug, Clone)]
 pub struct Frame {
     pub index: u64,
-    /// Seconds since the first frame.
+    /// When the frame is shown, in seconds: a video's own presentation time (its first
+    /// frame need not be at 0), a folder's index / rate, a camera's time since it opened.
     pub timestamp: f64,
     pub image: RgbImage,
     /// Where it came from (a file name for a folder, the device for a camera).

@@ -1,10 +1,16 @@
 //! A video file as a frame source: `ffprobe` reads the stream's size and rate, and an
-//! `ffmpeg` subprocess decodes it to raw RGB24 on its standard output, one
-//! `width × height × 3`-byte frame after another.
+//! `ffmpeg` subprocess decodes it frame for frame as stored (no rate conversion) to raw
+//! RGB24 on its standard output, one `width × height × 3`-byte frame after another, and
+//! lists each frame's presentation time on its standard error (a `framecrc` line).
+//!
+//! Asked for a constant rate, ffmpeg would pad a clip whose first frame comes late with
+//! copies of it and duplicate or drop the frames of a variable-rate clip, so the rows of
+//! `track` would not be the video's frames.
 
-use std::io::{ErrorKind, Read};
+use std::io::{BufRead, BufReader, ErrorKind, Read};
+use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
-use std::process::{Child, ChildStdout, Command, Stdio};
+use std::process::{Child, ChildStderr, ChildStdout, Command, Stdio};
 
 use image::RgbImage;
 
@@ -19,8 +25,87 @@ pub struct VideoFile {
     frames: Option<usize>,
     child: Child,
     stdout: ChildStdout,
+    times: FrameTimes,
     next: u64,
     done: bool,
+}
+
+/// The `framecrc` listing ffmpeg writes beside the frames: a `#tb 0: num/den` line, then
+/// `0, dts, pts, duration, size, crc` per frame; any other line is ffmpeg's own message.
+struct FrameTimes {
+    lines: BufReader<ChildStderr>,
+    time_base: Option<f64>,
+    /// The last line that was neither, for an error message.
+    message: String,
+}
+
+impl FrameTimes {
+    /// The next frame's presentation time in seconds, `None` when ffmpeg gave none.
+    fn next_pts(&mut self) -> Option<f64> {
+        let mut line = String::new();
+        loop {
+            line.clear();
+            if self.lines.read_line(&mut line).ok()? == 0 {
+                return None;
+            }
+            match parse_time_line(line.trim()) {
+                TimeLine::TimeBase(tb) => self.time_base = Some(tb),
+                TimeLine::Frame(pts) => {
+                    return pts.zip(self.time_base).map(|(p, tb)| p as f64 * tb)
+                }
+                TimeLine::Other if line.starts_with('#') => {}
+                TimeLine::Other => self.message = line.trim().to_string(),
+            }
+        }
+    }
+
+    /// What ffmpeg said last, for a message about a failed decode.
+    fn rest_message(&mut self) -> String {
+        let mut line = String::new();
+        while self.lines.read_line(&mut line).is_ok_and(|n| n > 0) {
+            if let TimeLine::Other = parse_time_line(line.trim()) {
+                if !line.starts_with('#') && !line.trim().is_empty() {
+                    self.message = line.trim().to_string();
+                }
+            }
+            line.clear();
+        }
+        std::mem::take(&mut self.message)
+    }
+}
+
+#[derive(Debug, PartialEq)]
+enum TimeLine {
+    TimeBase(f64),
+    /// A frame's pts in time-base units (`None`: the stream has none).
+    Frame(Option<i64>),
+    Other,
+}
+
+fn parse_time_line(line: &str) -> TimeLine {
+    if let Some(tb) = line.strip_prefix("#tb 0:") {
+        let (n, d) = tb.trim().split_once('/').unwrap_or((tb.trim(), "1"));
+        return match (n.parse::<f64>(), d.parse::<f64>()) {
+            (Ok(n), Ok(d)) if n > 0.0 && d > 0.0 => TimeLine::TimeBase(n / d),
+            _ => TimeLine::Other,
+        };
+    }
+    let fields: Vec<&str> = line.split(',').map(str::trim).collect();
+    match fields.as_slice() {
+        ["0", dts, pts, _, _, crc] if crc.starts_with("0x") && dts.parse::<i64>().is_ok() => {
+            // No pts is written as the smallest i64.
+            TimeLine::Frame(pts.parse::<i64>().ok().filter(|&p| p != i64::MIN))
+        }
+        _ => TimeLine::Other,
+    }
+}
+
+/// A path as ffmpeg's `file:` protocol, so that a name with a colon
+/// (`take-10:30.mp4`) is not read as a protocol.
+pub fn ffmpeg_file(path: &Path) -> std::ffi::OsString {
+    let mut arg = std::ffi::OsString::from("file:");
+    arg.push(path.as_os_str());
+    arg
 }
 
 fn tool_missing(path: &Path, tool: &str) -> CaptureError {
@@ -73,7 +158,7 @@ impl VideoFile {
             .args(["-v", "error", "-select_streams", "v:0", "-show_entries"])
             .arg("stream=width,height,avg_frame_rate,r_frame_rate,nb_frames")
             .args(["-of", "default=noprint_wrappers=1"])
-            .arg(path)
+            .arg(ffmpeg_file(path))
             .stdin(Stdio::null())
             .output()
             .map_err(|e| match e.kind() {
@@ -90,13 +175,30 @@ impl VideoFile {
         else {
             return Err(err("not a video: it holds no video stream".into()));
         };
+        // `-copyts` keeps the stored times (ffmpeg would start them at 0), passthrough
+        // gives each stored frame once; the second output lists their times, flushed
+        // per frame so that each frame's line is there when the frame is.
         let mut child = Command::new("ffmpeg")
-            .args(["-v", "error", "-nostdin", "-i"])
-            .arg(path)
-            .args(["-map", "0:v:0", "-f", "rawvideo", "-pix_fmt", "rgb24", "-"])
+            .args(["-v", "error", "-nostdin", "-copyts", "-i"])
+            .arg(ffmpeg_file(path))
+            .args(["-map", "0:v:0", "-fps_mode", "passthrough"])
+            .args(["-f", "rawvideo", "-pix_fmt", "rgb24", "pipe:1"])
+            .args([
+                "-map",
+                "0:v:0",
+                "-fps_mode",
+                "passthrough",
+                "-enc_time_base",
+                "-1",
+            ])
+            .args(["-c:v", "wrapped_avframe", "-flush_packets", "1"])
+            .args(["-f", "framecrc", "pipe:2"])
             .stdin(Stdio::null())
             .stdout(Stdio::piped())
-            .stderr(Stdio::null())
+            .stderr(Stdio::piped())
+            // Its own process group: a Ctrl-C in the terminal is ours to handle, and a
+            // decoder that got it too would end the input early.
+            .process_group(0)
             .spawn()
             .map_err(|e| match e.kind() {
                 ErrorKind::NotFound => tool_missing(path, "ffmpeg"),
@@ -106,6 +208,15 @@ impl VideoFile {
             .stdout
             .take()
             .ok_or_else(|| err("ffmpeg gave no output pipe".into()))?;
+        let stderr = child
+            .stderr
+            .take()
+            .ok_or_else(|| err("ffmpeg gave no error pipe".into()))?;
+        let times = FrameTimes {
+            lines: BufReader::new(stderr),
+            time_base: None,
+            message: String::new(),
+        };
         Ok(VideoFile {
             path: path.to_path_buf(),
             width,
@@ -114,6 +225,7 @@ impl VideoFile {
             frames,
             child,
             stdout,
+            times,
             next: 0,
             done: false,
         })
@@ -143,25 +255,33 @@ impl FrameSource for VideoFile {
         }
         if filled < buf.len() {
             self.done = true;
+            let said = self.times.rest_message();
             let status = self.child.wait().ok();
             if filled == 0 && self.next > 0 && status.is_some_and(|s| s.success()) {
                 return None;
             }
+            let why = if said.is_empty() {
+                String::new()
+            } else {
+                format!(": {said}")
+            };
             return Some(Err(CaptureError::Source {
                 path: self.path.clone(),
                 message: if self.next == 0 {
-                    "ffmpeg decoded no frame (a corrupt or unsupported video)".into()
+                    format!("ffmpeg decoded no frame (a corrupt or unsupported video){why}")
                 } else {
-                    format!("the video breaks off after frame {}", self.next)
+                    format!("the video breaks off after frame {}{why}", self.next)
                 },
             }));
         }
         let index = self.next;
         self.next += 1;
         let image = RgbImage::from_raw(self.width, self.height, buf)?;
+        // A stream without times (a raw H.264 file) is timed by its nominal rate.
+        let timestamp = self.times.next_pts().unwrap_or(index as f64 / self.fps);
         Some(Ok(Frame {
             index,
-            timestamp: index as f64 / self.fps,
+            timestamp,
             image,
             name: format!("{}#{index}", self.path.display()),
         }))
@@ -196,7 +316,29 @@ impl Drop for VideoFile {
 
 #[cfg(test)]
 mod tests {
-    use super::parse_probe;
+    use super::{parse_probe, parse_time_line, TimeLine};
+
+    #[test]
+    fn framecrc_lines_give_the_time_base_and_each_frames_pts() {
+        assert_eq!(
+            parse_time_line("#tb 0: 1/12800"),
+            TimeLine::TimeBase(1.0 / 12800.0)
+        );
+        assert_eq!(
+            parse_time_line("0,      10880,      10880,      512,      472, 0x256614b6"),
+            TimeLine::Frame(Some(10880))
+        );
+        assert_eq!(
+            parse_time_line("0, -9223372036854775808, -9223372036854775808, 1, 472, 0x1"),
+            TimeLine::Frame(None)
+        );
+        assert_eq!(parse_time_line("#software: Lavf59.27.100"), TimeLine::Other);
+        assert_eq!(
+            parse_time_line("[h264 @ 0x55] error while decoding MB 3 4, bytestream -5"),
+            TimeLine::Other
+        );
+        assert_eq!(parse_time_line("#tb 0: 0/0"), TimeLine::Other);
+    }
 
     #[test]
     fn probe_output_gives_size_rate_and_count() {

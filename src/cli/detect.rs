@@ -66,6 +66,8 @@ pub enum DetectCmdError {
     Threads(u32, #[source] rayon::ThreadPoolBuildError),
     #[error("--max-size {max} is below --min-size {min}: no face could be found")]
     Sizes { min: u32, max: u32 },
+    #[error(transparent)]
+    Outputs(#[from] facemirror::outputs::OutputError),
 }
 
 pub fn run(args: &DetectArgs) -> Result<(), DetectCmdError> {
@@ -89,6 +91,11 @@ pub fn run(args: &DetectArgs) -> Result<(), DetectCmdError> {
         .build()
         .map_err(|e| DetectCmdError::Threads(args.threads, e))?;
     if let Some(d) = &args.draw {
+        let mut plan = facemirror::outputs::OutputPlan::default();
+        for i in &args.inputs {
+            plan.input(i);
+        }
+        let _ = plan.folder("--draw", d).check()?;
         facemirror::fileio::create_folder(d)?;
     }
     let names = DrawnNames::new(&files);

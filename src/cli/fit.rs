@@ -61,6 +61,8 @@ pub enum FitCmdError {
     },
     #[error(transparent)]
     SomeFailed(#[from] facemirror::fileio::SomeFailed),
+    #[error(transparent)]
+    Outputs(#[from] facemirror::outputs::OutputError),
 }
 
 /// One face read from a landmarks file.
@@ -159,6 +161,17 @@ pub fn result_json(
 
 /// `facemirror fit`.
 pub fn run(args: &FitArgs, data: &DataDirs) -> Result<(), FitCmdError> {
+    let mut plan = facemirror::outputs::OutputPlan::default();
+    plan.input(&args.landmarks).file(
+        "--out",
+        &args.out,
+        &[],
+        facemirror::outputs::Special::WriteThrough,
+    );
+    if let Some(d) = &args.draw {
+        plan.folder("--draw", d);
+    }
+    let _outputs = plan.check()?;
     let model = CandideModel::load(&data.candide()?)?;
     let fitter = CandideFitter::new(&model, FitSettings::new(&model));
     let faces = read_landmarks(&args.landmarks)?;
@@ -167,7 +180,7 @@ pub fn run(args: &FitArgs, data: &DataDirs) -> Result<(), FitCmdError> {
         path: args.out.clone(),
         source,
     };
-    let mut out = std::io::BufWriter::new(std::fs::File::create(&args.out).map_err(out_err)?);
+    let mut out = facemirror::fileio::OutputFile::create(&args.out).map_err(out_err)?;
     if let Some(d) = &args.draw {
         facemirror::fileio::create_folder(d)?;
     }
@@ -218,7 +231,7 @@ pub fn run(args: &FitArgs, data: &DataDirs) -> Result<(), FitCmdError> {
             }
         }
     }
-    out.flush().map_err(out_err)?;
+    out.commit().map_err(out_err)?;
     if failed > 0 {
         return Err(FitCmdError::SomeFailed(facemirror::fileio::SomeFailed {
             failed,

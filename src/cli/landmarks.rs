@@ -147,14 +147,22 @@ pub enum LandmarksCmdError {
     CreateFolder(#[from] facemirror::fileio::CreateFolderError),
     #[error(transparent)]
     SomeFailed(#[from] facemirror::fileio::SomeFailed),
+    #[error(transparent)]
+    Outputs(#[from] facemirror::outputs::OutputError),
 }
 
 fn round3(v: f64) -> f64 {
     (v * 1000.0).round() / 1000.0
 }
 
-fn make_dir(d: &Option<PathBuf>) -> Result<(), LandmarksCmdError> {
+/// Checks and makes the `--draw` folder, apart from the inputs.
+fn make_dir(d: &Option<PathBuf>, inputs: &[PathBuf]) -> Result<(), LandmarksCmdError> {
     if let Some(d) = d {
+        let mut plan = facemirror::outputs::OutputPlan::default();
+        for i in inputs {
+            plan.input(i);
+        }
+        let _ = plan.folder("--draw", d).check()?;
         facemirror::fileio::create_folder(d)?;
     }
     Ok(())
@@ -164,7 +172,7 @@ fn make_dir(d: &Option<PathBuf>) -> Result<(), LandmarksCmdError> {
 pub fn run_landmarks(args: &LandmarksArgs) -> Result<(), LandmarksCmdError> {
     let lm = FaceLandmarker::new(args.model.as_deref())?;
     let files = expand_inputs(&args.inputs)?;
-    make_dir(&args.draw)?;
+    make_dir(&args.draw, &args.inputs)?;
     let names = DrawnNames::new(&files);
     let failed = for_each_image(&files, |f, rgb| {
         let res = lm.run_rgb(rgb);
@@ -217,7 +225,7 @@ pub fn run_eval(
         Some(d) => d.clone(),
         None => faces68_dir(data, "val")?,
     };
-    make_dir(&args.draw)?;
+    make_dir(&args.draw, std::slice::from_ref(&dir))?;
     let bins = yaw_bins(&dir);
     let mut files = annotated_images(&dir)?;
     if bins.is_some() && !args.all_faces {
@@ -314,6 +322,23 @@ pub fn run_train(
         Some(d) => d.clone(),
         None => faces68_dir(data, "train")?,
     };
+    // Checked before minutes of training: the model's folder is made, then the file
+    // must be writable and not the base model it starts from.
+    if let Some(parent) = args.out.parent().filter(|p| !p.as_os_str().is_empty()) {
+        facemirror::fileio::create_folder(parent)?;
+    }
+    let mut plan = facemirror::outputs::OutputPlan::default();
+    if let Some(b) = &args.base {
+        plan.input(b);
+    }
+    let _outputs = plan
+        .file(
+            "--out",
+            &args.out,
+            &[],
+            facemirror::outputs::Special::WriteThrough,
+        )
+        .check()?;
     let mut files = annotated_images(&dir)?;
     if let Some(n) = args.limit {
         files.truncate(n);
@@ -380,9 +405,6 @@ pub fn run_train(
         tree_bar.finish();
     } else {
         model.refiner = None;
-    }
-    if let Some(parent) = args.out.parent().filter(|p| !p.as_os_str().is_empty()) {
-        facemirror::fileio::create_folder(parent)?;
     }
     model.save(&args.out)?;
     eprintln!(

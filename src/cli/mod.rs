@@ -11,6 +11,7 @@ pub mod landmarks;
 pub mod live;
 pub mod render;
 pub mod track;
+pub mod track_out;
 pub mod view;
 
 use std::path::PathBuf;
@@ -246,15 +247,15 @@ pub struct SendArgs {
     #[arg(long, value_name = "[HOST:]PORT", num_args = 0..=1,
           default_missing_value = "127.0.0.1:39539", value_parser = SendTarget::parse)]
     pub vmc: Option<SendTarget>,
-    /// The blendshape names --vmc sends.
-    #[arg(long, value_enum, default_value_t = BlendshapeArg::Both)]
-    pub blendshapes: BlendshapeArg,
+    /// The blendshape names --vmc sends [default: both].
+    #[arg(long, value_enum)]
+    pub blendshapes: Option<BlendshapeArg>,
     /// Send OSC messages (see --osc-format) to [HOST:]PORT.
     #[arg(long, value_name = "[HOST:]PORT", num_args = 0..=1,
           default_missing_value = "127.0.0.1:8338", value_parser = SendTarget::parse)]
     pub osc: Option<SendTarget>,
     /// The messages --osc sends.
-    #[arg(long, value_enum, default_value_t = OscFormatArg::Faceosc)]
+    #[arg(long, value_enum, default_value_t = OscFormatArg::Faceosc, requires = "osc")]
     pub osc_format: OscFormatArg,
 }
 
@@ -263,7 +264,7 @@ impl SendArgs {
     pub fn options(&self) -> SendOptions {
         SendOptions {
             vmc: self.vmc.clone(),
-            vmc_format: OscFormat::Vmc(match self.blendshapes {
+            vmc_format: OscFormat::Vmc(match self.blendshapes.unwrap_or_default() {
                 BlendshapeArg::Vrm => BlendshapeSet::Vrm,
                 BlendshapeArg::Arkit => BlendshapeSet::Arkit,
                 BlendshapeArg::Both => BlendshapeSet::Both,

@@ -115,6 +115,23 @@ pub enum RenderCmdError {
     Distance(f32),
     #[error("--yaw must be finite and --pitch within ±89 degrees")]
     Angles,
+    #[error(transparent)]
+    Outputs(#[from] facemirror::outputs::OutputError),
+}
+
+/// Checks `out` as the one output of an export or render, apart from its inputs.
+fn check_output(
+    option_out: &std::path::Path,
+    extensions: &'static [&'static str],
+    special: facemirror::outputs::Special,
+    inputs: &[Option<&std::path::Path>],
+) -> Result<facemirror::outputs::CheckedOutputs, RenderCmdError> {
+    let mut plan = facemirror::outputs::OutputPlan::default();
+    for p in inputs.iter().flatten() {
+        plan.input(p);
+    }
+    plan.file("--out", option_out, extensions, special);
+    Ok(plan.check()?)
 }
 
 /// `facemirror render`.
@@ -128,6 +145,16 @@ pub fn render(data: &DataDirs, args: &RenderArgs) -> Result<(), RenderCmdError> 
     if !args.yaw.is_finite() || !args.pitch.is_finite() || args.pitch.abs() > 89.0 {
         return Err(RenderCmdError::Angles);
     }
+    let _outputs = check_output(
+        &args.out,
+        &["png", "jpg", "jpeg"],
+        facemirror::outputs::Special::WriteThrough,
+        &[
+            args.params.params.as_deref(),
+            args.look.texture.as_deref(),
+            args.look.mesh.as_deref(),
+        ],
+    )?;
     let look = args.look.look();
     let scene = look.load(data)?.smoothed(look.levels());
     let params = args.params.spec().resolve(&scene.model)?;
@@ -169,6 +196,14 @@ pub fn render(data: &DataDirs, args: &RenderArgs) -> Result<(), RenderCmdError> 
 
 /// `facemirror export-obj`.
 pub fn export_obj_cmd(data: &DataDirs, args: &ExportArgs) -> Result<(), RenderCmdError> {
+    let _outputs = check_output(
+        &args.out,
+        &["obj"],
+        facemirror::outputs::Special::Refuse(
+            "an .obj is written with a .mtl beside it: name a regular file",
+        ),
+        &[args.params.params.as_deref(), args.mesh.as_deref()],
+    )?;
     let scene = HeadScene::load(data, args.mesh.as_deref(), None)?.smoothed(args.smooth.levels());
     let params = args.params.spec().resolve(&scene.model)?;
     export_obj(
@@ -189,6 +224,17 @@ pub fn export_obj_cmd(data: &DataDirs, args: &ExportArgs) -> Result<(), RenderCm
 
 /// `facemirror export-gltf`.
 pub fn export_gltf(data: &DataDirs, args: &ExportGltfArgs) -> Result<(), RenderCmdError> {
+    let _outputs = check_output(
+        &args.out,
+        &["glb", "gltf"],
+        super::track::gltf_special(&args.out),
+        &[
+            args.params.params.as_deref(),
+            args.texture.as_deref(),
+            args.mesh.as_deref(),
+            args.wear.as_deref(),
+        ],
+    )?;
     let mut scene = HeadScene::load(data, args.mesh.as_deref(), args.texture.as_deref())?
         .smoothed(args.smooth.levels());
     let mut params = args.params.spec().resolve(&scene.model)?;

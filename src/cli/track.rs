@@ -2,28 +2,26 @@
 //! an OpenFace-style CSV (or JSON lines) of per-frame parameters and landmarks, and
 //! rendered head screenshots.
 
-use std::io::Write;
 use std::path::PathBuf;
 
-use serde_json::json;
+use signal_hook::consts::{SIGHUP, SIGINT, SIGTERM};
 
-use facemirror::asm::N_POINTS;
-use facemirror::candide::{CandideModel, Params};
 use facemirror::capture::{open_input, CaptureError};
 use facemirror::data::DataDirs;
 use facemirror::detect::to_gray;
 use facemirror::fit::{CandideFitter, FitSettings};
-use facemirror::render::{Gpu, OrbitCamera, SnapshotOptions, Snapshotter};
+use facemirror::outputs::{OutputPlan, Special};
 use facemirror::scene::HeadScene;
-use facemirror::track::{FaceLandmarker, TrackResult, Tracker, TrackerSettings};
-use facemirror::video_out::{FrameComposer, VideoWriter};
+use facemirror::track::{FaceLandmarker, Tracker, TrackerSettings};
+
+use super::track_out::{FrameDone, Performance, RenderVideo, Rows, Screenshots};
 
 #[derive(Debug, Clone, clap::Args)]
 pub struct TrackArgs {
     /// A video file (decoded by ffmpeg) or a folder of frames (JPEG/PNG, sorted by name).
     #[arg(long, value_name = "VIDEO|DIR")]
     pub input: PathBuf,
-    /// Output file (default: standard output).
+    /// Output file (default, or `-`: standard output).
     #[arg(long, value_name = "FILE")]
     pub out: Option<PathBuf>,
     /// One JSON object per frame (with stage timings and the state) instead of CSV.
@@ -106,88 +104,19 @@ pub enum TrackCmdError {
     NoFace { path: PathBuf, what: String },
     #[error("{}: nothing could be sent (said above); the rows are written", .0.destination())]
     NotSent(facemirror::send::SendProblem),
-    #[error("stopped by a signal after {frames} frames; the rows of those frames are written")]
-    Interrupted { frames: usize },
-}
-
-fn column_name(prefix: &str, name: &str) -> String {
-    format!("{prefix}_{}", name.replace(' ', "_"))
-}
-
-/// The CSV header: frame, timestamp, success, confidence, pose, AUs, SUs, x_i, y_i.
-pub fn csv_header(model: &CandideModel) -> String {
-    let mut cols: Vec<String> = ["frame", "timestamp", "success", "confidence"]
-        .iter()
-        .map(|s| s.to_string())
-        .collect();
-    for p in ["rx", "ry", "rz", "scale", "tx", "ty"] {
-        cols.push(format!("pose_{p}"));
-    }
-    cols.extend(model.aus.iter().map(|u| column_name("au", &u.name)));
-    cols.extend(model.sus.iter().map(|u| column_name("su", &u.name)));
-    cols.extend((0..N_POINTS).map(|i| format!("x_{i}")));
-    cols.extend((0..N_POINTS).map(|i| format!("y_{i}")));
-    cols.join(",")
-}
-
-fn pose_values(p: &Params) -> [f32; 6] {
-    [
-        p.pose.rotation.x,
-        p.pose.rotation.y,
-        p.pose.rotation.z,
-        p.pose.scale,
-        p.pose.translation.x,
-        p.pose.translation.y,
-    ]
-}
-
-/// One CSV row.
-pub fn csv_row(r: &TrackResult) -> String {
-    let mut v: Vec<String> = vec![
-        r.frame.to_string(),
-        format!("{:.4}", r.timestamp),
-        (r.success as u8).to_string(),
-        format!("{:.3}", r.confidence),
-    ];
-    v.extend(pose_values(&r.params).iter().map(|x| format!("{x:.5}")));
-    v.extend(
-        r.params
-            .au
-            .iter()
-            .chain(&r.params.su)
-            .map(|x| format!("{x:.4}")),
-    );
-    for c in 0..2 {
-        for i in 0..N_POINTS {
-            v.push(
-                r.points
-                    .get(i)
-                    .map_or(String::new(), |p| format!("{:.2}", p[c])),
-            );
-        }
-    }
-    v.join(",")
-}
-
-/// One JSON line.
-pub fn json_row(model: &CandideModel, r: &TrackResult) -> serde_json::Value {
-    let mut v = r.params.to_json(model);
-    let o = v.as_object_mut().expect("an object");
-    o.insert("frame".into(), json!(r.frame));
-    o.insert("timestamp".into(), json!(r.timestamp));
-    o.insert("success".into(), json!(r.success));
-    o.insert("confidence".into(), json!(r.confidence));
-    o.insert("state".into(), json!(r.state.name()));
-    o.insert("points".into(), json!(r.points));
-    o.insert(
-        "ms".into(),
-        json!({"detect": r.ms.detect, "landmarks": r.ms.landmarks, "fit": r.ms.fit, "total": r.ms.total}),
-    );
-    v
+    #[error("stopped by a signal after {frames} frames; written for those frames: {written}")]
+    Interrupted { frames: usize, written: String },
+    #[error(transparent)]
+    Outputs(#[from] facemirror::outputs::OutputError),
+    #[error("{0}")]
+    Useless(&'static str),
+    #[error("cannot handle signals: {0}")]
+    Signals(#[source] std::io::Error),
 }
 
 /// `facemirror track`.
 pub fn run(args: &TrackArgs, data: &DataDirs) -> Result<(), TrackCmdError> {
+    let _outputs = check_outputs(args)?;
     let mut source = open_input(&args.input, args.fps)?;
     // Only a video announces its length; a folder holds what it holds.
     let announced = if args.input.is_dir() {
@@ -208,54 +137,34 @@ pub fn run(args: &TrackArgs, data: &DataDirs) -> Result<(), TrackCmdError> {
         ..TrackerSettings::default()
     };
     let mut tracker = Tracker::new(&landmarker, &fitter, model.neutral_params(), settings);
-    let out_path = args.out.clone().unwrap_or_else(|| PathBuf::from("-"));
-    let out_err = |source: std::io::Error| {
-        TrackCmdError::from(facemirror::fileio::WriteError {
-            path: out_path.clone(),
-            source,
-        })
-    };
-    let mut out = match &args.out {
-        Some(p) => RowSink::File(facemirror::fileio::AtomicFile::create(p).map_err(out_err)?),
-        None => RowSink::Stdout(std::io::BufWriter::new(std::io::stdout())),
-    };
-    // SIGINT and SIGTERM end the loop between frames, so the file gets whole rows.
+    // SIGINT, SIGTERM and SIGHUP (the terminal closed) end the loop between frames, and
+    // every output is finished with the frames so far.
     let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-    for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-        signal_hook::flag::register(signal, stop.clone()).map_err(out_err)?;
+    for signal in [SIGINT, SIGTERM, SIGHUP] {
+        signal_hook::flag::register(signal, stop.clone()).map_err(TrackCmdError::Signals)?;
     }
-    // Built once: the head is drawn many times.
-    let shooter = match &args.screenshots {
-        Some(d) => {
-            facemirror::fileio::create_folder(d)?;
-            let gpu = Gpu::headless()?;
-            let options = SnapshotOptions {
-                width: 480,
-                height: 480,
-                ..Default::default()
-            };
-            let snapshotter = Snapshotter::new(&gpu, &scene, options)?;
-            Some((gpu, snapshotter))
-        }
+    let stopped = || stop.load(std::sync::atomic::Ordering::Relaxed);
+    let mut rows = Rows::open(args.out.as_deref(), args.json, model)?;
+    let mut shots = match &args.screenshots {
+        Some(d) => Some(Screenshots::new(&scene, d, args.every)?),
         None => None,
     };
     let video_fps = source.fps().unwrap_or(args.fps);
-    let mut video: Option<(FrameComposer, VideoWriter)> = None;
-    let mut tracked_frames = 0usize;
-    if !args.json {
-        out.row(&csv_header(model), &out_err)?;
-    }
+    let mut video = args
+        .render_video
+        .as_ref()
+        .map(|p| RenderVideo::new(p, args.side_by_side, video_fps));
+    let mut performance = args.gltf.as_ref().map(|p| Performance::new(p, model));
+    let senders = args.send.options().start(model)?;
+    let mut pacer = facemirror::send::FramePacer::default();
     let bar = if args.quiet {
         indicatif::ProgressBar::hidden()
     } else {
         indicatif::ProgressBar::new(source.len_hint().unwrap_or(0) as u64)
     };
-    let senders = args.send.options().start(model)?;
-    let mut performance = args.gltf.as_ref().map(|_| PerformanceRecorder::new(model));
-    let mut pacer = facemirror::send::FramePacer::default();
-    let (mut failed, mut total) = (0, 0);
+    let (mut failed, mut total, mut tracked) = (0, 0, 0usize);
     while let Some(frame) = source.next_frame() {
-        if stop.load(std::sync::atomic::Ordering::Relaxed) {
+        if stopped() {
             break;
         }
         total += 1;
@@ -269,21 +178,22 @@ pub fn run(args: &TrackArgs, data: &DataDirs) -> Result<(), TrackCmdError> {
             }
         };
         let result = tracker.process(&to_gray(&frame.image), frame.index, frame.timestamp);
-        let line = if args.json {
-            json_row(model, &result).to_string()
-        } else {
-            csv_row(&result)
+        tracked += result.success as usize;
+        let done = FrameDone {
+            frame: &frame,
+            result: &result,
+            calibrated: tracker.calibrated,
         };
-        out.row(&line, &out_err)?;
+        rows.frame(model, &done)?;
         if let Some(p) = &mut performance {
-            p.add(&result);
+            p.frame(&done);
         }
         if !senders.is_empty() {
-            // A receiver is to see the video's rate: wait until the frame is due, a
+            // A receiver is to see the video's own times: wait until the frame is due, a
             // little at a time so that a signal still ends the run at once.
             loop {
                 let wait = pacer.wait_for(frame.timestamp);
-                if wait.is_zero() || stop.load(std::sync::atomic::Ordering::Relaxed) {
+                if wait.is_zero() || stopped() {
                     break;
                 }
                 std::thread::sleep(wait.min(std::time::Duration::from_millis(50)));
@@ -291,64 +201,62 @@ pub fn run(args: &TrackArgs, data: &DataDirs) -> Result<(), TrackCmdError> {
             let size = frame.image.dimensions();
             senders.offer(&facemirror::send::FaceFrame::new(
                 &result,
-                tracker.calibrated,
+                done.calibrated,
                 size,
             ));
             for p in senders.new_problems() {
                 bar.suspend(|| eprintln!("facemirror: {p}"));
             }
         }
-        tracked_frames += result.success as usize;
-        if let Some(out) = &args.render_video {
-            if video.is_none() {
-                let composer =
-                    FrameComposer::new(&scene, frame.image.dimensions(), args.side_by_side)?;
-                let writer = VideoWriter::start(out, composer.size(), video_fps)?;
-                video = Some((composer, writer));
-            }
-            if let Some((composer, writer)) = &mut video {
-                writer.push(&composer.compose(&frame.image, &result)?)?;
-            }
+        if let Some(v) = &mut video {
+            v.frame(&scene, &done)?;
         }
-        if let (Some((gpu, snapshotter)), Some(dir)) = (&shooter, &args.screenshots) {
-            if frame.index.is_multiple_of(args.every) {
-                let img = snapshotter.frame(gpu, &result.params, &OrbitCamera::default())?;
-                let path = dir.join(format!("head_{:06}.png", frame.index));
-                facemirror::fileio::save_image(&img.into(), &path).map_err(|source| {
-                    facemirror::fileio::WriteError {
-                        path: path.clone(),
-                        source,
-                    }
-                })?;
-            }
+        if let Some(s) = &mut shots {
+            s.frame(&done)?;
         }
     }
     bar.finish_and_clear();
-    out.finish(&out_err)?;
-    let no_face = |what: &str| TrackCmdError::NoFace {
-        path: args.input.clone(),
-        what: what.to_string(),
+    // Every output is finished, even after another failed: the first error is the one
+    // reported.
+    let mut written: Vec<String> = Vec::new();
+    let mut first_error: Option<TrackCmdError> = None;
+    let mut note = |r: Result<Option<PathBuf>, TrackCmdError>| match r {
+        Ok(Some(p)) => written.push(p.display().to_string()),
+        Ok(None) => {}
+        Err(e) => {
+            first_error.get_or_insert(e);
+        }
     };
-    if let Some((_, writer)) = video {
-        if tracked_frames == 0 {
-            // Dropping the writer removes its partial file.
-            return Err(no_face("the video is"));
-        }
-        writer.finish()?;
+    note(rows.finish());
+    if let Some(v) = video {
+        note(v.finish(tracked, &args.input).map(Some));
     }
-    if let (Some(path), Some(p)) = (&args.gltf, performance) {
-        if tracked_frames == 0 {
-            return Err(no_face("the glTF is"));
-        }
-        p.write(path, &scene, &tracker)?;
+    if let Some(p) = performance {
+        note(p.finish(&scene, &tracker, &args.input).map(Some));
     }
-    let stopped = senders
+    if let Some(s) = shots {
+        written.push(s.finish());
+    }
+    let sent_stopped = senders
         .finish()
         .into_iter()
         .filter_map(|s| s.problem)
         .find(|p| p.stopped());
-    if stop.load(std::sync::atomic::Ordering::Relaxed) {
-        return Err(TrackCmdError::Interrupted { frames: total });
+    if stopped() {
+        let mut what = written.join(", ");
+        if what.is_empty() {
+            what = "the rows on standard output".into();
+        }
+        if let Some(e) = first_error {
+            eprintln!("facemirror: error: {}", facemirror::fileio::error_line(&e));
+        }
+        return Err(TrackCmdError::Interrupted {
+            frames: total,
+            written: what,
+        });
+    }
+    if let Some(e) = first_error {
+        return Err(e);
     }
     if failed > 0 {
         return Err(TrackCmdError::SomeFailed(facemirror::fileio::SomeFailed {
@@ -357,7 +265,7 @@ pub fn run(args: &TrackArgs, data: &DataDirs) -> Result<(), TrackCmdError> {
             what: "frames",
         }));
     }
-    if let Some(p) = stopped {
+    if let Some(p) = sent_stopped {
         return Err(TrackCmdError::NotSent(p));
     }
     if let Some(expected) = announced {
@@ -375,93 +283,49 @@ pub fn run(args: &TrackArgs, data: &DataDirs) -> Result<(), TrackCmdError> {
     Ok(())
 }
 
-/// Where the rows go: a file written whole (renamed into place at the end) or standard
-/// output, whose failures are [`facemirror::fileio::StdoutError`]s (a closed pipe ends quietly).
-enum RowSink {
-    File(facemirror::fileio::AtomicFile),
-    Stdout(std::io::BufWriter<std::io::Stdout>),
+/// Every output path of the run, checked before any work (see [`facemirror::outputs`]),
+/// and the options that do nothing without another.
+fn check_outputs(args: &TrackArgs) -> Result<facemirror::outputs::CheckedOutputs, TrackCmdError> {
+    if args.send.vmc.is_none() && args.send.blendshapes.is_some() {
+        return Err(TrackCmdError::Useless(
+            "--blendshapes chooses what --vmc sends; add --vmc [HOST:]PORT or leave it out",
+        ));
+    }
+    let mut plan = OutputPlan::default();
+    plan.input(&args.input);
+    if let Some(m) = &args.model {
+        plan.input(m);
+    }
+    if let Some(p) = &args.out {
+        plan.file_or_stdout("--out", p, &[]);
+    }
+    if let Some(p) = &args.render_video {
+        plan.file(
+            "--render-video",
+            p,
+            &["mp4"],
+            Special::Refuse(
+                "an .mp4 is finished by seeking back to its start: name a regular file",
+            ),
+        );
+    }
+    if let Some(p) = &args.gltf {
+        plan.file("--gltf", p, &["glb", "gltf"], gltf_special(p));
+    }
+    if let Some(d) = &args.screenshots {
+        plan.folder("--screenshots", d);
+    }
+    Ok(plan.check()?)
 }
 
-impl RowSink {
-    fn row(
-        &mut self,
-        line: &str,
-        file_err: &dyn Fn(std::io::Error) -> TrackCmdError,
-    ) -> Result<(), TrackCmdError> {
-        match self {
-            RowSink::File(f) => writeln!(f, "{line}").map_err(file_err),
-            RowSink::Stdout(s) => {
-                writeln!(s, "{line}").map_err(|e| facemirror::fileio::StdoutError(e).into())
-            }
-        }
-    }
-
-    fn finish(
-        self,
-        file_err: &dyn Fn(std::io::Error) -> TrackCmdError,
-    ) -> Result<(), TrackCmdError> {
-        match self {
-            RowSink::File(f) => f.commit().map_err(file_err),
-            RowSink::Stdout(mut s) => s
-                .flush()
-                .map_err(|e| facemirror::fileio::StdoutError(e).into()),
-        }
-    }
-}
-
-/// The keyframes of `track --gltf`: every frame's AUs and rotation, a lost frame holding
-/// the last tracked pose, and the SUs' mean over the tracked frames for the base.
-struct PerformanceRecorder {
-    keys: facemirror::candide::Performance,
-    last: Params,
-    su_sum: Vec<f64>,
-    tracked: usize,
-}
-
-impl PerformanceRecorder {
-    fn new(model: &CandideModel) -> Self {
-        let last = model.neutral_params();
-        PerformanceRecorder {
-            keys: Default::default(),
-            su_sum: vec![0.0; last.su.len()],
-            last,
-            tracked: 0,
-        }
-    }
-
-    fn add(&mut self, r: &TrackResult) {
-        if r.success {
-            self.last = r.params.clone();
-            self.tracked += 1;
-            for (s, v) in self.su_sum.iter_mut().zip(&r.params.su) {
-                *s += *v as f64;
-            }
-        }
-        self.keys.push(r.timestamp, &self.last);
-    }
-
-    fn write(
-        self,
-        path: &std::path::Path,
-        scene: &HeadScene,
-        tracker: &Tracker,
-    ) -> Result<(), facemirror::candide::GltfError> {
-        let mut base = scene.model.neutral_params();
-        if tracker.calibrated {
-            base.su = tracker.su.clone();
-        } else if self.tracked > 0 {
-            let n = self.tracked as f64;
-            base.su = self.su_sum.iter().map(|s| (s / n) as f32).collect();
-        }
-        let head = facemirror::candide::GltfHead {
-            model: &scene.model,
-            head: &scene.head,
-            params: &base,
-            texture: &scene.texture,
-            skin: scene.skin,
-            hair: facemirror::candide::HAIR_COLOUR,
-            animation: Some(&self.keys),
-        };
-        facemirror::candide::write_gltf(path, &head)
+/// A `.glb` is one stream and can be written through a device; a `.gltf` is two files.
+pub fn gltf_special(path: &std::path::Path) -> Special {
+    let gltf = path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("gltf"));
+    if gltf {
+        Special::Refuse("a .gltf is written with a .bin beside it: use .glb to write through it")
+    } else {
+        Special::WriteThrough
     }
 }

@@ -93,6 +93,8 @@ pub enum LiveError {
     Tracker(String),
     #[error(transparent)]
     Send(#[from] crate::send::SendError),
+    #[error(transparent)]
+    Outputs(#[from] crate::outputs::OutputError),
     #[error("{path}: cannot write the stats: {source}")]
     Stats {
         path: PathBuf,
@@ -104,6 +106,31 @@ pub enum LiveError {
 /// Opens the live window. Without a display it says so and shows what the tracker does
 /// on a photo instead (see [`super::headless::fallback`]).
 pub fn run_live(data: &DataDirs, args: &LiveOptions) -> Result<(), LiveError> {
+    // Checked now: the run's stats and screenshot are written when it ends.
+    let mut plan = crate::outputs::OutputPlan::default();
+    for input in [
+        &args.input,
+        &args.model,
+        &args.look.texture,
+        &args.look.mesh,
+    ]
+    .into_iter()
+    .flatten()
+    {
+        plan.input(input);
+    }
+    if let Some(p) = &args.stats {
+        plan.file("--stats", p, &[], crate::outputs::Special::WriteThrough);
+    }
+    if let Some(p) = &args.screenshot_on_exit {
+        plan.file(
+            "--screenshot-on-exit",
+            p,
+            &["png", "jpg", "jpeg"],
+            crate::outputs::Special::WriteThrough,
+        );
+    }
+    let _outputs = plan.check()?;
     let scene = args.look.load(data)?;
     let landmarker = FaceLandmarker::new(args.model.as_deref())?;
     if let Some(path) = &args.input {
