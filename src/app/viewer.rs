@@ -91,7 +91,7 @@ pub fn run_viewer(data: &DataDirs, args: &ViewOptions) -> Result<(), ViewerError
         deadline: None,
         screenshot_on_exit: args.screenshot_on_exit.clone(),
     };
-    run_window(event_loop, &mut app, settings)
+    run_window(event_loop, &mut app, settings).map(|_| ())
 }
 
 fn headless_fallback(

@@ -5,10 +5,13 @@
 //! its surface, orbiting the camera with the mouse, the keys both answer (`Esc`/`Q`
 //! quit, `R` reset the view, `W` cycle the wireframe, `S` screenshot), the frame rate,
 //! screenshots (the frame drawn again off screen by the application's own renderer,
-//! then read back), quitting after N frames or at a deadline, and the screenshot on
-//! quitting. A [`WindowApp`] says what one frame is and draws it.
+//! then read back), quitting after N frames, at a deadline or on SIGINT, SIGTERM or
+//! SIGHUP (as the close button does: the screenshot on quitting is saved; a second
+//! signal ends the program at once), and the screenshot on quitting. A [`WindowApp`]
+//! says what one frame is and draws it.
 
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Instant, SystemTime};
 
@@ -31,6 +34,8 @@ pub enum WindowError {
     EventLoop(#[from] winit::error::EventLoopError),
     #[error("the window system failed")]
     Window(#[from] winit::error::OsError),
+    #[error("cannot handle signals")]
+    Signals(#[source] std::io::Error),
     #[error("{path}: cannot write the screenshot")]
     Screenshot {
         path: PathBuf,
@@ -170,13 +175,42 @@ pub(crate) struct WindowSettings {
     pub screenshot_on_exit: Option<PathBuf>,
 }
 
+/// How a window ended without an error.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Ended {
+    /// Closed, a quit key, the frame count or the deadline.
+    Quit,
+    /// SIGINT, SIGTERM or SIGHUP.
+    Signal,
+}
+
 /// Opens the window on `event_loop` and runs `app` in it until it quits; the first
 /// error that ended it, if any.
 pub(crate) fn run_window<A: WindowApp>(
     event_loop: EventLoop<()>,
     app: &mut A,
     settings: WindowSettings,
-) -> Result<(), A::Error> {
+) -> Result<Ended, A::Error> {
+    use signal_hook::consts::{SIGHUP, SIGINT, SIGTERM};
+    let signalled = Arc::new(AtomicBool::new(false));
+    let signals_err = |e| A::Error::from(WindowError::Signals(e));
+    for s in [SIGINT, SIGTERM, SIGHUP] {
+        // The second signal, with the first not yet answered, ends the program.
+        signal_hook::flag::register_conditional_shutdown(s, 1, signalled.clone())
+            .map_err(signals_err)?;
+    }
+    let mut signals =
+        signal_hook::iterator::Signals::new([SIGINT, SIGTERM, SIGHUP]).map_err(signals_err)?;
+    let handle = signals.handle();
+    let proxy = event_loop.create_proxy();
+    let flag = signalled.clone();
+    // Wakes the event loop, which may be waiting for events with no frame to come.
+    let watcher = std::thread::spawn(move || {
+        if signals.forever().next().is_some() {
+            flag.store(true, Ordering::SeqCst);
+            let _ = proxy.send_event(());
+        }
+    });
     let mut runner = Runner {
         app,
         settings,
@@ -186,11 +220,18 @@ pub(crate) fn run_window<A: WindowApp>(
         counted: 0,
         screenshot_wanted: false,
         error: None,
+        signalled,
     };
-    event_loop
-        .run_app(&mut runner)
-        .map_err(|e| A::Error::from(WindowError::from(e)))?;
-    runner.error.map_or(Ok(()), Err)
+    let ran = event_loop.run_app(&mut runner);
+    handle.close();
+    let _ = watcher.join();
+    ran.map_err(|e| A::Error::from(WindowError::from(e)))?;
+    let by_signal = runner.signalled.load(Ordering::SeqCst);
+    match runner.error {
+        Some(e) => Err(e),
+        None if by_signal => Ok(Ended::Signal),
+        None => Ok(Ended::Quit),
+    }
 }
 
 struct Runner<'a, A: WindowApp> {
@@ -202,6 +243,7 @@ struct Runner<'a, A: WindowApp> {
     counted: u64,
     screenshot_wanted: bool,
     error: Option<A::Error>,
+    signalled: Arc<AtomicBool>,
 }
 
 impl<A: WindowApp> Runner<'_, A> {
@@ -385,6 +427,10 @@ impl<A: WindowApp> ApplicationHandler<()> for Runner<'_, A> {
 
     fn about_to_wait(&mut self, event_loop: &ActiveEventLoop) {
         let now = Instant::now();
+        if self.signalled.load(Ordering::SeqCst) {
+            self.quit(event_loop);
+            return;
+        }
         if self.settings.deadline.is_some_and(|d| d <= now) {
             self.settings.deadline = None;
             self.quit(event_loop);

@@ -21,7 +21,7 @@ use super::panel_layer::PanelLayer;
 use super::pipeline::{CaptureStatus, CountRate, LiveResult, Pipeline, SourceChoice, Waker};
 use super::quality::{Quality, QualityChoice};
 use super::stats::LiveStats;
-use super::window::{run_window, WindowSettings};
+use super::window::{run_window, Ended, WindowSettings};
 use crate::capture::{list_cameras, CameraRequest};
 use crate::data::DataDirs;
 use crate::render::{HeadRenderer, OrbitCamera, RenderError, Wireframe};
@@ -95,6 +95,8 @@ pub enum LiveError {
     Send(#[from] crate::send::SendError),
     #[error(transparent)]
     Outputs(#[from] crate::outputs::OutputError),
+    #[error("stopped by a signal; written: {written}")]
+    Interrupted { written: String },
     #[error("{path}: cannot write the stats: {source}")]
     Stats {
         path: PathBuf,
@@ -106,6 +108,7 @@ pub enum LiveError {
 /// Opens the live window. Without a display it says so and shows what the tracker does
 /// on a photo instead (see [`super::headless::fallback`]).
 pub fn run_live(data: &DataDirs, args: &LiveOptions) -> Result<(), LiveError> {
+    let started = std::time::SystemTime::now();
     // Checked now: the run's stats and screenshot are written when it ends.
     let mut plan = crate::outputs::OutputPlan::default();
     for input in [
@@ -231,20 +234,44 @@ pub fn run_live(data: &DataDirs, args: &LiveOptions) -> Result<(), LiveError> {
     };
     let ran = run_window(event_loop, &mut app, settings);
     app.pipeline.stop();
+    let mut written = Vec::new();
     if let Some(path) = &args.stats {
         let json = app.stats_json();
         let text = serde_json::to_string_pretty(&json).unwrap_or_default() + "\n";
-        if let Err(e) = crate::fileio::write_atomic(path, text.as_bytes()) {
-            app.error.get_or_insert(LiveError::Stats {
-                path: path.clone(),
-                source: e,
-            });
+        match crate::fileio::write_atomic(path, text.as_bytes()) {
+            Ok(()) => written.push(path.display().to_string()),
+            Err(e) => {
+                app.error.get_or_insert(LiveError::Stats {
+                    path: path.clone(),
+                    source: e,
+                });
+            }
         }
     }
-    match (ran.err().or(app.error), app.pipeline.failure()) {
-        (Some(e), _) => Err(e),
-        (None, Some(why)) => Err(LiveError::Tracker(why)),
-        (None, None) => Ok(()),
+    // Saved by the window as it closed (a file of an earlier run does not count).
+    let saved_now = |p: &PathBuf| {
+        std::fs::metadata(p)
+            .and_then(|m| m.modified())
+            .is_ok_and(|t| t >= started)
+    };
+    if let Some(path) = args.screenshot_on_exit.as_ref().filter(|p| saved_now(p)) {
+        written.push(path.display().to_string());
+    }
+    let ended = match ran {
+        Ok(e) => e,
+        Err(e) => return Err(e),
+    };
+    match (app.error, app.pipeline.failure(), ended) {
+        (Some(e), _, _) => Err(e),
+        (None, Some(why), _) => Err(LiveError::Tracker(why)),
+        (None, None, Ended::Signal) => Err(LiveError::Interrupted {
+            written: if written.is_empty() {
+                "nothing was asked for".into()
+            } else {
+                written.join(", ")
+            },
+        }),
+        (None, None, Ended::Quit) => Ok(()),
     }
 }
 
