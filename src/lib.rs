@@ -13,6 +13,7 @@ pub mod draw;
 pub mod fileio;
 pub mod fit;
 pub mod imageio;
+pub mod matroska;
 pub mod noise;
 pub mod outputs;
 pub mod render;

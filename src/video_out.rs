@@ -1,7 +1,8 @@
 //! `track --render-video`: the head rendered for every frame (optionally beside the input
-//! frame with its landmarks and mesh), piped as raw RGBA into an `ffmpeg` subprocess that
-//! encodes H.264 (yuv420p) at the input's frame rate into a temporary file, renamed into
-//! place when the encoder finishes cleanly.
+//! frame with its landmarks and mesh), piped as raw RGBA frames, each at its input
+//! frame's own time (a [`crate::matroska`] stream), into an `ffmpeg` subprocess that
+//! encodes H.264 (yuv420p) into a temporary file, renamed into place when the encoder
+//! finishes cleanly. A late first frame or a variable rate is kept as it was.
 
 use std::io::{Read, Write};
 use std::os::unix::io::AsRawFd;
@@ -48,6 +49,7 @@ pub struct VideoWriter {
     out: PathBuf,
     pub size: (u32, u32),
     pub frames: u64,
+    times: crate::matroska::RisingTimes,
 }
 
 /// How long the encoder may take a frame (or close the file) before it is given up on:
@@ -55,8 +57,8 @@ pub struct VideoWriter {
 const ENCODER_PATIENCE: Duration = Duration::from_secs(10);
 
 impl VideoWriter {
-    /// Starts ffmpeg writing `size` frames at `fps` into a temporary file beside `out`.
-    pub fn start(out: &Path, size: (u32, u32), fps: f64) -> Result<Self, VideoError> {
+    /// Starts ffmpeg writing frames of `size` into a temporary file beside `out`.
+    pub fn start(out: &Path, size: (u32, u32)) -> Result<Self, VideoError> {
         let output_err = |source| VideoError::Output {
             path: out.to_path_buf(),
             source,
@@ -67,13 +69,17 @@ impl VideoWriter {
         std::fs::File::create_new(&tmp).map_err(output_err)?;
         let spawned = Command::new("ffmpeg")
             .args(["-hide_banner", "-loglevel", "error", "-nostdin", "-y"])
-            .args(["-f", "rawvideo", "-pix_fmt", "rgba", "-video_size"])
-            .arg(format!("{}x{}", size.0, size.1))
-            .arg("-framerate")
-            .arg(format!("{fps}"))
+            // The frames' own times, kept (-copyts) and not resampled to a rate.
             .args([
-                "-i", "pipe:0", "-c:v", "libx264", "-preset", "veryfast", "-crf", "18",
+                "-copyts",
+                "-f",
+                "matroska",
+                "-i",
+                "pipe:0",
+                "-fps_mode",
+                "passthrough",
             ])
+            .args(["-c:v", "libx264", "-preset", "veryfast", "-crf", "18"])
             .args([
                 "-pix_fmt",
                 "yuv420p",
@@ -97,9 +103,15 @@ impl VideoWriter {
                 return Err(VideoError::NoFfmpeg(e));
             }
         };
-        let stdin = child.stdin.take();
-        if let Some(s) = &stdin {
+        let mut stdin = child.stdin.take();
+        let mut header_sent = Ok(());
+        if let Some(s) = &mut stdin {
             set_nonblocking(s);
+            header_sent = write_patiently(
+                s,
+                &crate::matroska::header(size.0, size.1),
+                ENCODER_PATIENCE,
+            );
         }
         let said = child.stderr.take().map(|mut e| {
             std::thread::spawn(move || {
@@ -118,7 +130,7 @@ impl VideoWriter {
                 String::from_utf8_lossy(&text).trim().replace('\n', "; ")
             })
         });
-        Ok(VideoWriter {
+        let mut writer = VideoWriter {
             child: Some(child),
             stdin,
             said,
@@ -126,14 +138,23 @@ impl VideoWriter {
             out,
             size,
             frames: 0,
-        })
+            times: Default::default(),
+        };
+        match header_sent {
+            Ok(()) => Ok(writer),
+            Err(e) => Err(writer.failure(e)),
+        }
     }
 
-    /// Hands one frame (of [`Self::size`]) to the encoder.
-    pub fn push(&mut self, frame: &RgbaImage) -> Result<(), VideoError> {
+    /// Hands one frame (of [`Self::size`]), shown at `time` seconds, to the encoder.
+    pub fn push(&mut self, frame: &RgbaImage, time: f64) -> Result<(), VideoError> {
         debug_assert_eq!(frame.dimensions(), self.size);
+        let time_us = self.times.next(time);
         let stdin = self.stdin.as_mut().expect("open until finish");
-        if let Err(e) = write_patiently(stdin, frame.as_raw(), ENCODER_PATIENCE) {
+        let mut cluster = Vec::new();
+        let sent = crate::matroska::write_frame(&mut cluster, time_us, frame.as_raw())
+            .and_then(|_| write_patiently(stdin, &cluster, ENCODER_PATIENCE));
+        if let Err(e) = sent {
             return Err(self.failure(e));
         }
         self.frames += 1;

@@ -277,7 +277,7 @@ fn row_times(csv: &str) -> Vec<(u64, f64)> {
 }
 
 #[test]
-fn rows_are_the_stored_frames_at_their_own_times() {
+fn rows_and_the_rendered_video_are_the_stored_frames_at_their_own_times() {
     let dir = TestDir::new("times");
     let clip = talking_clip();
     let clip = clip.to_str().unwrap();
@@ -323,11 +323,29 @@ fn rows_are_the_stored_frames_at_their_own_times() {
     for video in [&late, &vfr] {
         let truth = probe_times(video);
         assert_eq!(truth.len(), 30, "{}: the clip as made", video.display());
+        let rendered = dir.join("rendered.mp4");
         let out = facemirror()
             .args(["track", "--input", video.to_str().unwrap(), "--quiet"])
+            .arg("--render-video")
+            .arg(&rendered)
             .output()
             .unwrap();
         assert!(out.status.success(), "{}", stderr(&out));
+        // The rendered video shows each frame when the input does.
+        let shown = probe_times(&rendered);
+        assert_eq!(
+            shown.len(),
+            truth.len(),
+            "{}: rendered frames",
+            video.display()
+        );
+        for (i, (s, t)) in shown.iter().zip(&truth).enumerate() {
+            assert!(
+                (s - t).abs() < 1e-3,
+                "{}: rendered frame {i} at {s}, input at {t}",
+                video.display()
+            );
+        }
         let rows = row_times(&String::from_utf8_lossy(&out.stdout));
         assert_eq!(
             rows.len(),

@@ -149,11 +149,10 @@ pub fn run(args: &TrackArgs, data: &DataDirs) -> Result<(), TrackCmdError> {
         Some(d) => Some(Screenshots::new(&scene, d, args.every)?),
         None => None,
     };
-    let video_fps = source.fps().unwrap_or(args.fps);
     let mut video = args
         .render_video
         .as_ref()
-        .map(|p| RenderVideo::new(p, args.side_by_side, video_fps));
+        .map(|p| RenderVideo::new(p, args.side_by_side));
     let mut performance = args.gltf.as_ref().map(|p| Performance::new(p, model));
     let senders = args.send.options().start(model)?;
     let mut pacer = facemirror::send::FramePacer::default();

@@ -227,20 +227,19 @@ impl Screenshots {
     }
 }
 
-/// `--render-video`: started at the first frame, when its size is known.
+/// `--render-video`: started at the first frame, when its size is known; each frame at
+/// its input frame's time.
 pub struct RenderVideo {
     path: PathBuf,
     side_by_side: bool,
-    fps: f64,
     open: Option<(FrameComposer, VideoWriter)>,
 }
 
 impl RenderVideo {
-    pub fn new(path: &Path, side_by_side: bool, fps: f64) -> Self {
+    pub fn new(path: &Path, side_by_side: bool) -> Self {
         RenderVideo {
             path: path.to_path_buf(),
             side_by_side,
-            fps,
             open: None,
         }
     }
@@ -249,11 +248,14 @@ impl RenderVideo {
         if self.open.is_none() {
             let composer =
                 FrameComposer::new(scene, done.frame.image.dimensions(), self.side_by_side)?;
-            let writer = VideoWriter::start(&self.path, composer.size(), self.fps)?;
+            let writer = VideoWriter::start(&self.path, composer.size())?;
             self.open = Some((composer, writer));
         }
         if let Some((composer, writer)) = &mut self.open {
-            writer.push(&composer.compose(&done.frame.image, done.result)?)?;
+            writer.push(
+                &composer.compose(&done.frame.image, done.result)?,
+                done.frame.timestamp,
+            )?;
         }
         Ok(())
     }
