@@ -257,10 +257,7 @@ pub fn run_live(data: &DataDirs, args: &LiveOptions) -> Result<(), LiveError> {
     if let Some(path) = args.screenshot_on_exit.as_ref().filter(|p| saved_now(p)) {
         written.push(path.display().to_string());
     }
-    let ended = match ran {
-        Ok(e) => e,
-        Err(e) => return Err(e),
-    };
+    let ended = ran?;
     match (app.error, app.pipeline.failure(), ended) {
         (Some(e), _, _) => Err(e),
         (None, Some(why), _) => Err(LiveError::Tracker(why)),
