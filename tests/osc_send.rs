@@ -358,7 +358,6 @@ fn bad_targets_are_one_clear_line_and_tracking_goes_on() {
     let nobody = format!("127.0.0.1:{}", free_udp_port());
     for (target, says, fails) in [
         ("nohost:1", "cannot resolve the host", true),
-        ("127.0.0.1:0", "port 0 is no destination", true),
         (nobody.as_str(), "nothing listens there", false),
     ] {
         let csv = common::output_dir().join("osc_send_bad.csv");
@@ -377,13 +376,17 @@ fn bad_targets_are_one_clear_line_and_tracking_goes_on() {
         assert_eq!(rows.lines().count(), 31, "--vmc {target}");
     }
     // A target that is no [HOST:]PORT is a usage error before anything runs.
-    let out = track(
-        &["--vmc", "127.0.0.1:port"],
-        &dir,
-        Path::new("/nonexistent/x.csv"),
-    );
-    assert_eq!(out.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&out.stderr).contains("not a port number"));
+    for (target, says) in [
+        ("127.0.0.1:port", "not a port number"),
+        ("127.0.0.1:0", "port 0 is no destination"),
+        ("[::1]", "a port is needed after the address"),
+        ("::1", "in brackets, then the port"),
+    ] {
+        let out = track(&["--vmc", target], &dir, Path::new("/nonexistent/x.csv"));
+        assert_eq!(out.status.code(), Some(2), "--vmc {target}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(says), "--vmc {target}: {err}");
+    }
 }
 
 #[test]

@@ -28,26 +28,44 @@ impl SendTarget {
     /// assert_eq!((t.host.as_str(), t.port), ("127.0.0.1", 9000));
     /// assert_eq!(SendTarget::parse("[::1]:7").unwrap().host, "::1");
     /// assert!(SendTarget::parse("host:99999").is_err());
+    /// assert!(SendTarget::parse("[::1]").unwrap_err().contains("a port is needed"));
     /// ```
     pub fn parse(s: &str) -> Result<SendTarget, String> {
         let s = s.trim();
-        let (host, port) = match s.rsplit_once(':') {
-            Some((h, p)) if !h.contains(':') || (h.starts_with('[') && h.ends_with(']')) => {
-                (h.trim_start_matches('[').trim_end_matches(']'), p)
+        let (host, port) = if let Some(rest) = s.strip_prefix('[') {
+            let Some((host, after)) = rest.split_once(']') else {
+                return Err(format!("`{s}`: the `]` after the IPv6 address is missing"));
+            };
+            match after.strip_prefix(':') {
+                Some(port) => (host, port),
+                None if after.is_empty() => {
+                    return Err(format!(
+                        "`{s}`: a port is needed after the address, e.g. {s}:39539"
+                    ))
+                }
+                None => return Err(format!("`{s}`: expected `:PORT` after `]`, not `{after}`")),
             }
-            Some(_) => {
-                return Err(format!(
-                    "`{s}`: an IPv6 address needs brackets, e.g. [::1]:39539"
-                ))
-            }
-            None => ("127.0.0.1", s),
+        } else if s.matches(':').count() > 1 {
+            return Err(format!(
+                "`{s}`: an IPv6 address goes in brackets, then the port: [{s}]:39539"
+            ));
+        } else {
+            s.split_once(':').unwrap_or(("127.0.0.1", s))
         };
         if host.is_empty() {
             return Err(format!("`{s}`: the host is empty (expected [HOST:]PORT)"));
         }
+        if port.is_empty() {
+            return Err(format!("`{s}`: the port is missing after the `:`"));
+        }
         let port: u16 = port.parse().map_err(|_| {
-            format!("`{s}`: `{port}` is not a port number from 0 to 65535 (expected [HOST:]PORT)")
+            format!("`{s}`: `{port}` is not a port number from 1 to 65535 (expected [HOST:]PORT)")
         })?;
+        if port == 0 {
+            return Err(format!(
+                "`{s}`: port 0 is no destination; use a port from 1 to 65535"
+            ));
+        }
         Ok(SendTarget {
             host: host.to_string(),
             port,
