@@ -311,6 +311,37 @@ fn wait_patiently(
     }
 }
 
+/// The largest video made: 4096 × 2160, what H.264 decoders everywhere play (level 5.1)
+/// and within every adapter's image and read-back limits.
+pub const MAX_VIDEO_SIZE: (u32, u32) = (4096, 2160);
+
+/// The head's square side and the scaled input's width (0 without `side_by_side`) for
+/// input frames of `input` size: the input's height, at least 480, made smaller where
+/// the frame would pass [`MAX_VIDEO_SIZE`].
+///
+/// ```
+/// use facemirror::video_out::video_layout;
+/// assert_eq!(video_layout((640, 480), true), (480, 640));
+/// assert_eq!(video_layout((400, 300), false), (480, 0));
+/// assert_eq!(video_layout((1200, 9000), false), (2160, 0));
+/// let (head, input) = video_layout((8000, 1000), true);
+/// assert!(head + input <= 4096 && head % 2 == 0 && input % 2 == 0);
+/// ```
+pub fn video_layout(input: (u32, u32), side_by_side: bool) -> (u32, u32) {
+    let aspect = input.0.max(1) as f64 / input.1.max(1) as f64;
+    let mut side = input.1.max(480).min(MAX_VIDEO_SIZE.1) as f64;
+    if side_by_side && side * (1.0 + aspect) > MAX_VIDEO_SIZE.0 as f64 {
+        side = MAX_VIDEO_SIZE.0 as f64 / (1.0 + aspect);
+    }
+    let head_side = even(side.floor() as u32);
+    let input_width = if side_by_side {
+        even((aspect * head_side as f64).floor() as u32)
+    } else {
+        0
+    };
+    (head_side, input_width)
+}
+
 /// Makes each video frame: the head, and with `side_by_side` the input frame (scaled to
 /// the head's height) with the landmarks and the projected mesh on its left.
 pub struct FrameComposer {
@@ -331,12 +362,7 @@ impl FrameComposer {
         input: (u32, u32),
         side_by_side: bool,
     ) -> Result<Self, VideoError> {
-        let head_side = even(input.1.max(480));
-        let input_width = if side_by_side {
-            even((input.0 as f64 * head_side as f64 / input.1.max(1) as f64).round() as u32)
-        } else {
-            0
-        };
+        let (head_side, input_width) = video_layout(input, side_by_side);
         let gpu = Gpu::headless()?;
         let options = SnapshotOptions {
             width: head_side,
