@@ -403,8 +403,10 @@ fn capture_loop(
             }
         };
         say(src.describe(), true);
-        let pace = src.fps().map(|f| Duration::from_secs_f64(1.0 / f.max(0.1)));
-        let mut due = Instant::now();
+        // A file is played at its frames' own times (a camera paces itself): the
+        // moment the first was shown and its time.
+        let paced = src.fps().is_some();
+        let mut clock: Option<(Instant, f64)> = None;
         loop {
             if stop.is_closed() {
                 return;
@@ -431,6 +433,19 @@ fn capture_loop(
                     }
                 }
                 Some(Ok(mut frame)) => {
+                    if paced {
+                        let (t0, ts0) = *clock.get_or_insert((Instant::now(), frame.timestamp));
+                        let due = t0 + Duration::from_secs_f64((frame.timestamp - ts0).max(0.0));
+                        let now = Instant::now();
+                        if due > now {
+                            if !stop.sleep_while_open(due - now) {
+                                return;
+                            }
+                        } else if now - due > Duration::from_millis(250) {
+                            // Fell behind (a stall): go on from here rather than rush.
+                            clock = Some((now, frame.timestamp));
+                        }
+                    }
                     let at = Instant::now();
                     frame.index = index;
                     frame.timestamp = at.duration_since(started).as_secs_f64();
@@ -439,17 +454,6 @@ fn capture_loop(
                     if !frames.put(Captured { frame, at, fps }) {
                         return;
                     }
-                }
-            }
-            if let Some(p) = pace {
-                due += p;
-                let now = Instant::now();
-                if due > now {
-                    if !stop.sleep_while_open(due - now) {
-                        return;
-                    }
-                } else {
-                    due = now;
                 }
             }
         }

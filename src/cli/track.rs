@@ -43,7 +43,7 @@ pub struct TrackArgs {
     /// No One-Euro smoothing of the landmarks (the parameters are fitted to them).
     #[arg(long)]
     pub no_smoothing: bool,
-    /// Render the head for every frame into a video (H.264 by ffmpeg, the input's rate).
+    /// Render the head for every frame into a video (H.264 by ffmpeg, at the input frames' times).
     #[arg(long, value_name = "FILE.mp4")]
     pub render_video: Option<PathBuf>,
     /// In --render-video, the input frame with its landmarks and mesh beside the head.
