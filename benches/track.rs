@@ -21,7 +21,7 @@ fn benches(c: &mut Criterion) {
     let gray = to_gray(&canvas);
     let model = CandideModel::load(&data.candide().expect("candide")).expect("model");
     let lm = FaceLandmarker::new(None).expect("assets/asm68.bin");
-    let fitter = CandideFitter::new(&model, FitSettings::tracking(&model));
+    let fitter = CandideFitter::new(&model, FitSettings::new(&model));
     let tracker = |calibrate_frames| {
         Tracker::new(
             &lm,

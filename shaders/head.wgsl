@@ -17,7 +17,7 @@ struct Uniforms {
     light: vec4<f32>,
     skin: vec4<f32>,
     hair: vec4<f32>,
-    // x: vertices, y: active units, z: 1 to draw the wireframe only, w unused.
+    // x: vertices, y: active units, z and w unused (padding).
     counts: vec4<u32>,
     wire_colour: vec4<f32>,
     // The hair/skin border (see `candide::Hairline`): centre and softness, knot angles,

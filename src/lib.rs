@@ -10,6 +10,7 @@ pub mod capture;
 pub mod data;
 pub mod detect;
 pub mod draw;
+pub mod eval;
 pub mod fileio;
 pub mod fit;
 pub mod imageio;

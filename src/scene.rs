@@ -8,7 +8,7 @@ use image::RgbaImage;
 
 use crate::candide::{
     import_neutral_obj, paint_default_texture, skin_tone, CandideModel, HeadMesh, ObjError,
-    WfmError, MAX_SMOOTH,
+    WfmError, MAX_SUBDIVISION,
 };
 use crate::data::{DataDirs, DataNotFound};
 
@@ -49,16 +49,16 @@ pub struct Look {
     /// A neutral mesh OBJ with the model's vertex order.
     pub mesh: Option<PathBuf>,
     /// Loop subdivision steps, if the user fixed them.
-    pub smooth: Option<u32>,
+    pub subdivision: Option<u32>,
 }
 
 impl Look {
-    /// The subdivision steps asked for, or [`MAX_SMOOTH`].
+    /// The subdivision steps asked for, or [`MAX_SUBDIVISION`].
     pub fn levels(&self) -> u32 {
-        self.smooth.unwrap_or(MAX_SMOOTH)
+        self.subdivision.unwrap_or(MAX_SUBDIVISION)
     }
 
-    /// The scene with this mesh and texture, not yet smoothed (see [`HeadScene::smoothed`]).
+    /// The scene with this mesh and texture, not yet smoothed (see [`HeadScene::subdivided`]).
     pub fn load(&self, data: &DataDirs) -> Result<HeadScene, SceneError> {
         HeadScene::load(data, self.mesh.as_deref(), self.texture.as_deref())
     }
@@ -93,7 +93,7 @@ impl HeadScene {
     }
 
     /// The same scene with the head smoothed by `levels` steps of subdivision.
-    pub fn smoothed(mut self, levels: u32) -> Self {
+    pub fn subdivided(mut self, levels: u32) -> Self {
         self.head = self.head.subdivided(levels);
         self
     }

@@ -8,8 +8,8 @@ use std::sync::OnceLock;
 
 use facemirror::asm::{nme, AsmModel, AsmSettings, ModelFileError, Similarity, TreeSettings};
 use facemirror::detect::{DetectorChain, DEFAULT_CHAIN};
+use facemirror::eval::{evaluate, load_training_faces};
 use facemirror::track::FaceLandmarker;
-use facemirror::track::{evaluate, load_training_faces};
 use proptest::prelude::*;
 
 fn faces(which: &str) -> Vec<PathBuf> {

@@ -168,14 +168,14 @@ proptest! {
 }
 
 fn val_files() -> Vec<PathBuf> {
-    let dir = facemirror::track::faces68_dir(&common::data(), "val").unwrap();
-    facemirror::track::annotated_images(&dir).unwrap()
+    let dir = facemirror::eval::faces68_dir(&common::data(), "val").unwrap();
+    facemirror::eval::annotated_images(&dir).unwrap()
 }
 
 #[test]
 fn a_dim_room_or_a_lamp_beside_the_face_costs_little_accuracy() {
+    use facemirror::eval::evaluate_images;
     use facemirror::imageio::Light;
-    use facemirror::track::evaluate_images;
     let lm = FaceLandmarker::new(None).unwrap();
     // Every second val photo: 100 faces.
     let files: Vec<PathBuf> = val_files().into_iter().step_by(2).collect();
@@ -220,13 +220,13 @@ fn a_dim_room_or_a_lamp_beside_the_face_costs_little_accuracy() {
 
 #[test]
 fn turned_heads_are_found_and_placed_in_every_yaw_bin() {
-    use facemirror::track::{aflw_held_out, by_yaw_bin, evaluate_images, yaw_bins};
+    use facemirror::eval::{aflw_held_out, by_yaw_bin, evaluate_images, yaw_bins};
     let dir = common::data()
         .find("aflw2000/aflw2000.pose.tsv", "")
         .unwrap()
         .with_file_name("");
     let bins = yaw_bins(&dir).expect("the pose table");
-    let files: Vec<PathBuf> = facemirror::track::annotated_images(&dir)
+    let files: Vec<PathBuf> = facemirror::eval::annotated_images(&dir)
         .unwrap()
         .into_iter()
         .filter(|f| aflw_held_out(&f.file_stem().unwrap().to_string_lossy()))

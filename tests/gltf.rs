@@ -127,7 +127,7 @@ fn the_exported_head_is_valid_gltf_whose_morph_targets_are_the_aus() {
         "Jaw drop starts at 0.4"
     );
     // export-gltf writes the smooth head by default.
-    let head = HeadMesh::build(&model).subdivided(facemirror::candide::MAX_SMOOTH);
+    let head = HeadMesh::build(&model).subdivided(facemirror::candide::MAX_SUBDIVISION);
     let basis: &DeformBasis = &head.basis;
     let mut params = model.neutral_params();
     params
@@ -343,7 +343,7 @@ fn the_imported_gltf_renders_as_the_head_does() {
     let imported = head_from_gltf(&glb);
     let original = facemirror::scene::HeadScene::load(&common::data(), None, None)
         .unwrap()
-        .smoothed(facemirror::candide::MAX_SMOOTH);
+        .subdivided(facemirror::candide::MAX_SUBDIVISION);
     let gpu = Gpu::headless().unwrap();
     let mut params = original.model.neutral_params();
     params

@@ -10,14 +10,16 @@ use std::path::PathBuf;
 
 use rayon::prelude::*;
 
+use facemirror::asm::shape_roll;
 use facemirror::asm::{nme, point_errors, read_pts, ImagePyramid};
 use facemirror::detect::{equalize_hist, to_gray};
+use facemirror::eval::{matching_face, matching_fit};
 use facemirror::imageio::{load_rgb, rotate_rgb};
-use facemirror::track::{matching_face, matching_fit, rect_f64, shape_roll, SETTLE_TURN_DEG};
+use facemirror::track::{rect_f64, SETTLE_TURN_DEG};
 use facemirror::track::{FaceLandmarker, ImageLandmarks, ACCEPT_CONFIDENCE};
 
 fn val_dir() -> PathBuf {
-    facemirror::track::faces68_dir(&common::data(), "val").unwrap()
+    facemirror::eval::faces68_dir(&common::data(), "val").unwrap()
 }
 
 /// A val photo and its true points.
@@ -208,7 +210,7 @@ fn ranked_above(good: &[f64], bad: &[f64]) -> f64 {
 
 #[test]
 fn confidence_ranks_bad_fits_below_good_ones_and_quality_bad_points_below_good_ones() {
-    let files = facemirror::track::annotated_images(&val_dir()).unwrap();
+    let files = facemirror::eval::annotated_images(&val_dir()).unwrap();
     let lm = landmarker();
     // Per found face: (confidence, NME, per point (quality, error / eye-corner distance)).
     type Found = (f64, f64, Vec<(f64, f64)>);

@@ -516,3 +516,41 @@ fn an_encoder_that_stops_reading_ends_the_run_with_an_error() {
     assert!(!dir.join("head.mp4").exists());
     no_partials(dir.path());
 }
+
+#[test]
+fn a_reader_of_the_rows_that_leaves_ends_the_run_with_the_other_outputs_whole() {
+    use std::io::Read;
+    let dir = TestDir::new("reader-gone");
+    let video = dir.join("head.mp4");
+    let mut child = facemirror()
+        .args([
+            "track",
+            "--input",
+            talking_clip().to_str().unwrap(),
+            "--quiet",
+        ])
+        .arg("--render-video")
+        .arg(&video)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut first = [0u8; 64];
+    child.stdout.take().unwrap().read_exact(&mut first).unwrap();
+    let out = child.wait_with_output().unwrap();
+    let err = stderr(&out);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    let frames: usize = err
+        .split("went away after ")
+        .nth(1)
+        .and_then(|t| t.split(' ').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("says how many frames: {err}"));
+    assert!(err.contains("head.mp4"), "{err}");
+    assert_eq!(
+        probe_frame_count(&video),
+        frames,
+        "the video has the frames said"
+    );
+    no_partials(dir.path());
+}

@@ -17,7 +17,7 @@ fn scene() -> HeadScene {
 
 /// The head as `render`, `view` and `live` draw it by default (`--smooth 2`).
 fn smooth_scene() -> HeadScene {
-    scene().smoothed(facemirror::candide::MAX_SMOOTH)
+    scene().subdivided(facemirror::candide::MAX_SUBDIVISION)
 }
 
 fn gpu() -> Gpu {

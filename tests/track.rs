@@ -69,7 +69,7 @@ fn run(
     seq: &[(GrayImage, Vec<[f64; 2]>)],
     smooth: bool,
 ) -> Vec<TrackResult> {
-    let fitter = CandideFitter::new(model, FitSettings::tracking(model));
+    let fitter = CandideFitter::new(model, FitSettings::new(model));
     let settings = TrackerSettings {
         smooth,
         ..TrackerSettings::default()

@@ -4,10 +4,11 @@
 
 mod common;
 
+use facemirror::asm::bounding_box;
 use facemirror::asm::AsmFit;
 use facemirror::candide::{CandideModel, Params};
 use facemirror::fit::{CandideFitter, FitSettings};
-use facemirror::track::{bounding_box, FaceLandmarker, TrackResult, Tracker, TrackerSettings};
+use facemirror::track::{FaceLandmarker, TrackResult, Tracker, TrackerSettings};
 
 /// A face 250 px/unit in a 640×480 frame, with the given jaw drop.
 fn face(model: &CandideModel, jaw: f32) -> Params {
@@ -27,7 +28,7 @@ fn run(
     params: impl Fn(usize) -> Params,
 ) -> Vec<TrackResult> {
     let lm = FaceLandmarker::new(None).unwrap();
-    let fitter = CandideFitter::new(model, FitSettings::tracking(model));
+    let fitter = CandideFitter::new(model, FitSettings::new(model));
     let settings = TrackerSettings {
         smooth,
         ..TrackerSettings::default()
@@ -124,7 +125,7 @@ fn a_still_face_with_noisy_points_is_held_still() {
 #[test]
 fn tracked_parameters_are_a_fresh_fit_of_the_reported_points() {
     let model = common::model();
-    let fitter = CandideFitter::new(&model, FitSettings::tracking(&model));
+    let fitter = CandideFitter::new(&model, FitSettings::new(&model));
     let jaw = model.au_index("Jaw drop").unwrap();
     let eyes = model.au_index("Eyes closed").unwrap();
     // The jaw opens and closes, the head turns a little.

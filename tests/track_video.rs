@@ -9,10 +9,11 @@ mod common;
 
 use facemirror::candide::CandideModel;
 use facemirror::detect::to_gray;
+use facemirror::eval::sequence::{placements, MovingSequence, Placement};
+use facemirror::eval::{eval_clip, eval_sequence, val_photos};
+use facemirror::eval::{ClipReport, SequenceReport};
 use facemirror::fit::{CandideFitter, FitSettings};
-use facemirror::track::sequence::{placements, MovingSequence, Placement};
-use facemirror::track::{eval_clip, eval_sequence, trial_settings, val_photos};
-use facemirror::track::{ClipReport, FaceLandmarker, SequenceReport, Tracker};
+use facemirror::track::{FaceLandmarker, Tracker, TrackerSettings};
 use image::GrayImage;
 
 fn clip(model: &CandideModel, lm: &FaceLandmarker, name: &str) -> (ClipReport, f64) {
@@ -21,7 +22,7 @@ fn clip(model: &CandideModel, lm: &FaceLandmarker, name: &str) -> (ClipReport, f
     let reference = data
         .find(&format!("video/reference/{name}.dlib.jsonl"), "")
         .unwrap();
-    let fitter = CandideFitter::new(model, FitSettings::tracking(model));
+    let fitter = CandideFitter::new(model, FitSettings::new(model));
     // The tracked AUs against a fresh fit of the reported points (every 10th frame).
     let all: Vec<usize> = (0..model.sus.len()).collect();
     let mut worst = 0f64;
@@ -31,7 +32,7 @@ fn clip(model: &CandideModel, lm: &FaceLandmarker, name: &str) -> (ClipReport, f
         lm,
         &fitter,
         model,
-        &trial_settings(true),
+        &TrackerSettings::new(true, 0),
         |t, r| {
             if r.success && r.frame % 10 == 0 {
                 let fresh = fitter
@@ -116,12 +117,12 @@ fn the_moving_clip_is_kept() {
 fn moving_sequences_are_tracked_through_roll_scale_light_and_a_cut() {
     let model = common::model();
     let lm = FaceLandmarker::new(None).unwrap();
-    let fitter = CandideFitter::new(&model, FitSettings::tracking(&model));
+    let fitter = CandideFitter::new(&model, FitSettings::new(&model));
     // Three of the six evenly spread val photos (the others are for `eval-track`).
     for k in [1usize, 3, 5] {
         let (name, gray, truth) = val_photo(k);
         let seq = MovingSequence::new(&gray, &truth, 100.0, k as u64);
-        let (s, _) = eval_sequence(&seq, &lm, &fitter, &model, &trial_settings(true));
+        let (s, _) = eval_sequence(&seq, &lm, &fitter, &model, &TrackerSettings::new(true, 0));
         eprintln!("{name}: {}\n{}", SequenceReport::HEADER, s.row());
         assert!(s.tracked >= 0.97, "{name}: tracked {:.3}", s.tracked);
         assert!(
@@ -148,11 +149,16 @@ fn moving_sequences_are_tracked_through_roll_scale_light_and_a_cut() {
 fn a_still_face_stays_where_a_fresh_search_puts_it() {
     let model = common::model();
     let lm = FaceLandmarker::new(None).unwrap();
-    let fitter = CandideFitter::new(&model, FitSettings::tracking(&model));
+    let fitter = CandideFitter::new(&model, FitSettings::new(&model));
     let (_, gray, truth) = val_photo(3);
     let still = vec![placements(3)[0]; 120];
     let seq = MovingSequence::with_placements(&gray, &truth, 100.0, 3, still);
-    let mut t = Tracker::new(&lm, &fitter, model.neutral_params(), trial_settings(true));
+    let mut t = Tracker::new(
+        &lm,
+        &fitter,
+        model.neutral_params(),
+        TrackerSettings::new(true, 0),
+    );
     let tracked: Vec<Vec<[f64; 2]>> = (0..seq.len())
         .map(|i| t.process(&seq.frame(i), i as u64, i as f64 / 30.0).points)
         .collect();
@@ -185,7 +191,7 @@ fn a_still_face_stays_where_a_fresh_search_puts_it() {
 fn faces_rolled_up_to_35_degrees_are_acquired() {
     let model = common::model();
     let lm = FaceLandmarker::new(None).unwrap();
-    let fitter = CandideFitter::new(&model, FitSettings::tracking(&model));
+    let fitter = CandideFitter::new(&model, FitSettings::new(&model));
     let (_, gray, truth) = val_photo(1);
     for deg in [-35.0f64, -20.0, 20.0, 35.0] {
         let p = Placement {
@@ -193,7 +199,12 @@ fn faces_rolled_up_to_35_degrees_are_acquired() {
             ..placements(1)[0]
         };
         let seq = MovingSequence::with_placements(&gray, &truth, 100.0, 1, vec![p; 8]);
-        let mut t = Tracker::new(&lm, &fitter, model.neutral_params(), trial_settings(true));
+        let mut t = Tracker::new(
+            &lm,
+            &fitter,
+            model.neutral_params(),
+            TrackerSettings::new(true, 0),
+        );
         let first = (0..seq.len()).find(|&i| {
             let r = t.process(&seq.frame(i), i as u64, i as f64 / 30.0);
             r.success && facemirror::asm::nme(&r.points, &seq.truth(i)) < 0.10

@@ -482,7 +482,7 @@ fn tracker_loop(
         waker,
         senders,
     } = *ends;
-    let fitter = CandideFitter::new(model, FitSettings::tracking(model));
+    let fitter = CandideFitter::new(model, FitSettings::new(model));
     let basis = DeformBasis::from_model(model);
     let mut tracker = Tracker::new(landmarker, &fitter, model.neutral_params(), settings);
     let mut meter = RateMeter::new();

@@ -18,10 +18,10 @@
 
 use std::time::Duration;
 
-use crate::candide::MAX_SMOOTH;
+use crate::candide::MAX_SUBDIVISION;
 
 /// Where `auto` starts the smoothing on a CPU adapter.
-const CPU_SMOOTH: u32 = 1;
+const CPU_SUBDIVISION: u32 = 1;
 
 /// What the user asks for.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -94,27 +94,27 @@ pub struct QualityChoice {
     pub quality: Quality,
     pub level: Level,
     /// Loop subdivision steps of the head.
-    pub smooth: u32,
+    pub subdivision: u32,
     pub reason: String,
     /// `auto` on a CPU adapter: the level follows the frame times.
     adaptive: bool,
     /// `auto` on a CPU adapter may still try the medium level.
     probing: bool,
     /// The user fixed the smoothing (`--smooth`).
-    smooth_fixed: bool,
+    subdivision_fixed: bool,
     /// Recent draw times (ms) at the current level; a fixed ring.
     draws: [f32; WINDOW],
     filled: usize,
 }
 
 impl QualityChoice {
-    /// The choice for `adapter`; `smooth` is the user's `--smooth`, if given.
-    pub fn new(quality: Quality, adapter: &wgpu::AdapterInfo, smooth: Option<u32>) -> Self {
-        Self::for_adapter(quality, is_cpu(adapter), &adapter.name, smooth)
+    /// The choice for `adapter`; `subdivision` is the user's `--smooth`, if given.
+    pub fn new(quality: Quality, adapter: &wgpu::AdapterInfo, subdivision: Option<u32>) -> Self {
+        Self::for_adapter(quality, is_cpu(adapter), &adapter.name, subdivision)
     }
 
     /// The choice for an adapter named `name` that draws on the CPU or not.
-    pub fn for_adapter(quality: Quality, cpu: bool, name: &str, smooth: Option<u32>) -> Self {
+    pub fn for_adapter(quality: Quality, cpu: bool, name: &str, subdivision: Option<u32>) -> Self {
         let (level, reason, probing) = match (quality, cpu) {
             (Quality::Low, _) => (Level::Low, "set to low".to_string(), false),
             (Quality::High, _) => (Level::High, "set to high".to_string(), false),
@@ -130,11 +130,15 @@ impl QualityChoice {
         QualityChoice {
             quality,
             level,
-            smooth: smooth.unwrap_or(if probing { CPU_SMOOTH } else { MAX_SMOOTH }),
+            subdivision: subdivision.unwrap_or(if probing {
+                CPU_SUBDIVISION
+            } else {
+                MAX_SUBDIVISION
+            }),
             reason,
             adaptive: probing,
             probing,
-            smooth_fixed: smooth.is_some(),
+            subdivision_fixed: subdivision.is_some(),
             draws: [0.0; WINDOW],
             filled: 0,
         }
@@ -145,7 +149,7 @@ impl QualityChoice {
         format!(
             "{}, smooth {}: {}",
             self.level.name(),
-            self.smooth,
+            self.subdivision,
             self.reason
         )
     }
@@ -184,8 +188,8 @@ impl QualityChoice {
                 self.reason = format!("lowered for good: {took}");
                 true
             }
-            Level::Low if full && !self.smooth_fixed && self.smooth > 0 => {
-                self.smooth -= 1;
+            Level::Low if full && !self.subdivision_fixed && self.subdivision > 0 => {
+                self.subdivision -= 1;
                 self.probing = false;
                 self.reason = format!("smoothed one step less: {took}");
                 true
@@ -209,12 +213,12 @@ mod tests {
         assert_eq!(choice(Quality::Auto, false).level, Level::High);
         assert_eq!(choice(Quality::High, true).level, Level::High);
         assert_eq!(choice(Quality::Low, false).level, Level::Low);
-        assert_eq!(choice(Quality::Auto, true).smooth, CPU_SMOOTH);
-        assert_eq!(choice(Quality::Auto, false).smooth, MAX_SMOOTH);
+        assert_eq!(choice(Quality::Auto, true).subdivision, CPU_SUBDIVISION);
+        assert_eq!(choice(Quality::Auto, false).subdivision, MAX_SUBDIVISION);
         // Only auto on a CPU adapter moves.
         let mut gpu = choice(Quality::Auto, false);
         assert!((0..3 * WINDOW).all(|_| !gpu.observe(30.0, 33.3)));
-        assert_eq!(gpu.smooth, MAX_SMOOTH);
+        assert_eq!(gpu.subdivision, MAX_SUBDIVISION);
     }
 
     #[test]
@@ -229,18 +233,21 @@ mod tests {
         let moves = (0..WINDOW).filter(|_| q.observe(25.0, 33.3)).count();
         assert_eq!((moves, q.level), (1, Level::Low));
         assert!((0..3 * WINDOW).all(|_| !q.observe(1.0, 33.3)));
-        assert_eq!(q.smooth, CPU_SMOOTH, "the smoothing was never too much");
+        assert_eq!(
+            q.subdivision, CPU_SUBDIVISION,
+            "the smoothing was never too much"
+        );
     }
 
     #[test]
     fn auto_smooths_less_while_the_low_level_is_too_slow() {
         let mut q = QualityChoice::for_adapter(Quality::Auto, true, "test", None);
-        q.smooth = 2;
+        q.subdivision = 2;
         // 31 of 33 ms at the low level: one step less per window, down to none.
         let mut seen = Vec::new();
         for _ in 0..4 * WINDOW {
             if q.observe(31.0, 33.3) {
-                seen.push(q.smooth);
+                seen.push(q.subdivision);
             }
         }
         assert_eq!(seen, vec![1, 0]);
@@ -253,13 +260,13 @@ mod tests {
             (0..4 * WINDOW).for_each(|_| {
                 fixed.observe(31.0, 33.3);
             });
-            assert_eq!(fixed.smooth, 2);
+            assert_eq!(fixed.subdivision, 2);
         }
         // A frame budget that fits keeps it too.
         let mut fits = choice(Quality::Auto, true);
         (0..4 * WINDOW).for_each(|_| {
             fits.observe(25.0, 33.3);
         });
-        assert_eq!(fits.smooth, CPU_SMOOTH);
+        assert_eq!(fits.subdivision, CPU_SUBDIVISION);
     }
 }

@@ -57,7 +57,7 @@ const DEMO_PERIOD: f32 = 1.6;
 /// Opens the viewer. Without a display it says so, renders one headless image of the
 /// demo instead (`facemirror-head.png`) and returns.
 pub fn run_viewer(data: &DataDirs, args: &ViewOptions) -> Result<(), ViewerError> {
-    let scene = args.look.load(data)?.smoothed(args.look.levels());
+    let scene = args.look.load(data)?.subdivided(args.look.levels());
     let fixed = if args.params.is_empty() {
         None
     } else {
@@ -284,14 +284,7 @@ impl WindowApp for Viewer {
             .gpu
             .device
             .create_command_encoder(&Default::default());
-        renderer.update(
-            &screen.gpu,
-            &mut encoder,
-            params,
-            &self.camera,
-            aspect,
-            self.wireframe == Wireframe::Only,
-        );
+        renderer.update(&screen.gpu, &mut encoder, params, &self.camera, aspect);
         {
             let mut pass = targets.begin_pass(&mut encoder, &view, BACKGROUND);
             renderer.draw(&mut pass, self.wireframe);

@@ -1,5 +1,7 @@
-//! The iBUG 68-point layout: which points form contours (for normals) and which point
-//! mirrors which (for training on flipped images).
+//! The iBUG 68-point layout and its geometry, the one place that names points by
+//! index: which points form contours (for normals), which mirrors which (for training on
+//! flipped images), the eyes, brows and lips, and what every stage measures of a shape
+//! (the eye-corner distance that normalises errors, the roll, the bounding box).
 
 /// Points in the iBUG layout.
 pub const N_POINTS: usize = 68;
@@ -34,6 +36,46 @@ pub const MIRROR: [usize; N_POINTS] = [
 /// Indices of the outer eye corners (iBUG points 37 and 46), the normaliser of the
 /// landmark error.
 pub const OUTER_EYE_CORNERS: (usize, usize) = (36, 45);
+
+/// The six points of the eye on the image's left (the person's right), outer corner
+/// first, then clockwise in the image.
+pub const IMAGE_LEFT_EYE: std::ops::Range<usize> = 36..42;
+/// The six points of the eye on the image's right, inner corner first.
+pub const IMAGE_RIGHT_EYE: std::ops::Range<usize> = 42..48;
+/// Both brows, image left to right.
+pub const BROWS: std::ops::Range<usize> = 17..27;
+/// The middle points of the inner lips' upper and lower edges.
+pub const INNER_LIP_MIDDLE: (usize, usize) = (62, 66);
+
+/// The outer-eye-corner distance (at least 1e-9, so it can divide).
+///
+/// ```
+/// use facemirror::asm::{eye_corner_distance, N_POINTS, OUTER_EYE_CORNERS};
+/// let mut p = vec![[0.0, 0.0]; N_POINTS];
+/// p[OUTER_EYE_CORNERS.1] = [3.0, 4.0];
+/// assert_eq!(eye_corner_distance(&p), 5.0);
+/// ```
+pub fn eye_corner_distance(p: &[[f64; 2]]) -> f64 {
+    let (l, r) = OUTER_EYE_CORNERS;
+    (p[l][0] - p[r][0]).hypot(p[l][1] - p[r][1]).max(1e-9)
+}
+
+/// The roll of a shape: the angle of its outer-eye-corner line, radians (image axes).
+pub fn shape_roll(p: &[[f64; 2]]) -> f64 {
+    let (l, r) = (p[OUTER_EYE_CORNERS.0], p[OUTER_EYE_CORNERS.1]);
+    (r[1] - l[1]).atan2(r[0] - l[0])
+}
+
+/// The bounding box of a shape, in whole pixels (at least 1 × 1).
+pub fn bounding_box(points: &[[f64; 2]]) -> crate::detect::Rect {
+    let (lo, hi) = bounds(points);
+    crate::detect::Rect {
+        x: lo[0].round() as i32,
+        y: lo[1].round() as i32,
+        w: (hi[0] - lo[0]).round().max(1.0) as i32,
+        h: (hi[1] - lo[1]).round().max(1.0) as i32,
+    }
+}
 
 /// Unit normals of a 68-point shape, perpendicular to each point's contour tangent.
 pub fn normals(shape: &[[f64; 2]]) -> Vec<[f64; 2]> {
@@ -96,10 +138,7 @@ pub fn bounds(shape: &[[f64; 2]]) -> ([f64; 2], [f64; 2]) {
 
 /// Each point's distance from its true position over the outer-eye-corner distance.
 pub fn point_errors(found: &[[f64; 2]], truth: &[[f64; 2]]) -> Vec<f64> {
-    let (l, r) = OUTER_EYE_CORNERS;
-    let iod = (truth[l][0] - truth[r][0])
-        .hypot(truth[l][1] - truth[r][1])
-        .max(1e-9);
+    let iod = eye_corner_distance(truth);
     found
         .iter()
         .zip(truth)

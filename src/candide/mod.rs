@@ -28,7 +28,7 @@ pub use hair::Hairline;
 pub use head::{HeadMesh, MeshPart, HAIR_COLOUR};
 pub use obj::{export_obj, import_neutral_obj, ObjError};
 pub use params::{ParamSpec, Params, ParamsError, Pose, UnitKind};
-pub use subdivide::{Stencils, Subdivision, MAX_SMOOTH};
+pub use subdivide::{Stencils, Subdivision, MAX_SUBDIVISION};
 pub use texture::{paint_default_texture, rasterize_mask, skin_tone, uv_to_texel};
 pub use wfm::{parse_wfm, read_wfm, WfmError};
 

@@ -38,7 +38,7 @@ use std::collections::{BTreeMap, HashMap};
 use std::ops::{Add, Mul};
 
 /// The most Loop subdivision steps the head is drawn or exported with (`--smooth`).
-pub const MAX_SMOOTH: u32 = 2;
+pub const MAX_SUBDIVISION: u32 = 2;
 
 /// A sparse map from coarse to dense vertices: row `i` lists `(coarse vertex, weight)`.
 #[derive(Debug, Clone, PartialEq)]

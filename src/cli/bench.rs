@@ -6,7 +6,7 @@ use std::time::Instant;
 
 use super::parse_size;
 use facemirror::candide::UnitKind;
-use facemirror::candide::MAX_SMOOTH;
+use facemirror::candide::MAX_SUBDIVISION;
 use facemirror::data::DataDirs;
 use facemirror::render::{Gpu, OrbitCamera, RenderError, SnapshotOptions, Snapshotter};
 use facemirror::scene::{HeadScene, SceneError};
@@ -45,7 +45,7 @@ pub fn run(data: &DataDirs, args: &BenchArgs) -> Result<(), BenchError> {
     let camera = OrbitCamera::default();
     let mut variants = Vec::new();
     let mut shots = Vec::new();
-    for level in 0..=MAX_SMOOTH {
+    for level in 0..=MAX_SUBDIVISION {
         let scene = HeadScene {
             model: coarse.model.clone(),
             head: coarse.head.subdivided(level),

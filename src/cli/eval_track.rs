@@ -9,12 +9,12 @@ use serde_json::json;
 use facemirror::candide::CandideModel;
 use facemirror::data::{DataDirs, DataNotFound};
 use facemirror::detect::to_gray;
-use facemirror::fit::{CandideFitter, FitSettings};
-use facemirror::track::sequence::MovingSequence;
-use facemirror::track::{
-    eval_clip, eval_sequence, trial_settings, val_photos, ClipReport, FaceLandmarker,
-    SequenceReport, TrialError,
+use facemirror::eval::sequence::MovingSequence;
+use facemirror::eval::{
+    eval_clip, eval_sequence, val_photos, ClipReport, SequenceReport, TrialError,
 };
+use facemirror::fit::{CandideFitter, FitSettings};
+use facemirror::track::{FaceLandmarker, TrackerSettings};
 
 #[derive(Debug, Clone, clap::Args)]
 pub struct EvalTrackArgs {
@@ -64,8 +64,8 @@ pub enum EvalTrackError {
 pub fn run(args: &EvalTrackArgs, data: &DataDirs) -> Result<(), EvalTrackError> {
     let model = CandideModel::load(&data.candide()?)?;
     let landmarker = FaceLandmarker::new(args.model.as_deref())?;
-    let fitter = CandideFitter::new(&model, FitSettings::tracking(&model));
-    let settings = trial_settings(!args.no_smoothing);
+    let fitter = CandideFitter::new(&model, FitSettings::new(&model));
+    let settings = TrackerSettings::new(!args.no_smoothing, 0);
     let clips: Vec<(PathBuf, PathBuf)> = match (&args.input, &args.reference) {
         (Some(v), Some(r)) => vec![(v.clone(), r.clone())],
         _ => ["talking_cap12", "moving_capture5"]

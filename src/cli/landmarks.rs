@@ -8,11 +8,12 @@ use serde_json::json;
 use facemirror::asm::{AsmModel, AsmSettings, ModelFileError, TreeSettings};
 use facemirror::detect::{CascadeError, DetectorChain, DEFAULT_CHAIN};
 use facemirror::draw::DrawnNames;
-use facemirror::imageio::{expand_inputs, for_each_image, InputsError};
-use facemirror::track::{
+use facemirror::eval::{
     aflw_held_out, annotated_images, by_yaw_bin, draw_landmarks, evaluate_images, faces68_dir,
-    load_training_faces, yaw_bins, FaceLandmarker, LandmarkEvalError, LandmarkerError,
+    load_training_faces, yaw_bins, LandmarkEvalError,
 };
+use facemirror::imageio::{expand_inputs, for_each_image, InputsError};
+use facemirror::track::{FaceLandmarker, LandmarkerError};
 
 #[derive(Debug, Clone, clap::Args)]
 pub struct LandmarksArgs {

@@ -18,7 +18,7 @@ use std::path::PathBuf;
 
 use clap::Args;
 
-use facemirror::candide::{ParamSpec, MAX_SMOOTH};
+use facemirror::candide::{ParamSpec, MAX_SUBDIVISION};
 use facemirror::scene::Look;
 use facemirror::send::{BlendshapeSet, OscFormat, SendOptions, SendTarget};
 
@@ -144,11 +144,11 @@ pub fn parse_msaa(s: &str) -> Result<u32, String> {
     }
 }
 
-pub fn parse_smooth(s: &str) -> Result<u32, String> {
+pub fn parse_subdivision(s: &str) -> Result<u32, String> {
     match s.trim().parse::<u32>() {
-        Ok(l) if l <= MAX_SMOOTH => Ok(l),
+        Ok(l) if l <= MAX_SUBDIVISION => Ok(l),
         _ => Err(format!(
-            "`{s}`: the smoothing level must be 0 (CANDIDE-3's own triangles) to {MAX_SMOOTH}"
+            "`{s}`: the smoothing level must be 0 (CANDIDE-3's own triangles) to {MAX_SUBDIVISION}"
         )),
     }
 }
@@ -187,18 +187,18 @@ pub struct LookArgs {
     #[arg(long, value_name = "FILE.obj")]
     pub mesh: Option<PathBuf>,
     #[command(flatten)]
-    pub smooth: SmoothArgs,
+    pub subdivision: SubdivisionArgs,
 }
 
 /// How smooth the head is drawn or exported (`render`, `view`, `live`, the exports,
 /// `track`'s renders).
 #[derive(Debug, Clone, Copy, Args, Default)]
-pub struct SmoothArgs {
+pub struct SubdivisionArgs {
     /// Smooth the head by this many steps of Loop subdivision (0: CANDIDE-3's own
     /// triangles) [default: 2; the live window on a CPU adapter lowers it while frames
     /// run over their time].
-    #[arg(long, value_parser = parse_smooth, value_name = "0|1|2")]
-    pub smooth: Option<u32>,
+    #[arg(long = "smooth", value_parser = parse_subdivision, value_name = "0|1|2")]
+    pub levels: Option<u32>,
 }
 
 impl LookArgs {
@@ -206,15 +206,15 @@ impl LookArgs {
         Look {
             texture: self.texture.clone(),
             mesh: self.mesh.clone(),
-            smooth: self.smooth.smooth,
+            subdivision: self.subdivision.levels,
         }
     }
 }
 
-impl SmoothArgs {
+impl SubdivisionArgs {
     /// The levels asked for, or the default.
     pub fn levels(&self) -> u32 {
-        self.smooth.unwrap_or(MAX_SMOOTH)
+        self.levels.unwrap_or(MAX_SUBDIVISION)
     }
 }
 

@@ -9,7 +9,7 @@ use facemirror::fileio::{StdoutError, WriteError};
 use facemirror::render::{render_image, Gpu, OrbitCamera, RenderError, SnapshotOptions, Wireframe};
 use facemirror::scene::{HeadScene, SceneError};
 
-use super::{parse_msaa, parse_size, LookArgs, ParamArgs, SmoothArgs};
+use super::{parse_msaa, parse_size, LookArgs, ParamArgs, SubdivisionArgs};
 
 #[derive(Debug, Clone, clap::Args)]
 pub struct RenderArgs {
@@ -62,7 +62,7 @@ pub struct ExportGltfArgs {
     #[arg(long, value_name = "PHOTO")]
     wear: Option<PathBuf>,
     #[command(flatten)]
-    smooth: SmoothArgs,
+    subdivision: SubdivisionArgs,
 }
 
 #[derive(Debug, Clone, clap::Args)]
@@ -71,7 +71,7 @@ pub struct ExportArgs {
     #[arg(long, value_name = "FILE.obj")]
     out: PathBuf,
     #[command(flatten)]
-    smooth: SmoothArgs,
+    subdivision: SubdivisionArgs,
     #[command(flatten)]
     params: ParamArgs,
     /// Neutral mesh OBJ with the model's vertex order.
@@ -156,7 +156,7 @@ pub fn render(data: &DataDirs, args: &RenderArgs) -> Result<(), RenderCmdError> 
         ],
     )?;
     let look = args.look.look();
-    let scene = look.load(data)?.smoothed(look.levels());
+    let scene = look.load(data)?.subdivided(look.levels());
     let params = args.params.spec().resolve(&scene.model)?;
     let mut camera = OrbitCamera {
         yaw_deg: args.yaw,
@@ -204,7 +204,8 @@ pub fn export_obj_cmd(data: &DataDirs, args: &ExportArgs) -> Result<(), RenderCm
         ),
         &[args.params.params.as_deref(), args.mesh.as_deref()],
     )?;
-    let scene = HeadScene::load(data, args.mesh.as_deref(), None)?.smoothed(args.smooth.levels());
+    let scene =
+        HeadScene::load(data, args.mesh.as_deref(), None)?.subdivided(args.subdivision.levels());
     let params = args.params.spec().resolve(&scene.model)?;
     export_obj(
         &scene.head,
@@ -236,7 +237,7 @@ pub fn export_gltf(data: &DataDirs, args: &ExportGltfArgs) -> Result<(), RenderC
         ],
     )?;
     let mut scene = HeadScene::load(data, args.mesh.as_deref(), args.texture.as_deref())?
-        .smoothed(args.smooth.levels());
+        .subdivided(args.subdivision.levels());
     let mut params = args.params.spec().resolve(&scene.model)?;
     if let Some(photo) = &args.wear {
         let img = facemirror::imageio::load_rgb(photo)?;

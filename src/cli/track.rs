@@ -54,7 +54,7 @@ pub struct TrackArgs {
     #[arg(long, value_name = "FILE.glb")]
     pub gltf: Option<PathBuf>,
     #[command(flatten)]
-    pub smooth: crate::cli::SmoothArgs,
+    pub subdivision: crate::cli::SubdivisionArgs,
     /// Landmark model: a network file (in front of the default ASM) or an ASM file alone
     /// (default: assets/cnn68.bin in front of assets/asm68.bin).
     #[arg(long, value_name = "FILE")]
@@ -106,6 +106,8 @@ pub enum TrackCmdError {
     NotSent(facemirror::send::SendProblem),
     #[error("stopped by a signal after {frames} frames; written for those frames: {written}")]
     Interrupted { frames: usize, written: String },
+    #[error("the reader of standard output went away after {frames} frames; written for those frames: {written}")]
+    ReaderGone { frames: usize, written: String },
     #[error(transparent)]
     Outputs(#[from] facemirror::outputs::OutputError),
     #[error("{0}")]
@@ -126,16 +128,12 @@ pub fn run(args: &TrackArgs, data: &DataDirs) -> Result<(), TrackCmdError> {
     };
     let mut scene = HeadScene::load(data, None, None)?;
     if args.screenshots.is_some() || args.render_video.is_some() || args.gltf.is_some() {
-        scene = scene.smoothed(args.smooth.levels());
+        scene = scene.subdivided(args.subdivision.levels());
     }
     let model = &scene.model;
     let landmarker = FaceLandmarker::new(args.model.as_deref())?;
-    let fitter = CandideFitter::new(model, FitSettings::tracking(model));
-    let settings = TrackerSettings {
-        smooth: !args.no_smoothing,
-        calibrate_frames: args.calibrate,
-        ..TrackerSettings::default()
-    };
+    let fitter = CandideFitter::new(model, FitSettings::new(model));
+    let settings = TrackerSettings::new(!args.no_smoothing, args.calibrate);
     let mut tracker = Tracker::new(&landmarker, &fitter, model.neutral_params(), settings);
     // SIGINT, SIGTERM and SIGHUP (the terminal closed) end the loop between frames, and
     // every output is finished with the frames so far.
@@ -162,6 +160,7 @@ pub fn run(args: &TrackArgs, data: &DataDirs) -> Result<(), TrackCmdError> {
         indicatif::ProgressBar::new(source.len_hint().unwrap_or(0) as u64)
     };
     let (mut failed, mut total, mut tracked) = (0, 0, 0usize);
+    let mut reader_gone = false;
     while let Some(frame) = source.next_frame() {
         if stopped() {
             break;
@@ -183,7 +182,16 @@ pub fn run(args: &TrackArgs, data: &DataDirs) -> Result<(), TrackCmdError> {
             result: &result,
             calibrated: tracker.calibrated,
         };
-        rows.frame(model, &done)?;
+        if let Err(e) = rows.frame(model, &done) {
+            // The reader of standard output went away (`| head`): the other outputs
+            // are finished with the frames it got.
+            if facemirror::fileio::is_closed_pipe(&e) {
+                reader_gone = true;
+                total -= 1;
+                break;
+            }
+            return Err(e);
+        }
         if let Some(p) = &mut performance {
             p.frame(&done);
         }
@@ -226,7 +234,10 @@ pub fn run(args: &TrackArgs, data: &DataDirs) -> Result<(), TrackCmdError> {
             first_error.get_or_insert(e);
         }
     };
-    note(rows.finish());
+    match rows.finish() {
+        Err(e) if reader_gone && facemirror::fileio::is_closed_pipe(&e) => {}
+        r => note(r),
+    }
     if let Some(v) = video {
         note(v.finish(tracked, &args.input).map(Some));
     }
@@ -256,6 +267,16 @@ pub fn run(args: &TrackArgs, data: &DataDirs) -> Result<(), TrackCmdError> {
     }
     if let Some(e) = first_error {
         return Err(e);
+    }
+    if reader_gone {
+        // Quiet, as any command whose reader leaves, unless other outputs were cut short.
+        return match written.is_empty() {
+            true => Ok(()),
+            false => Err(TrackCmdError::ReaderGone {
+                frames: total,
+                written: written.join(", "),
+            }),
+        };
     }
     if failed > 0 {
         return Err(TrackCmdError::SomeFailed(facemirror::fileio::SomeFailed {

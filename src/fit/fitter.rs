@@ -10,10 +10,10 @@
 //!
 //! **Energy**: `Σ wⱼ |q̂ⱼ(θ) − qⱼ|² / s₀²` over the fixed landmarks, plus the squared
 //! normal distance of each jaw landmark to the projected outline, plus
-//! `λ_n Σ aᵢ²` (AUs toward neutral), `λ_s Σ σᵢ²` (SUs toward the mean face) and, when a
-//! previous frame is given, `λ_t Σ ((θᵢ − θ̃ᵢ)/ρᵢ)²` with `θ̃` the previous parameters
-//! (or the prediction from the last two) and `ρᵢ` each parameter's natural scale.
-//! Dividing by the face scale `s₀` makes every weight independent of the face's size.
+//! `λ_n Σ aᵢ²` (AUs toward neutral) and `λ_s Σ σᵢ²` (SUs toward the mean face). Dividing
+//! by the face scale `s₀` makes every weight independent of the face's size. A previous
+//! frame only warm-starts the solve: there is no pull toward it (a pull of 0.3 held the
+//! jaw still while the mouth opened and closed; the tracker smooths the points instead).
 //!
 //! The deformation is linear in the units, so `∂q̂/∂aᵢ = s·P·R·Δᵢ`; the pose terms
 //! differentiate `R` factor by factor.
@@ -42,26 +42,20 @@ pub enum FitError {
     Degenerate(f64),
 }
 
-/// The frames before this one, for the temporal prior and the warm start: none (a cold
-/// fit), the last one (held), or the last two (extrapolated when `FitSettings::predict`).
+/// The frame before this one, for the warm start: none (a cold fit) or the last one.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct History<'a> {
     pub previous: Option<&'a Params>,
-    pub before_previous: Option<&'a Params>,
 }
 
 impl<'a> History<'a> {
     /// A cold fit: no frame before.
-    pub const NONE: History<'static> = History {
-        previous: None,
-        before_previous: None,
-    };
+    pub const NONE: History<'static> = History { previous: None };
 
     /// After one frame.
     pub fn after(previous: &'a Params) -> History<'a> {
         History {
             previous: Some(previous),
-            before_previous: None,
         }
     }
 }
@@ -75,10 +69,6 @@ pub struct FitSettings {
     pub au_prior: f64,
     /// Weight of the pull of SUs toward 0.
     pub su_prior: f64,
-    /// Weight of the pull toward the previous frame (or its prediction).
-    pub temporal: f64,
-    /// Predict from the last two frames (constant velocity) instead of holding the last.
-    pub predict: bool,
     pub lm: LmSettings,
 }
 
@@ -148,21 +138,7 @@ impl FitSettings {
             driven_aus: default_driven_aus(model),
             au_prior: 1e-5,
             su_prior: 3e-3,
-            temporal: 0.0,
-            predict: false,
             lm: LmSettings::default(),
-        }
-    }
-
-    /// The settings of a video tracker: warm-started from the previous frame but with no
-    /// pull toward it, so a frame's parameters are what its points say (the tracker
-    /// smooths the points instead; a pull of 0.3 held the jaw drop still while the
-    /// mouth opened and closed).
-    pub fn tracking(model: &CandideModel) -> Self {
-        FitSettings {
-            temporal: 0.0,
-            predict: false,
-            ..FitSettings::new(model)
         }
     }
 }
@@ -177,8 +153,7 @@ pub(super) fn check(points: &[[f64; 2]]) -> Result<f64, FitError> {
     {
         return Err(FitError::NotFinite(i));
     }
-    let (l, r) = crate::asm::OUTER_EYE_CORNERS;
-    let iod = (points[l][0] - points[r][0]).hypot(points[l][1] - points[r][1]);
+    let iod = crate::asm::eye_corner_distance(points);
     let (lo, hi) = crate::asm::bounds(points);
     let span = (hi[0] - lo[0]).max(hi[1] - lo[1]);
     if span < 8.0 || iod < 2.0 {
@@ -228,8 +203,7 @@ impl CandideFitter {
     }
 
     /// Fits pose and the driven AUs with the SUs held at `su`; the `history`'s last frame
-    /// (and the one before it, for prediction) warm-starts the solve and feeds the
-    /// temporal prior.
+    /// warm-starts the solve.
     pub fn fit(
         &self,
         points: &[[f64; 2]],
@@ -248,10 +222,7 @@ impl CandideFitter {
         free_sus: &[usize],
         history: History,
     ) -> Result<FitResult, FitError> {
-        let History {
-            previous,
-            before_previous,
-        } = history;
+        let previous = history.previous;
         let iod = check(points)?;
         let aus = &self.settings.driven_aus;
         let n = POSE_LEN + aus.len() + free_sus.len();
@@ -279,29 +250,6 @@ impl CandideFitter {
             }
         }
         let s0 = theta[3].max(1e-3);
-        let temporal = match previous {
-            Some(p) if self.settings.temporal > 0.0 => {
-                let last = self.pack(p, aus, free_sus);
-                let target = match (self.settings.predict, before_previous) {
-                    (true, Some(b)) => {
-                        let older = self.pack(b, aus, free_sus);
-                        &last * 2.0 - older
-                    }
-                    _ => last,
-                };
-                let w = self.settings.temporal.sqrt();
-                let weights = DVector::from_fn(n, |i, _| {
-                    w / match i {
-                        0..=2 => 0.05,
-                        3 => 0.02 * s0,
-                        4 | 5 => 0.02 * s0,
-                        _ => 0.05,
-                    }
-                });
-                Some((target, weights))
-            }
-            _ => None,
-        };
         let problem = Problem {
             f: self,
             obs: points,
@@ -310,7 +258,6 @@ impl CandideFitter {
             fixed_au: &fixed_au,
             fixed_su: &fixed_su,
             inv_scale: 1.0 / s0,
-            temporal: temporal.as_ref().map(|(t, w)| (t, w)),
             au_prior: self.settings.au_prior,
             su_prior: self.settings.su_prior,
         };
@@ -396,7 +343,6 @@ impl CandideFitter {
             fixed_au: &zero_au,
             fixed_su: &zero_su,
             inv_scale: 1.0,
-            temporal: None,
             au_prior: 0.0,
             su_prior: 0.0,
         };

@@ -1,5 +1,5 @@
 //! The least-squares problems the fitter solves: one frame (pose, AUs, SUs; landmark
-//! residuals, the jaw's distance to the projected outline, priors and the temporal pull)
+//! residuals, the jaw's distance to the projected outline, the priors)
 //! and the joint SU problem over several frames of a calibration.
 
 use glam::Vec3;
@@ -29,8 +29,6 @@ pub(super) struct Problem<'a> {
     pub(super) fixed_au: &'a [f64],
     pub(super) fixed_su: &'a [f64],
     pub(super) inv_scale: f64,
-    /// Temporal target and its weights (`√λ/ρ`), full layout; `None` for no prior.
-    pub(super) temporal: Option<(&'a DVector<f64>, &'a DVector<f64>)>,
     pub(super) au_prior: f64,
     pub(super) su_prior: f64,
 }
@@ -75,7 +73,7 @@ impl Residuals for Problem<'_> {
     fn residual_count(&self) -> usize {
         let fixed = 2 * self.f.fixed_landmarks.len() + JAW_POINTS;
         let priors = self.aus.len() + self.sus.len();
-        fixed + priors + if self.temporal.is_some() { self.n() } else { 0 }
+        fixed + priors
     }
 
     fn evaluate(&self, theta: &DVector<f64>, r: &mut DVector<f64>, jac: Option<&mut DMatrix<f64>>) {
@@ -181,15 +179,6 @@ impl Residuals for Problem<'_> {
             }
             row += 1;
         }
-        if let Some((target, weights)) = self.temporal {
-            for c in 0..n {
-                r[row] = weights[c] * (theta[c] - target[c]);
-                if let Some(j) = jac.as_deref_mut() {
-                    j[(row, c)] = weights[c];
-                }
-                row += 1;
-            }
-        }
         debug_assert_eq!(row, r.len());
     }
 
@@ -233,7 +222,6 @@ impl JointSuProblem<'_> {
             fixed_au: zero_au,
             fixed_su: zero_su,
             inv_scale: 1.0 / (self.params[k].pose.scale as f64).max(1e-3),
-            temporal: None,
             au_prior: self.fitter.settings.au_prior,
             // Each frame carries its share of the SU prior.
             su_prior: self.fitter.settings.su_prior / self.frames.len() as f64,
@@ -343,7 +331,7 @@ mod tests {
         let dirs = crate::data::DataDirs::new(None);
         let model = CandideModel::load(&dirs.candide().expect("the CANDIDE-3 model"))
             .expect("CANDIDE-3 loads");
-        let f = CandideFitter::new(&model, FitSettings::tracking(&model));
+        let f = CandideFitter::new(&model, FitSettings::new(&model));
         let sus = vec![0, 2, 5];
         let n = POSE_LEN + f.settings.driven_aus.len() + sus.len();
         let mut theta = DVector::from_fn(n, |i, _| 0.13 + 0.07 * ((i * 7) % 5) as f64);
@@ -356,7 +344,7 @@ mod tests {
         let zero_au = vec![0.0; f.n_au];
         let zero_su = vec![0.0; f.n_su];
         let q = {
-            let p = problem(&f, &[], &sus, &zero_au, &zero_su, None);
+            let p = problem(&f, &[], &sus, &zero_au, &zero_su);
             project(&theta, &p.sites(&theta))
         };
         let mut obs = vec![[300.0, 250.0]; 68];
@@ -382,7 +370,6 @@ mod tests {
         sus: &'a [usize],
         fixed_au: &'a [f64],
         fixed_su: &'a [f64],
-        temporal: Option<(&'a DVector<f64>, &'a DVector<f64>)>,
     ) -> Problem<'a> {
         Problem {
             f,
@@ -392,7 +379,6 @@ mod tests {
             fixed_au,
             fixed_su,
             inv_scale: 1.0 / 140.0,
-            temporal,
             au_prior: 0.3,
             su_prior: 0.2,
         }
@@ -402,16 +388,7 @@ mod tests {
     fn the_frame_jacobian_matches_finite_differences() {
         let (f, obs, theta, sus) = setup();
         let (zero_au, zero_su) = (vec![0.0; f.n_au], vec![0.0; f.n_su]);
-        let target = theta.map(|v| v * 0.9);
-        let weights = DVector::from_element(theta.len(), 0.1);
-        let p = problem(
-            &f,
-            &obs,
-            &sus,
-            &zero_au,
-            &zero_su,
-            Some((&target, &weights)),
-        );
+        let p = problem(&f, &obs, &sus, &zero_au, &zero_su);
         // Some jaw points must lie beyond their segment's end for the test to see the
         // normal's turn.
         let first = f.fixed_landmarks.len();

@@ -63,6 +63,7 @@ struct ActiveUnit {
 }
 
 /// One vertex as the GPU deformed it (see [`HeadRenderer::deform_on_gpu`]).
+#[cfg(feature = "gpu-deform-check")]
 #[repr(C)]
 #[derive(Clone, Copy, Pod, Zeroable, Debug)]
 pub struct GpuVertex {
@@ -76,7 +77,8 @@ pub struct HeadRenderer {
     pipelines: HeadPipelines,
     bind_group: wgpu::BindGroup,
     /// The deformed positions: written by `positions_pass` (`write_positions`), read by the
-    /// draws (`read_positions`) and the agreement test.
+    /// draws (`read_positions`) through their bind groups, and by the agreement test.
+    #[cfg_attr(not(feature = "gpu-deform-check"), allow(dead_code))]
     positions: wgpu::Buffer,
     write_positions: wgpu::BindGroup,
     read_positions: wgpu::BindGroup,
@@ -303,7 +305,6 @@ impl HeadRenderer {
         params: &Params,
         camera: &OrbitCamera,
         aspect: f32,
-        wire_only: bool,
     ) {
         let model = params.pose.rotation_only().matrix();
         self.write(
@@ -314,7 +315,6 @@ impl HeadRenderer {
             model,
             camera.eye(),
             camera.light_direction(),
-            wire_only,
         );
     }
 
@@ -328,7 +328,6 @@ impl HeadRenderer {
         model: Mat4,
         eye: Vec3,
         light: Vec3,
-        wire_only: bool,
     ) {
         let au = params.au.iter().take(self.n_au).enumerate();
         let su = params.su.iter().take(self.n_units - self.n_au).enumerate();
@@ -348,7 +347,7 @@ impl HeadRenderer {
             light: light.extend(0.0).to_array(),
             skin: self.skin.extend(1.0).to_array(),
             hair: self.hair.extend(1.0).to_array(),
-            counts: [self.n_vertices, active.len() as u32, wire_only as u32, 0],
+            counts: [self.n_vertices, active.len() as u32, 0, 0],
             wire_colour: self.wire_colour.to_array(),
             hairline: self.hairline.uniforms(),
         };
@@ -392,7 +391,8 @@ impl HeadRenderer {
 
     /// Runs the vertex shader's deformation in a compute pass and reads back every
     /// vertex's world position, normal and clip position: the test of the GPU against
-    /// the CPU reference.
+    /// the CPU reference (built for the tests only, feature `gpu-deform-check`).
+    #[cfg(feature = "gpu-deform-check")]
     pub fn deform_on_gpu(
         &self,
         gpu: &Gpu,
@@ -409,7 +409,6 @@ impl HeadRenderer {
             model,
             Vec3::Z,
             Vec3::Z,
-            false,
         );
         gpu.queue.submit([encoder.finish()]);
         let size = (self.n_vertices as usize * std::mem::size_of::<GpuVertex>()) as u64;

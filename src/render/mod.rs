@@ -11,7 +11,9 @@ mod targets;
 
 pub use camera::OrbitCamera;
 pub use gpu::{Gpu, RenderError};
-pub use head::{GpuVertex, HeadRenderer, Wireframe};
+#[cfg(feature = "gpu-deform-check")]
+pub use head::GpuVertex;
+pub use head::{HeadRenderer, Wireframe};
 pub use offscreen::Offscreen;
 pub use surface::WindowSurface;
 pub use targets::{FrameTargets, COLOR_FORMAT, DEPTH_FORMAT};

@@ -27,7 +27,9 @@ pub(super) struct HeadPipelines {
     pub shaded: wgpu::RenderPipeline,
     pub wire: wgpu::RenderPipeline,
     pub positions_pass: wgpu::ComputePipeline,
-    /// The deformation as a test reads it back (positions and normals).
+    /// The deformation as a test reads it back (positions and normals); only built for
+    /// the tests (feature `gpu-deform-check`), the product never runs it.
+    #[cfg(feature = "gpu-deform-check")]
     pub compute: wgpu::ComputePipeline,
 }
 
@@ -100,6 +102,7 @@ impl HeadPipelines {
         };
         let write_layout = group1("positions out", &[pass_entry(0, false, compute_only)]);
         let read_layout = group1("positions in", &[pass_entry(1, true, all)]);
+        #[cfg(feature = "gpu-deform-check")]
         let test_layout = group1(
             "deform test",
             &[
@@ -130,6 +133,7 @@ impl HeadPipelines {
             })
         };
         let positions_pass = compute_pipeline("positions", &write_layout, "cs_positions");
+        #[cfg(feature = "gpu-deform-check")]
         let compute = compute_pipeline("deform test", &test_layout, "cs_deform");
         let attributes = wgpu::vertex_attr_array![0 => Float32x2, 1 => Float32x4, 2 => Float32x3];
         let vertex_layout = wgpu::VertexBufferLayout {
@@ -212,6 +216,7 @@ impl HeadPipelines {
             shaded,
             wire,
             positions_pass,
+            #[cfg(feature = "gpu-deform-check")]
             compute,
         }
     }

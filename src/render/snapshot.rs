@@ -88,11 +88,10 @@ impl Snapshotter {
     }
 
     fn encode(&self, gpu: &Gpu, params: &Params, camera: &OrbitCamera) -> wgpu::CommandEncoder {
-        let wire_only = self.options.wireframe == Wireframe::Only;
         let mut encoder = gpu.device.create_command_encoder(&Default::default());
         let aspect = self.offscreen.aspect();
         self.renderer
-            .update(gpu, &mut encoder, params, camera, aspect, wire_only);
+            .update(gpu, &mut encoder, params, camera, aspect);
         {
             let mut pass = self.offscreen.targets.begin_pass(
                 &mut encoder,

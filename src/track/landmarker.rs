@@ -6,7 +6,7 @@ use std::time::Instant;
 
 use image::{GrayImage, RgbImage};
 
-use super::tracker::shape_roll;
+use crate::asm::shape_roll;
 use crate::asm::{
     bounds, default_cnn_paths, default_model_paths, AsmFit, AsmModel, ImagePyramid, LandmarkCnn,
     ModelFileError,

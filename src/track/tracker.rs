@@ -20,7 +20,7 @@ use image::GrayImage;
 
 use super::landmarker::{rect_f64, FaceLandmarker};
 use super::one_euro::{OneEuroFilter, OneEuroSettings};
-use crate::asm::{align, AsmFit, ImagePyramid};
+use crate::asm::{align, bounding_box, shape_roll, AsmFit, ImagePyramid};
 use crate::candide::Params;
 use crate::detect::{detect, equalize_hist, DetectParams, Rect, UprightView};
 use crate::fit::{CandideFitter, History};
@@ -92,6 +92,18 @@ impl Default for TrackerSettings {
     }
 }
 
+impl TrackerSettings {
+    /// The settings every run uses (the window, `track`, `eval-track`): the defaults with
+    /// the run's two choices, smoothing the points and the frames that calibrate the SUs.
+    pub fn new(smooth: bool, calibrate_frames: usize) -> Self {
+        TrackerSettings {
+            smooth,
+            calibrate_frames,
+            ..TrackerSettings::default()
+        }
+    }
+}
+
 /// Milliseconds spent per stage on one frame.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct StageTimes {
@@ -152,12 +164,6 @@ const ACQUIRE_REFINEMENTS: usize = 1;
 struct Calibration {
     wanted: usize,
     frames: Vec<Vec<[f64; 2]>>,
-}
-
-/// The roll of a shape: the angle of its outer-eye-corner line, radians (image axes).
-pub fn shape_roll(points: &[[f64; 2]]) -> f64 {
-    let (l, r) = (points[36], points[45]);
-    (r[1] - l[1]).atan2(r[0] - l[0])
 }
 
 /// A frame being processed: its pyramid, and its equalised copy once a detector needs it.
@@ -465,7 +471,6 @@ impl<'a> Tracker<'a> {
                     &free,
                     History {
                         previous: self.fitted.as_ref(),
-                        ..History::NONE
                     },
                 );
                 ms.fit += t.elapsed().as_secs_f64() * 1e3;
@@ -561,7 +566,7 @@ impl<'a> Tracker<'a> {
         if !self.settings.smooth {
             return points.to_vec();
         }
-        let d = super::eval::eye_corner_distance(points);
+        let d = crate::asm::eye_corner_distance(points);
         // A jump of a third of the eye-corner distance or more is a cut (or a new face):
         // the output jumps with it rather than smearing across.
         if let Some(last) = &self.reported {
@@ -579,16 +584,5 @@ impl<'a> Tracker<'a> {
         let scale = vec![d; x.len()];
         let y = self.filter.filter(&x, dt, &scale);
         y.chunks_exact(2).map(|c| [c[0], c[1]]).collect()
-    }
-}
-
-/// The bounding box of a shape.
-pub fn bounding_box(points: &[[f64; 2]]) -> Rect {
-    let (lo, hi) = crate::asm::bounds(points);
-    Rect {
-        x: lo[0].round() as i32,
-        y: lo[1].round() as i32,
-        w: (hi[0] - lo[0]).round().max(1.0) as i32,
-        h: (hi[1] - lo[1]).round().max(1.0) as i32,
     }
 }

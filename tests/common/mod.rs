@@ -75,16 +75,48 @@ impl Drop for TestDir {
     }
 }
 
+/// Where this test binary's tests write: `target/tmp/facemirror-tests/<binary>/`.
+fn tests_root() -> PathBuf {
+    let exe = std::env::current_exe().unwrap_or_default();
+    let stem = exe
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    // `cli-afdf0c8184319555` → `cli`.
+    let binary = stem
+        .rsplit_once('-')
+        .map_or(stem.as_str(), |(b, _)| b)
+        .to_string();
+    Path::new(env!("CARGO_TARGET_TMPDIR"))
+        .join("facemirror-tests")
+        .join(binary)
+}
+
+/// This test's own folder for what it writes: `target/tmp/facemirror-tests/<binary>/<test>`
+/// (libtest runs each test on a thread named after it), so tests running at once in
+/// parallel binaries never share a file. It is kept after the run, to look at when the
+/// test fails; [`TestDir`] is the folder that is removed when the test passes.
 pub fn output_dir() -> PathBuf {
-    let d = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/output");
-    std::fs::create_dir_all(&d).expect("tests/output is writable");
+    let test = std::thread::current()
+        .name()
+        .unwrap_or("unnamed")
+        .replace("::", "-");
+    let d = tests_root().join(test);
+    std::fs::create_dir_all(&d).expect("the test's folder is writable");
+    d
+}
+
+/// A folder the tests of one binary share (made once, read by many).
+fn shared_dir() -> PathBuf {
+    let d = tests_root().join("shared");
+    std::fs::create_dir_all(&d).expect("the shared test folder is writable");
     d
 }
 
 /// Compares `actual` with `tests/golden/NAME.png`. A missing reference fails the test;
 /// with `FACEMIRROR_BLESS=1` the reference is written (new, or over one that differs)
 /// instead, the one way references are made. On a mismatch the actual and the
-/// difference images are saved in `tests/output/` and the test fails. Lavapipe is deterministic on one machine, but
+/// difference images are saved in the test's [`output_dir`] and the test fails. Lavapipe is deterministic on one machine, but
 /// driver versions differ in rasterisation details, hence the tolerance: a pixel counts
 /// as different past 40/255 in any channel, and at most 0.5 % may differ with a mean
 /// absolute difference of at most 2/255.
@@ -142,7 +174,8 @@ pub fn assert_golden(name: &str, actual: &RgbaImage) {
         actual.save(out.join(format!("{name}-actual.png"))).unwrap();
         diff.save(out.join(format!("{name}-diff.png"))).unwrap();
         panic!(
-            "{name}: {bad} of {n} pixels differ from the golden image (mean difference {mean:.2}); see tests/output/{name}-actual.png and -diff.png"
+            "{name}: {bad} of {n} pixels differ from the golden image (mean difference {mean:.2}); see {}/{name}-actual.png and -diff.png",
+            out.display()
         );
     }
 }
@@ -156,15 +189,15 @@ pub fn assert_success(out: &std::process::Output) {
     );
 }
 
-/// The first 30 frames of the talking clip (400×300) as `f01.png`…`f30.png` in
-/// `tests/output/NAME`. Extracted into a folder of its own and renamed into place, so
-/// tests asking at the same time never see a half-written folder.
+/// The first 30 frames of the talking clip (400×300) as `f01.png`…`f30.png` in a folder
+/// NAME the binary's tests share. Extracted into a folder of its own and renamed into
+/// place, so tests asking at the same time never see a half-written folder.
 pub fn talking_frames(name: &str) -> PathBuf {
-    let dir = output_dir().join(name);
+    let dir = shared_dir().join(name);
     if dir.join("f30.png").exists() {
         return dir;
     }
-    let tmp = output_dir().join(format!(
+    let tmp = shared_dir().join(format!(
         "{name}.{}.{:?}",
         std::process::id(),
         std::thread::current().id()

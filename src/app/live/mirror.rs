@@ -14,9 +14,7 @@ use crate::app::stats::FrameTimes;
 use crate::app::window::{After, Handled, Pace, Presented, WindowApp};
 use crate::candide::{skin_tone, Params};
 use crate::capture::list_cameras;
-use crate::render::{
-    FrameTargets, HeadRenderer, OrbitCamera, WindowSurface, Wireframe, BACKGROUND,
-};
+use crate::render::{FrameTargets, HeadRenderer, OrbitCamera, WindowSurface, BACKGROUND};
 use crate::track::face_texture;
 
 impl Live {
@@ -50,7 +48,7 @@ impl Live {
                 serde_json::json!({
                     "quality": self.ui.quality.name(),
                     "level": st.quality.level.name(),
-                    "smooth": st.quality.smooth,
+                    "smooth": st.quality.subdivision,
                     "reason": st.quality.reason,
                     "panel_layer": st.panel.is_some(),
                     "msaa": sc.samples,
@@ -80,10 +78,10 @@ impl Live {
     fn window_state(&mut self, screen: &WindowSurface) -> WindowState {
         let info = screen.gpu.adapter.get_info();
         let wanted = self.ui.quality;
-        let smooth = self.smooth;
-        let quality = QualityChoice::new(wanted, &info, smooth);
+        let subdivision = self.subdivision;
+        let quality = QualityChoice::new(wanted, &info, subdivision);
         self.adapter = Some(info);
-        self.scene.head = self.coarse_head.subdivided(quality.smooth);
+        self.scene.head = self.coarse_head.subdivided(quality.subdivision);
         let (gpu, format) = (&screen.gpu, screen.format());
         let renderer = HeadRenderer::for_surface(screen, &self.scene);
         let egui_ctx = egui::Context::default();
@@ -152,7 +150,7 @@ impl Live {
             PanelAction::ResetView => self.camera = OrbitCamera::default(),
             PanelAction::Quality => {
                 if let (Some(st), Some(adapter)) = (&mut self.gpu, &self.adapter) {
-                    st.quality = QualityChoice::new(self.ui.quality, adapter, self.smooth);
+                    st.quality = QualityChoice::new(self.ui.quality, adapter, self.subdivision);
                     self.apply_quality(screen);
                 }
             }
@@ -172,10 +170,10 @@ impl Live {
             return;
         };
         let level = st.quality.level;
-        let smooth = st.quality.smooth;
-        let resmooth = self.scene.head.smooth_levels != smooth;
+        let subdivision = st.quality.subdivision;
+        let resmooth = self.scene.head.smooth_levels != subdivision;
         if resmooth {
-            self.scene.head = self.coarse_head.subdivided(smooth);
+            self.scene.head = self.coarse_head.subdivided(subdivision);
         }
         if screen.samples != level.msaa() || resmooth {
             screen.set_samples(level.msaa());
@@ -216,7 +214,7 @@ impl WindowApp for Live {
     type Error = LiveError;
 
     fn samples(&self, adapter: &wgpu::AdapterInfo) -> u32 {
-        QualityChoice::new(self.ui.quality, adapter, self.smooth)
+        QualityChoice::new(self.ui.quality, adapter, self.subdivision)
             .level
             .msaa()
     }
@@ -320,7 +318,6 @@ impl WindowApp for Live {
             &params,
             &self.camera,
             w.max(1.0) / h.max(1.0),
-            self.ui.wireframe == Wireframe::Only,
         );
         {
             let mut pass = targets.begin_pass(&mut encoder, &view, BACKGROUND);

@@ -144,7 +144,7 @@ pub fn run_live(data: &DataDirs, args: &LiveOptions) -> Result<(), LiveError> {
     let event_loop = match super::open_event_loop(|| EventLoop::<()>::with_user_event().build()) {
         Ok(l) => l,
         Err(why) => {
-            let scene = scene.smoothed(args.look.levels());
+            let scene = scene.subdivided(args.look.levels());
             return super::headless::fallback(data, &scene, &landmarker, args, &why);
         }
     };
@@ -165,10 +165,7 @@ pub fn run_live(data: &DataDirs, args: &LiveOptions) -> Result<(), LiveError> {
             let _ = p.send_event(());
         }
     });
-    let settings = TrackerSettings {
-        calibrate_frames: args.calibrate,
-        ..TrackerSettings::default()
-    };
+    let settings = TrackerSettings::new(true, args.calibrate);
     let senders = Arc::new(args.send.start_for_window(&scene.model)?);
     let pipeline = Pipeline::start(
         source.clone(),
@@ -196,7 +193,7 @@ pub fn run_live(data: &DataDirs, args: &LiveOptions) -> Result<(), LiveError> {
     let edges = scene.model.edges();
     let mut app = Live {
         coarse_head: scene.head.clone(),
-        smooth: args.look.smooth,
+        subdivision: args.look.subdivision,
         scene,
         edges,
         pipeline,
@@ -294,7 +291,7 @@ struct Live {
     /// CANDIDE-3's own head, smoothed again when the choice changes.
     coarse_head: crate::candide::HeadMesh,
     /// `--smooth`, when the user fixed it.
-    smooth: Option<u32>,
+    subdivision: Option<u32>,
     edges: Vec<[u32; 2]>,
     pipeline: Pipeline,
     waker: Waker,

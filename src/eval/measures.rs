@@ -13,14 +13,17 @@
 //!   frames (blind to steady motion, large for frame-to-frame noise).
 //!
 //! ```
-//! use facemirror::track::pearson;
+//! use facemirror::eval::pearson;
 //! let r = pearson(&[1.0, 2.0, 3.0], &[2.0, 4.0, 6.5]);
 //! assert!(r > 0.99);
 //! ```
 
 use std::path::{Path, PathBuf};
 
-use crate::asm::nme;
+use crate::asm::{
+    eye_corner_distance, nme, BROWS, IMAGE_LEFT_EYE, IMAGE_RIGHT_EYE, INNER_LIP_MIDDLE,
+    OUTER_EYE_CORNERS,
+};
 
 /// Why a reference file could not be read.
 #[derive(Debug, thiserror::Error)]
@@ -113,18 +116,14 @@ pub fn parse_reference(text: &str) -> Result<Vec<ReferenceFrame>, (usize, String
     Ok(out)
 }
 
-/// The outer-eye-corner distance.
-pub fn eye_corner_distance(p: &[[f64; 2]]) -> f64 {
-    dist(p[36], p[45]).max(1e-9)
-}
-
 fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
     (a[0] - b[0]).hypot(a[1] - b[1])
 }
 
 /// The inner-lip gap over the eye-corner distance.
 pub fn mouth_opening(p: &[[f64; 2]]) -> f64 {
-    dist(p[62], p[66]) / eye_corner_distance(p)
+    let (top, bottom) = INNER_LIP_MIDDLE;
+    dist(p[top], p[bottom]) / eye_corner_distance(p)
 }
 
 /// Minus the mean eye aspect ratio of both eyes.
@@ -133,14 +132,15 @@ pub fn eye_closure(p: &[[f64; 2]]) -> f64 {
         (dist(p[o + 1], p[o + 5]) + dist(p[o + 2], p[o + 4]))
             / (2.0 * dist(p[o], p[o + 3]).max(1e-9))
     };
-    -0.5 * (ear(36) + ear(42))
+    -0.5 * (ear(IMAGE_LEFT_EYE.start) + ear(IMAGE_RIGHT_EYE.start))
 }
 
 /// Mean height of the brows above the eyes, along the face's up axis, over the
 /// eye-corner distance.
 pub fn brow_height(p: &[[f64; 2]]) -> f64 {
     let d = eye_corner_distance(p);
-    let ax = [(p[45][0] - p[36][0]) / d, (p[45][1] - p[36][1]) / d];
+    let (l, r) = (p[OUTER_EYE_CORNERS.0], p[OUTER_EYE_CORNERS.1]);
+    let ax = [(r[0] - l[0]) / d, (r[1] - l[1]) / d];
     // Up in the image (y down) is the eye axis turned a quarter turn counter-clockwise.
     let up = [ax[1], -ax[0]];
     let mean = |r: std::ops::Range<usize>| {
@@ -148,7 +148,7 @@ pub fn brow_height(p: &[[f64; 2]]) -> f64 {
         let s = r.fold([0.0, 0.0], |s, i| [s[0] + p[i][0], s[1] + p[i][1]]);
         [s[0] / n, s[1] / n]
     };
-    let (b, e) = (mean(17..27), mean(36..48));
+    let (b, e) = (mean(BROWS), mean(IMAGE_LEFT_EYE.start..IMAGE_RIGHT_EYE.end));
     ((b[0] - e[0]) * up[0] + (b[1] - e[1]) * up[1]) / d
 }
 
@@ -422,7 +422,7 @@ mod tests {
             p[o + 4] = [x0 + 20.0, open];
             p[o + 5] = [x0 + 10.0, open];
         };
-        eye(&mut p, 36, -50.0, 5.0);
+        eye(&mut p, IMAGE_LEFT_EYE.start, -50.0, 5.0);
         eye(&mut p, 42, 20.0, 5.0);
         p[62] = [0.0, 80.0];
         p[66] = [0.0, 90.0];

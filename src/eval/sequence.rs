@@ -140,7 +140,7 @@ impl MovingSequence {
         variant: u64,
         placements: Vec<Placement>,
     ) -> MovingSequence {
-        let d = crate::track::eye_corner_distance(truth);
+        let d = crate::asm::eye_corner_distance(truth);
         let k = eye_distance / d;
         // Resize first so the per-frame sampling never minifies much (no aliasing).
         let (w, h) = (

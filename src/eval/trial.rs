@@ -1,22 +1,21 @@
 //! The tracker on trial over time: a real clip tracked and measured against a reference
 //! tracker's points, and a moving sequence made from an annotated photo measured against
-//! its true points (the measures are in [`super::eval`]).
+//! its true points (the measures are in [`super::measures`]).
 
 use std::path::{Path, PathBuf};
 
-use super::eval::{
+use super::measures::{
     measure_clip, measure_sequence, read_reference, ClipReport, ReferenceError, SequenceReport,
     TrackedFrame,
 };
-use super::landmarker::FaceLandmarker;
 use super::sequence::{MovingSequence, CUT, STILL};
-use super::tracker::{TrackResult, Tracker, TrackerSettings};
 use crate::candide::{CandideModel, Params};
 use crate::capture::{open_input, CaptureError};
 use crate::data::{DataDirs, DataNotFound};
 use crate::detect::to_gray;
 use crate::fit::CandideFitter;
 use crate::summary::median;
+use crate::track::{FaceLandmarker, TrackResult, Tracker, TrackerSettings};
 
 /// Why a trial could not run.
 #[derive(Debug, thiserror::Error)]
@@ -56,14 +55,6 @@ fn au_value(model: &CandideModel, p: &Params, name: &str) -> f64 {
         .and_then(|i| p.au.get(i))
         .copied()
         .unwrap_or(0.0) as f64
-}
-
-/// The tracker settings as the window and `track` run them, smoothing on or off.
-pub fn trial_settings(smooth: bool) -> TrackerSettings {
-    TrackerSettings {
-        smooth,
-        ..TrackerSettings::default()
-    }
 }
 
 /// Tracks a video and measures it against its reference; also the median track ms.

@@ -10,12 +10,12 @@ use std::path::{Path, PathBuf};
 
 use rayon::prelude::*;
 
-use super::landmarker::{outline, rect_f64, FaceLandmarker, FaceLandmarks, ImageLandmarks};
 use crate::asm::{bounds, nme, read_pts, FaceBox, PtsError, TrainSample};
 use crate::detect::{equalize_hist, to_gray, DetectorChain, Rect};
 use crate::draw::DrawnNames;
 use crate::imageio::{expand_inputs, load_rgb, relight_rgb, ImageLoadError, InputsError, Light};
 use crate::summary::median;
+use crate::track::{outline, rect_f64, FaceLandmarker, FaceLandmarks, ImageLandmarks};
 
 /// Why annotated photos could not be evaluated or loaded.
 #[derive(Debug, thiserror::Error)]
