@@ -98,7 +98,7 @@ impl AtomicFile {
     }
 }
 
-/// An output file written as the rules of [`crate::outputs`] say: a regular file (or
+/// An output file written as the outputs' rules say (`src/outputs.rs`): a regular file (or
 /// none) through an [`AtomicFile`], a device or FIFO written through in place.
 pub enum OutputFile {
     Replace(AtomicFile),

@@ -186,6 +186,10 @@ fn failures_are_one_clear_line_and_leave_no_file() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success());
     assert!(err.contains("no face was found"), "{err}");
+    assert!(
+        err.contains(s(&video)),
+        "the line names the output not written: {err}"
+    );
     assert_eq!(err.trim().lines().count(), 1, "{err}");
     assert!(leftovers(&dir, "render_video_nothing").is_empty());
 }

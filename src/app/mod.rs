@@ -1,6 +1,5 @@
 //! The interactive programs: the live mirror (capture, tracker and window threads joined
 //! by latest-value slots, with an egui panel) and the demo viewer.
-mod headless;
 mod live;
 mod orbit_input;
 mod panel;

@@ -17,7 +17,7 @@ use std::collections::HashMap;
 
 use glam::{Vec2, Vec3, Vec4};
 
-use super::texture::{LEFT_EYE_OPENING, RIGHT_EYE_OPENING};
+use super::layout::{complete_uvs, LEFT_EYE_OPENING, RIGHT_EYE_OPENING};
 use super::{CandideModel, DeformBasis, Hairline, Subdivision, VertexFans};
 
 /// Which part of the head a vertex or triangle belongs to.
@@ -365,49 +365,6 @@ fn boundary_loops(triangles: &[[u32; 3]]) -> Vec<Vec<u32>> {
         }
     }
     loops
-}
-
-/// Texture coordinates for every vertex; untextured ones get the affine map from (x, y)
-/// to (u, v) fitted to the textured ones, so nothing samples the texture's corner.
-pub(super) fn complete_uvs(model: &CandideModel) -> Vec<Vec2> {
-    let fit = affine_uv_map(model);
-    (0..model.vertices.len())
-        .map(|i| {
-            if model.textured.get(i).copied().unwrap_or(false) {
-                model.uvs[i]
-            } else {
-                let p = model.vertices[i];
-                fit.map_or(Vec2::splat(0.5), |(cu, cv)| {
-                    Vec2::new(
-                        cu.dot(Vec3::new(p.x, p.y, 1.0)),
-                        cv.dot(Vec3::new(p.x, p.y, 1.0)),
-                    )
-                })
-            }
-        })
-        .collect()
-}
-
-fn affine_uv_map(model: &CandideModel) -> Option<(Vec3, Vec3)> {
-    let mut ata = glam::Mat3::ZERO;
-    let mut atu = Vec3::ZERO;
-    let mut atv = Vec3::ZERO;
-    let mut count = 0;
-    for (i, p) in model.vertices.iter().enumerate() {
-        if !model.textured.get(i).copied().unwrap_or(false) {
-            continue;
-        }
-        let a = Vec3::new(p.x, p.y, 1.0);
-        ata += glam::Mat3::from_cols(a * a.x, a * a.y, a * a.z);
-        atu += a * model.uvs[i].x;
-        atv += a * model.uvs[i].y;
-        count += 1;
-    }
-    if count < 3 || ata.determinant().abs() < 1e-9 {
-        return None;
-    }
-    let inv = ata.inverse();
-    Some((inv * atu, inv * atv))
 }
 
 fn smoothstep(e0: f32, e1: f32, x: f32) -> f32 {

@@ -16,6 +16,7 @@ mod deform;
 mod gltf;
 mod hair;
 mod head;
+mod layout;
 mod obj;
 mod params;
 mod subdivide;

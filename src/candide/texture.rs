@@ -10,19 +10,12 @@
 use glam::{Vec2, Vec3};
 use image::{Rgba, RgbaImage};
 
+use super::layout::{
+    LEFT_BROW, LEFT_BROW_LOWER, LEFT_EYE_OPENING, LEFT_IRIS_BOX, LIP_LINE, OUTER_LIPS, RIGHT_BROW,
+    RIGHT_BROW_LOWER, RIGHT_EYE_OPENING, RIGHT_IRIS_BOX,
+};
 use super::{CandideModel, Hairline};
 
-// Feature vertices of CANDIDE-3 (report, appendix A); "left" is the model's +x side.
-const LEFT_BROW: [usize; 3] = [15, 16, 17];
-const LEFT_BROW_LOWER: usize = 18;
-const RIGHT_BROW: [usize; 3] = [48, 49, 50];
-const RIGHT_BROW_LOWER: usize = 51;
-pub(super) const LEFT_EYE_OPENING: [usize; 8] = [20, 97, 21, 105, 23, 107, 22, 99];
-pub(super) const RIGHT_EYE_OPENING: [usize; 8] = [53, 98, 54, 106, 56, 108, 55, 100];
-const LEFT_IRIS_BOX: [usize; 4] = [67, 68, 71, 72];
-const RIGHT_IRIS_BOX: [usize; 4] = [69, 70, 73, 74];
-const OUTER_LIPS: [usize; 10] = [31, 79, 33, 7, 66, 80, 64, 86, 8, 85];
-const LIP_LINE: [usize; 7] = [31, 88, 81, 87, 82, 89, 64];
 const NOSTRILS: [[usize; 2]; 2] = [[111, 26], [112, 59]];
 const CHEEKS: [usize; 2] = [90, 91];
 /// Vertices whose texels show plain skin, for [`skin_tone`].
@@ -194,7 +187,7 @@ pub fn paint_default_texture(model: &CandideModel, size: u32) -> RgbaImage {
     // The triangles with a vertex the .wfm leaves untextured (the rim over the temples
     // and jaw) are drawn with the texture coordinates the head completes for them: paint
     // those first, so the face's own triangles win where they overlap in the layout.
-    let uvs = super::head::complete_uvs(model);
+    let uvs = super::layout::complete_uvs(model);
     let textured = |i: u32| model.textured.get(i as usize).copied().unwrap_or(false);
     let completed = model
         .faces

@@ -3,10 +3,12 @@
 //! rendered head screenshots.
 
 use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
 
 use signal_hook::consts::{SIGHUP, SIGINT, SIGTERM};
 
-use facemirror::capture::{open_input, CaptureError};
+use facemirror::capture::{open_input, CaptureError, FrameSource};
 use facemirror::data::DataDirs;
 use facemirror::detect::to_gray;
 use facemirror::fit::{CandideFitter, FitSettings};
@@ -14,7 +16,7 @@ use facemirror::outputs::{OutputPlan, Special};
 use facemirror::scene::HeadScene;
 use facemirror::track::{FaceLandmarker, Tracker, TrackerSettings};
 
-use super::track_out::{FrameDone, Performance, RenderVideo, Rows, Screenshots};
+use super::track_out::{Finished, FrameDone, Outputs};
 
 #[derive(Debug, Clone, clap::Args)]
 pub struct TrackArgs {
@@ -100,8 +102,8 @@ pub enum TrackCmdError {
     Gltf(#[from] facemirror::candide::GltfError),
     #[error(transparent)]
     Video(#[from] facemirror::video_out::VideoError),
-    #[error("{path}: no face was found in any frame; {what} not written")]
-    NoFace { path: PathBuf, what: String },
+    #[error("{}: not written: no face was found in any frame of {}", .output.display(), .input.display())]
+    NoFace { output: PathBuf, input: PathBuf },
     #[error("{}: nothing could be sent (said above); the rows are written", .0.destination())]
     NotSent(facemirror::send::SendProblem),
     #[error("stopped by a signal after {frames} frames; written for those frames: {written}")]
@@ -137,164 +139,152 @@ pub fn run(args: &TrackArgs, data: &DataDirs) -> Result<(), TrackCmdError> {
     let mut tracker = Tracker::new(&landmarker, &fitter, model.neutral_params(), settings);
     // SIGINT, SIGTERM and SIGHUP (the terminal closed) end the loop between frames, and
     // every output is finished with the frames so far.
-    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let stop = Arc::new(AtomicBool::new(false));
     for signal in [SIGINT, SIGTERM, SIGHUP] {
         signal_hook::flag::register(signal, stop.clone()).map_err(TrackCmdError::Signals)?;
     }
-    let stopped = || stop.load(std::sync::atomic::Ordering::Relaxed);
-    let mut rows = Rows::open(args.out.as_deref(), args.json, model)?;
-    let mut shots = match &args.screenshots {
-        Some(d) => Some(Screenshots::new(&scene, d, args.every)?),
-        None => None,
-    };
-    let mut video = args
-        .render_video
-        .as_ref()
-        .map(|p| RenderVideo::new(p, args.side_by_side));
-    let mut performance = args.gltf.as_ref().map(|p| Performance::new(p, model));
-    let senders = args.send.options().start(model)?;
-    let mut pacer = facemirror::send::FramePacer::default();
+    let mut outputs = Outputs::open(args, &scene)?;
     let bar = if args.quiet {
         indicatif::ProgressBar::hidden()
     } else {
         indicatif::ProgressBar::new(source.len_hint().unwrap_or(0) as u64)
     };
-    let (mut failed, mut total, mut tracked) = (0, 0, 0usize);
-    let mut reader_gone = false;
+    let run = track_frames(
+        &mut *source,
+        &mut tracker,
+        &scene,
+        &mut outputs,
+        &stop,
+        &bar,
+    )?;
+    bar.finish_and_clear();
+    let finished = outputs.finish(&scene, &tracker, run.tracked, &args.input, run.reader_gone);
+    conclude(
+        args,
+        &run,
+        finished,
+        stop.load(Ordering::Relaxed),
+        announced,
+    )
+}
+
+/// What the loop over the frames saw.
+struct FramesRun {
+    total: usize,
+    failed: usize,
+    tracked: usize,
+    /// The reader of the rows on standard output went away.
+    reader_gone: bool,
+}
+
+/// Tracks every frame (until the end, a signal, or the rows' reader leaving) and hands
+/// each to the outputs.
+fn track_frames(
+    source: &mut (dyn FrameSource + Send),
+    tracker: &mut Tracker,
+    scene: &HeadScene,
+    outputs: &mut Outputs,
+    stop: &AtomicBool,
+    bar: &indicatif::ProgressBar,
+) -> Result<FramesRun, TrackCmdError> {
+    let mut run = FramesRun {
+        total: 0,
+        failed: 0,
+        tracked: 0,
+        reader_gone: false,
+    };
     while let Some(frame) = source.next_frame() {
-        if stopped() {
+        if stop.load(Ordering::Relaxed) {
             break;
         }
-        total += 1;
+        run.total += 1;
         bar.inc(1);
         let frame = match frame {
             Ok(f) => f,
             Err(e) => {
                 bar.suspend(|| eprintln!("facemirror: {}", facemirror::fileio::error_line(&e)));
-                failed += 1;
+                run.failed += 1;
                 continue;
             }
         };
         let result = tracker.process(&to_gray(&frame.image), frame.index, frame.timestamp);
-        tracked += result.success as usize;
+        run.tracked += result.success as usize;
         let done = FrameDone {
             frame: &frame,
             result: &result,
             calibrated: tracker.calibrated,
         };
-        if let Err(e) = rows.frame(model, &done) {
+        match outputs.frame(scene, &done, stop, bar) {
+            Ok(()) => {}
             // The reader of standard output went away (`| head`): the other outputs
             // are finished with the frames it got.
-            if facemirror::fileio::is_closed_pipe(&e) {
-                reader_gone = true;
-                total -= 1;
+            Err(e) if facemirror::fileio::is_closed_pipe(&e) => {
+                run.reader_gone = true;
+                run.total -= 1;
                 break;
             }
-            return Err(e);
-        }
-        if let Some(p) = &mut performance {
-            p.frame(&done);
-        }
-        if !senders.is_empty() {
-            // A receiver is to see the video's own times: wait until the frame is due, a
-            // little at a time so that a signal still ends the run at once.
-            loop {
-                let wait = pacer.wait_for(frame.timestamp);
-                if wait.is_zero() || stopped() {
-                    break;
-                }
-                std::thread::sleep(wait.min(std::time::Duration::from_millis(50)));
-            }
-            let size = frame.image.dimensions();
-            senders.offer(&facemirror::send::FaceFrame::new(
-                &result,
-                done.calibrated,
-                size,
-            ));
-            for p in senders.new_problems() {
-                bar.suspend(|| eprintln!("facemirror: {p}"));
-            }
-        }
-        if let Some(v) = &mut video {
-            v.frame(&scene, &done)?;
-        }
-        if let Some(s) = &mut shots {
-            s.frame(&done)?;
+            Err(e) => return Err(e),
         }
     }
-    bar.finish_and_clear();
-    // Every output is finished, even after another failed: the first error is the one
-    // reported.
-    let mut written: Vec<String> = Vec::new();
-    let mut first_error: Option<TrackCmdError> = None;
-    let mut note = |r: Result<Option<PathBuf>, TrackCmdError>| match r {
-        Ok(Some(p)) => written.push(p.display().to_string()),
-        Ok(None) => {}
-        Err(e) => {
-            first_error.get_or_insert(e);
-        }
-    };
-    match rows.finish() {
-        Err(e) if reader_gone && facemirror::fileio::is_closed_pipe(&e) => {}
-        r => note(r),
-    }
-    if let Some(v) = video {
-        note(v.finish(tracked, &args.input).map(Some));
-    }
-    if let Some(p) = performance {
-        note(p.finish(&scene, &tracker, &args.input).map(Some));
-    }
-    if let Some(s) = shots {
-        written.push(s.finish());
-    }
-    let sent_stopped = senders
-        .finish()
-        .into_iter()
-        .filter_map(|s| s.problem)
-        .find(|p| p.stopped());
-    if stopped() {
-        let mut what = written.join(", ");
-        if what.is_empty() {
-            what = "the rows on standard output".into();
-        }
+    Ok(run)
+}
+
+/// The run's ending: what was written, and the first thing that went wrong.
+fn conclude(
+    args: &TrackArgs,
+    run: &FramesRun,
+    finished: Finished,
+    stopped: bool,
+    announced: Option<usize>,
+) -> Result<(), TrackCmdError> {
+    let Finished {
+        written,
+        first_error,
+        send_stopped,
+    } = finished;
+    if stopped {
         if let Some(e) = first_error {
             eprintln!("facemirror: error: {}", facemirror::fileio::error_line(&e));
         }
+        let what = match written.is_empty() {
+            true => "the rows on standard output".to_string(),
+            false => written.join(", "),
+        };
         return Err(TrackCmdError::Interrupted {
-            frames: total,
+            frames: run.total,
             written: what,
         });
     }
     if let Some(e) = first_error {
         return Err(e);
     }
-    if reader_gone {
+    if run.reader_gone {
         // Quiet, as any command whose reader leaves, unless other outputs were cut short.
         return match written.is_empty() {
             true => Ok(()),
             false => Err(TrackCmdError::ReaderGone {
-                frames: total,
+                frames: run.total,
                 written: written.join(", "),
             }),
         };
     }
-    if failed > 0 {
+    if run.failed > 0 {
         return Err(TrackCmdError::SomeFailed(facemirror::fileio::SomeFailed {
-            failed,
-            total,
+            failed: run.failed,
+            total: run.total,
             what: "frames",
         }));
     }
-    if let Some(p) = sent_stopped {
+    if let Some(p) = send_stopped {
         return Err(TrackCmdError::NotSent(p));
     }
     if let Some(expected) = announced {
-        let lacking = expected.saturating_sub(total);
+        let lacking = expected.saturating_sub(run.total);
         // Containers round their frame count; a frame or two short is not a cut.
         if lacking > 2 && lacking * 100 > expected {
             return Err(TrackCmdError::ShortVideo {
                 path: args.input.clone(),
-                got: total,
+                got: run.total,
                 expected,
                 lacking,
             });

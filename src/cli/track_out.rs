@@ -1,6 +1,6 @@
 //! `track`'s outputs, each a small type fed every frame and finished once: the rows (CSV
 //! or JSON lines), the head screenshots, the rendered video, the animated glTF and the
-//! senders. A run that ends early (a signal, an error) finishes or drops each of them,
+//! senders, bundled in [`Outputs`]. A run that ends early (a signal, an error) finishes or drops each of them,
 //! and a dropped one leaves nothing behind.
 
 use std::io::Write;
@@ -17,7 +17,130 @@ use facemirror::scene::HeadScene;
 use facemirror::track::{TrackResult, Tracker};
 use facemirror::video_out::{FrameComposer, VideoWriter};
 
-use super::track::TrackCmdError;
+use super::track::{TrackArgs, TrackCmdError};
+
+/// Every output of one run, fed each frame and finished together.
+pub struct Outputs {
+    rows: Rows,
+    shots: Option<Screenshots>,
+    video: Option<RenderVideo>,
+    performance: Option<Performance>,
+    senders: facemirror::send::Senders,
+    pacer: facemirror::send::FramePacer,
+}
+
+/// What finishing the outputs gave: the files written, the first failure, and a sender
+/// that could send nothing.
+pub struct Finished {
+    pub written: Vec<String>,
+    pub first_error: Option<TrackCmdError>,
+    pub send_stopped: Option<facemirror::send::SendProblem>,
+}
+
+impl Outputs {
+    /// Opens what `args` asks for (the rows' header is written at once).
+    pub fn open(args: &TrackArgs, scene: &HeadScene) -> Result<Self, TrackCmdError> {
+        let model = &scene.model;
+        Ok(Outputs {
+            rows: Rows::open(args.out.as_deref(), args.json, model)?,
+            shots: match &args.screenshots {
+                Some(d) => Some(Screenshots::new(scene, d, args.every)?),
+                None => None,
+            },
+            video: args
+                .render_video
+                .as_ref()
+                .map(|p| RenderVideo::new(p, args.side_by_side)),
+            performance: args.gltf.as_ref().map(|p| Performance::new(p, model)),
+            senders: args.send.options().start(model)?,
+            pacer: Default::default(),
+        })
+    }
+
+    /// Hands one tracked frame to every output; senders wait until the frame is due (a
+    /// little at a time, so that a signal in `stop` still ends the run at once).
+    pub fn frame(
+        &mut self,
+        scene: &HeadScene,
+        done: &FrameDone,
+        stop: &std::sync::atomic::AtomicBool,
+        bar: &indicatif::ProgressBar,
+    ) -> Result<(), TrackCmdError> {
+        self.rows.frame(&scene.model, done)?;
+        if let Some(p) = &mut self.performance {
+            p.frame(done);
+        }
+        if !self.senders.is_empty() {
+            loop {
+                let wait = self.pacer.wait_for(done.frame.timestamp);
+                if wait.is_zero() || stop.load(std::sync::atomic::Ordering::Relaxed) {
+                    break;
+                }
+                std::thread::sleep(wait.min(std::time::Duration::from_millis(50)));
+            }
+            let size = done.frame.image.dimensions();
+            self.senders.offer(&facemirror::send::FaceFrame::new(
+                done.result,
+                done.calibrated,
+                size,
+            ));
+            for p in self.senders.new_problems() {
+                bar.suspend(|| eprintln!("facemirror: {p}"));
+            }
+        }
+        if let Some(v) = &mut self.video {
+            v.frame(scene, done)?;
+        }
+        if let Some(s) = &mut self.shots {
+            s.frame(done)?;
+        }
+        Ok(())
+    }
+
+    /// Finishes every output, even after another failed.
+    pub fn finish(
+        self,
+        scene: &HeadScene,
+        tracker: &Tracker,
+        tracked: usize,
+        input: &Path,
+        reader_gone: bool,
+    ) -> Finished {
+        let mut written: Vec<String> = Vec::new();
+        let mut first_error: Option<TrackCmdError> = None;
+        let mut note = |r: Result<Option<PathBuf>, TrackCmdError>| match r {
+            Ok(Some(p)) => written.push(p.display().to_string()),
+            Ok(None) => {}
+            Err(e) => {
+                first_error.get_or_insert(e);
+            }
+        };
+        match self.rows.finish() {
+            Err(e) if reader_gone && facemirror::fileio::is_closed_pipe(&e) => {}
+            r => note(r),
+        }
+        if let Some(v) = self.video {
+            note(v.finish(tracked, input).map(Some));
+        }
+        if let Some(p) = self.performance {
+            note(p.finish(scene, tracker, input).map(Some));
+        }
+        if let Some(s) = self.shots {
+            written.push(s.finish());
+        }
+        let send_stopped = self
+            .senders
+            .finish()
+            .into_iter()
+            .filter_map(|s| s.problem)
+            .find(|p| p.stopped());
+        Finished {
+            written,
+            first_error,
+            send_stopped,
+        }
+    }
+}
 
 /// What every output is told of a frame.
 pub struct FrameDone<'a> {
@@ -269,8 +392,8 @@ impl RenderVideo {
                 Ok(self.path)
             }
             _ => Err(TrackCmdError::NoFace {
-                path: input.to_path_buf(),
-                what: "the video is".into(),
+                output: self.path,
+                input: input.to_path_buf(),
             }),
         }
     }
@@ -319,8 +442,8 @@ impl Performance {
     ) -> Result<PathBuf, TrackCmdError> {
         if self.tracked == 0 {
             return Err(TrackCmdError::NoFace {
-                path: input.to_path_buf(),
-                what: "the glTF is".into(),
+                output: self.path,
+                input: input.to_path_buf(),
             });
         }
         let mut base = scene.model.neutral_params();

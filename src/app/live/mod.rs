@@ -7,6 +7,7 @@
 //! right drag (or shift + left) pans, the wheel zooms; `R` resets the view, `W` cycles
 //! the wireframe, `S` saves a screenshot of the window, `Esc`/`Q` quits.
 
+mod headless;
 mod mirror;
 mod ui;
 
@@ -106,7 +107,7 @@ pub enum LiveError {
 }
 
 /// Opens the live window. Without a display it says so and shows what the tracker does
-/// on a photo instead (see [`super::headless::fallback`]).
+/// on a photo instead (see [`headless::fallback`]).
 pub fn run_live(data: &DataDirs, args: &LiveOptions) -> Result<(), LiveError> {
     let started = std::time::SystemTime::now();
     // Checked now: the run's stats and screenshot are written when it ends.
@@ -145,7 +146,7 @@ pub fn run_live(data: &DataDirs, args: &LiveOptions) -> Result<(), LiveError> {
         Ok(l) => l,
         Err(why) => {
             let scene = scene.subdivided(args.look.levels());
-            return super::headless::fallback(data, &scene, &landmarker, args, &why);
+            return headless::fallback(data, &scene, &landmarker, args, &why);
         }
     };
     let source = match &args.input {

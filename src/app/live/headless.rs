@@ -5,7 +5,7 @@
 
 use std::path::{Path, PathBuf};
 
-use super::live::{LiveError, LiveOptions};
+use super::{LiveError, LiveOptions};
 use crate::capture::{list_cameras, open_input};
 use crate::data::DataDirs;
 use crate::render::{render_image, Gpu, OrbitCamera, SnapshotOptions};
@@ -111,5 +111,5 @@ pub fn fallback(
 }
 
 fn save(img: image::DynamicImage, path: &Path) -> Result<(), LiveError> {
-    Ok(super::window::save_screenshot(img, path)?)
+    Ok(crate::app::window::save_screenshot(img, path)?)
 }
