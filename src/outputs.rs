@@ -243,9 +243,12 @@ fn check_file(
     }
     if !extensions.is_empty() && !extensions.iter().any(|e| has_extension(path, e)) {
         let list: Vec<String> = extensions.iter().map(|e| format!(".{e}")).collect();
+        let choices = match list.split_last() {
+            Some((last, rest)) if !rest.is_empty() => format!("{} or {last}", rest.join(", ")),
+            _ => list.join(""),
+        };
         return Err(format!(
-            "the format is chosen by the extension: use {}",
-            list.join(" or ")
+            "the format is chosen by the extension: use {choices}"
         ));
     }
     // The temporary goes beside the file the path resolves to (a link is kept).
@@ -297,6 +300,12 @@ fn probe_writable(folder: &Path) -> Result<(), String> {
             let _ = std::fs::remove_file(&probe);
             Ok(())
         }
+        // An existing folder that cannot take a file: a read-only mount, or a kernel
+        // folder such as /proc (which answers "no such file").
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Err(format!(
+            "its folder {} is not writable: no file can be made in it",
+            folder.display()
+        )),
         Err(e) => Err(format!(
             "its folder {} is not writable: {e}",
             folder.display()
