@@ -1027,3 +1027,32 @@ fn train_asm_trains_the_stages_its_steps_name() {
     assert_eq!(model.stages.len(), 2);
     assert_eq!(model.stages[0].step, 2.0);
 }
+
+#[test]
+fn an_installed_binary_finds_its_landmark_models_built_in() {
+    // A copy far from any assets/ folder, run from where it lies, as `cargo install`
+    // leaves it.
+    let dir = std::env::temp_dir().join(format!("fm-installed-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let exe = dir.join("facemirror");
+    std::fs::copy(env!("CARGO_BIN_EXE_facemirror"), &exe).unwrap();
+    let photo = common::data().find("photos/codait_bryan.jpg", "").unwrap();
+    let photo = std::fs::canonicalize(photo).unwrap();
+    let out = Command::new(&exe)
+        .current_dir(&dir)
+        .env_remove("FACEMIRROR_ASM")
+        .env_remove("FACEMIRROR_CNN")
+        .arg("landmarks")
+        .arg(&photo)
+        .output()
+        .unwrap();
+    let _ = std::fs::remove_dir_all(&dir);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let line: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(line["faces"][0]["points"].as_array().unwrap().len(), 68);
+}

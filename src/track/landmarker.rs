@@ -1,7 +1,7 @@
 //! Faces and their 68 landmarks in one image: the detector chain, then the ASM from each
 //! box.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use image::{GrayImage, RgbImage};
@@ -23,8 +23,6 @@ pub enum LandmarkerError {
     Model(#[from] ModelFileError),
     #[error(transparent)]
     Cascade(#[from] CascadeError),
-    #[error("no landmark model found (looked for {0}); train one with `facemirror train-asm` (the ASM) or `python3 tools/train_cnn.py` (the network)")]
-    NoModel(String),
 }
 
 /// One face found in an image.
@@ -57,7 +55,9 @@ pub struct FaceLandmarker {
 /// Loads the landmark model: with `path`, the model in that file — an ASM file alone (the
 /// ridge stages place the points, as before the network), or a network file in front of
 /// the default ASM; with `$FACEMIRROR_ASM`, that ASM alone; otherwise the first of
-/// [`default_model_paths`] that exists with the first of [`default_cnn_paths`] in front.
+/// [`default_model_paths`] that exists with the first of [`default_cnn_paths`] in front,
+/// and where none exists the copies built into the program (so an installed binary
+/// works from any folder).
 /// With a network, the points are the mean of the network's and the ridge stages' from
 /// the network's similarity ([`AsmModel::blend_ridge`]).
 pub fn load_model(path: Option<&std::path::Path>) -> Result<AsmModel, LandmarkerError> {
@@ -65,7 +65,7 @@ pub fn load_model(path: Option<&std::path::Path>) -> Result<AsmModel, Landmarker
         if !LandmarkCnn::is_network_file(p) {
             return Ok(AsmModel::load(p)?);
         }
-        let mut model = first_existing(&default_model_paths(), AsmModel::load)?;
+        let mut model = default_asm()?;
         model.cnn = Some(LandmarkCnn::load(p)?);
         model.blend_ridge = true;
         return Ok(model);
@@ -75,26 +75,35 @@ pub fn load_model(path: Option<&std::path::Path>) -> Result<AsmModel, Landmarker
     if let Some(p) = std::env::var_os("FACEMIRROR_ASM") {
         return Ok(AsmModel::load(std::path::Path::new(&p))?);
     }
-    let mut model = first_existing(&default_model_paths(), AsmModel::load)?;
-    model.cnn = Some(first_existing(&default_cnn_paths(), LandmarkCnn::load)?);
+    let mut model = default_asm()?;
+    model.cnn = Some(first_existing(
+        &default_cnn_paths(),
+        LandmarkCnn::load,
+        || LandmarkCnn::from_bytes(EMBEDDED_CNN, Path::new("(built in) assets/cnn68.bin")),
+    )?);
     model.blend_ridge = true;
     Ok(model)
 }
 
-/// Loads the first of `candidates` that is a file, or says where it looked.
+/// The committed models, built into the program for when no file is found.
+const EMBEDDED_ASM: &[u8] = include_bytes!("../../assets/asm68.bin");
+const EMBEDDED_CNN: &[u8] = include_bytes!("../../assets/cnn68.bin");
+
+fn default_asm() -> Result<AsmModel, LandmarkerError> {
+    first_existing(&default_model_paths(), AsmModel::load, || {
+        AsmModel::from_bytes(EMBEDDED_ASM, Path::new("(built in) assets/asm68.bin"))
+    })
+}
+
+/// Loads the first of `candidates` that is a file, else the built-in copy.
 fn first_existing<T>(
     candidates: &[PathBuf],
-    load: impl Fn(&std::path::Path) -> Result<T, ModelFileError>,
+    load: impl Fn(&Path) -> Result<T, ModelFileError>,
+    built_in: impl Fn() -> Result<T, ModelFileError>,
 ) -> Result<T, LandmarkerError> {
     match candidates.iter().find(|p| p.is_file()) {
         Some(p) => Ok(load(p)?),
-        None => Err(LandmarkerError::NoModel(
-            candidates
-                .iter()
-                .map(|p| p.display().to_string())
-                .collect::<Vec<_>>()
-                .join(", "),
-        )),
+        None => Ok(built_in()?),
     }
 }
 
