@@ -8,7 +8,7 @@ use facemirror::asm::bounding_box;
 use facemirror::asm::AsmFit;
 use facemirror::candide::{CandideModel, Params};
 use facemirror::fit::{CandideFitter, FitSettings};
-use facemirror::track::{FaceLandmarker, TrackResult, Tracker, TrackerSettings};
+use facemirror::track::{FaceLandmarker, FoundFace, TrackResult, Tracker, TrackerSettings};
 
 /// A face 250 px/unit in a 640×480 frame, with the given jaw drop.
 fn face(model: &CandideModel, jaw: f32) -> Params {
@@ -53,7 +53,10 @@ fn run(
                 points: points.clone(),
             };
             t.process_landmarks(
-                Some((bounding_box(&points), fit)),
+                Some(FoundFace {
+                    face_box: bounding_box(&points),
+                    fit,
+                }),
                 i as u64,
                 i as f64 / 30.0,
             )

@@ -10,5 +10,5 @@ pub use landmarker::{
     ACCEPT_CONFIDENCE, ROLLS, SETTLE_TURN_DEG,
 };
 pub use one_euro::{OneEuroFilter, OneEuroSettings};
-pub use tracker::{StageTimes, TrackResult, TrackState, Tracker, TrackerSettings};
+pub use tracker::{FoundFace, StageTimes, TrackResult, TrackState, Tracker, TrackerSettings};
 pub use wear::{face_texture, fit_photo, texel_of};

@@ -104,6 +104,22 @@ impl TrackerSettings {
     }
 }
 
+/// A face a search found: the box it was found in (image pixels) and the points.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FoundFace {
+    pub face_box: Rect,
+    pub fit: AsmFit,
+}
+
+/// What a frame reports, found or held.
+struct Reported {
+    success: bool,
+    confidence: f64,
+    points: Vec<[f64; 2]>,
+    face_box: Option<Rect>,
+    params: Params,
+}
+
 /// Milliseconds spent per stage on one frame.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct StageTimes {
@@ -265,10 +281,10 @@ impl<'a> Tracker<'a> {
         boxes: &[Rect],
         cascade: usize,
         ms: &mut StageTimes,
-    ) -> Option<(Rect, AsmFit)> {
+    ) -> Option<FoundFace> {
         let model = &self.landmarker.model;
         let t = Instant::now();
-        let mut best: Option<(Rect, AsmFit)> = None;
+        let mut best: Option<FoundFace> = None;
         // The largest boxes first; at most two are searched.
         let mut boxes = boxes.to_vec();
         boxes.sort_by_key(|r| -r.area());
@@ -282,15 +298,22 @@ impl<'a> Tracker<'a> {
             let fit = model.search(&frame.pyr, &start, 0);
             if best
                 .as_ref()
-                .is_none_or(|b| fit.confidence > b.1.confidence)
+                .is_none_or(|b| fit.confidence > b.fit.confidence)
             {
-                best = Some((image_box, fit));
+                best = Some(FoundFace {
+                    face_box: image_box,
+                    fit,
+                });
             }
         }
         // Once more from the found shape's similarity, as the next frame will search:
         // a detector's box is a rougher start, and a still face should not move
         // between its first frame and its second.
-        if let Some((r, mut fit)) = best.take() {
+        if let Some(FoundFace {
+            face_box: r,
+            mut fit,
+        }) = best.take()
+        {
             for _ in 0..ACQUIRE_REFINEMENTS {
                 let again = model.search(&frame.pyr, &model.start_from_shape(&fit.points), 0);
                 if again.confidence < 0.9 * fit.confidence {
@@ -298,7 +321,7 @@ impl<'a> Tracker<'a> {
                 }
                 fit = again;
             }
-            best = Some((r, fit));
+            best = Some(FoundFace { face_box: r, fit });
         }
         ms.landmarks += t.elapsed().as_secs_f64() * 1e3;
         best
@@ -310,7 +333,7 @@ impl<'a> Tracker<'a> {
     /// copy reduced to at most 320 pixels across. With the default rolls (±18°, ±34°) a
     /// face rolled up to about ±40° is found within four frames, and no frame pays for
     /// more than about one upright scan.
-    fn scan(&mut self, frame: &mut FrameImages, ms: &mut StageTimes) -> Option<(Rect, AsmFit)> {
+    fn scan(&mut self, frame: &mut FrameImages, ms: &mut StageTimes) -> Option<FoundFace> {
         let k = self.scan_slot;
         self.scan_slot = self.scan_slot.wrapping_add(1);
         let turned = k % 2 == 1 && !self.settings.scan_rolls.is_empty();
@@ -349,12 +372,12 @@ impl<'a> Tracker<'a> {
                 found.push((view, r));
             }
         }
-        let mut best: Option<(Rect, AsmFit)> = None;
+        let mut best: Option<FoundFace> = None;
         for (view, r) in &found {
             if let Some(f) = self.search_boxes(frame, Some(view), &[*r], 0, ms) {
                 if best
                     .as_ref()
-                    .is_none_or(|b| f.1.confidence > b.1.confidence)
+                    .is_none_or(|b| f.fit.confidence > b.fit.confidence)
                 {
                     best = Some(f);
                 }
@@ -369,7 +392,7 @@ impl<'a> Tracker<'a> {
         frame: &mut FrameImages,
         shape: &[[f64; 2]],
         ms: &mut StageTimes,
-    ) -> Option<(Rect, AsmFit)> {
+    ) -> Option<FoundFace> {
         let model = &self.landmarker.model;
         let t = Instant::now();
         let sim = align(&model.reference, shape);
@@ -424,7 +447,7 @@ impl<'a> Tracker<'a> {
     /// result: smoothing, the fit and the state follow as in [`Self::process`].
     pub fn process_landmarks(
         &mut self,
-        found: Option<(Rect, AsmFit)>,
+        found: Option<FoundFace>,
         frame: u64,
         timestamp: f64,
     ) -> TrackResult {
@@ -442,7 +465,7 @@ impl<'a> Tracker<'a> {
     /// The second half of a frame: the landmarks smoothed, the fit, the state.
     fn follow(
         &mut self,
-        found: Option<(Rect, AsmFit)>,
+        found: Option<FoundFace>,
         state: TrackState,
         frame: u64,
         timestamp: f64,
@@ -451,13 +474,13 @@ impl<'a> Tracker<'a> {
     ) -> TrackResult {
         let good = found
             .as_ref()
-            .filter(|(_, f)| f.confidence >= self.settings.lost_below);
+            .filter(|f| f.fit.confidence >= self.settings.lost_below);
         let dt = self
             .last_time
             .map_or(1.0 / 30.0, |t| (timestamp - t).max(1e-3));
         self.last_time = Some(timestamp);
-        let (success, confidence, points, face_box, params) = match good {
-            Some((r, fit)) => {
+        let reported = match good {
+            Some(FoundFace { face_box: r, fit }) => {
                 let points = self.smooth(&fit.points, dt);
                 let t = Instant::now();
                 let free: Vec<usize> = if self.calibrated {
@@ -484,23 +507,29 @@ impl<'a> Tracker<'a> {
                         self.lost_frames = 0;
                         self.held = res.params.clone();
                         self.gather_calibration(&points);
-                        (true, fit.confidence, points, Some(*r), res.params)
+                        Reported {
+                            success: true,
+                            confidence: fit.confidence,
+                            points,
+                            face_box: Some(*r),
+                            params: res.params,
+                        }
                     }
                     Err(_) => self.lose(fit.confidence),
                 }
             }
-            None => self.lose(found.as_ref().map_or(0.0, |f| f.1.confidence)),
+            None => self.lose(found.as_ref().map_or(0.0, |f| f.fit.confidence)),
         };
         ms.total = start.elapsed().as_secs_f64() * 1e3;
         TrackResult {
             frame,
             timestamp,
-            success,
-            confidence,
+            success: reported.success,
+            confidence: reported.confidence,
             state,
-            points,
-            params,
-            face_box,
+            points: reported.points,
+            params: reported.params,
+            face_box: reported.face_box,
             ms,
         }
     }
@@ -513,28 +542,31 @@ impl<'a> Tracker<'a> {
         frame: &mut FrameImages,
         prev: &[[f64; 2]],
         ms: &mut StageTimes,
-    ) -> Option<(Rect, AsmFit)> {
+    ) -> Option<FoundFace> {
         let model = &self.landmarker.model;
         let t = Instant::now();
         let start = model.start_from_shape(prev);
         let first = self.settings.track_first_stage.min(model.stages.len());
         let fit = model.track_search(&frame.pyr, &start, first);
         ms.landmarks += t.elapsed().as_secs_f64() * 1e3;
-        let mut best = (bounding_box(&fit.points), fit);
+        let mut best = FoundFace {
+            face_box: bounding_box(&fit.points),
+            fit,
+        };
         self.since_verify += 1;
-        if best.1.confidence < self.settings.redetect_below
+        if best.fit.confidence < self.settings.redetect_below
             || self.since_verify >= self.settings.verify_every.max(1)
         {
             self.since_verify = 0;
             if let Some(again) = self.detect_near(frame, prev, ms) {
-                if again.1.confidence > best.1.confidence {
+                if again.fit.confidence > best.fit.confidence {
                     best = again;
                 }
             }
         }
-        if best.1.confidence < self.settings.lost_below {
+        if best.fit.confidence < self.settings.lost_below {
             if let Some(again) = self.scan(frame, ms) {
-                if again.1.confidence > best.1.confidence {
+                if again.fit.confidence > best.fit.confidence {
                     best = again;
                     // A new face: its smoothing starts afresh.
                     self.filter.reset();
@@ -545,7 +577,7 @@ impl<'a> Tracker<'a> {
     }
 
     /// A frame without a face: hold the last pose, ease the AUs toward neutral.
-    fn lose(&mut self, confidence: f64) -> (bool, f64, Vec<[f64; 2]>, Option<Rect>, Params) {
+    fn lose(&mut self, confidence: f64) -> Reported {
         if self.state == TrackState::Track {
             self.state = TrackState::Lost;
             self.lost_frames = 0;
@@ -557,8 +589,13 @@ impl<'a> Tracker<'a> {
         for a in self.held.au.iter_mut() {
             *a *= self.settings.lost_decay;
         }
-        let points = self.reported.clone().unwrap_or_default();
-        (false, confidence, points, self.face_box, self.held.clone())
+        Reported {
+            success: false,
+            confidence,
+            points: self.reported.clone().unwrap_or_default(),
+            face_box: self.face_box,
+            params: self.held.clone(),
+        }
     }
 
     /// The One-Euro filter over the points, speeds in eye-corner distances per second.
