@@ -188,12 +188,7 @@ impl FaceLandmarker {
             timed(0, t);
             let t = Instant::now();
             for r in boxes {
-                let mut start = self.model.start_from_box(rect_f64(r), cascade);
-                let mut face_box = r;
-                if let Some(v) = &view {
-                    start = start.iter().map(|&p| v.to_image(p)).collect();
-                    face_box = v.box_to_image(r);
-                }
+                let (start, face_box) = self.start_from_box(view.as_ref(), r, cascade);
                 let fit = self.search_turned(&pyr, &start, roll);
                 consider(
                     FaceLandmarks {
@@ -216,6 +211,25 @@ impl FaceLandmarker {
             faces,
             detect_ms: times[0],
             landmarks_ms: times[1],
+        }
+    }
+
+    /// Where a search starts from detector box `r` found by cascade `cascade` (in the
+    /// pixels of `view` when it was found in a turned view), and that box in image
+    /// pixels: the one path from a box to a start, for photos and for the tracker.
+    pub fn start_from_box(
+        &self,
+        view: Option<&UprightView>,
+        r: Rect,
+        cascade: usize,
+    ) -> (Vec<[f64; 2]>, Rect) {
+        let start = self.model.start_from_box(rect_f64(r), cascade);
+        match view {
+            Some(v) => (
+                start.iter().map(|&p| v.to_image(p)).collect(),
+                v.box_to_image(r),
+            ),
+            None => (start, r),
         }
     }
 

@@ -18,7 +18,7 @@ use std::time::Instant;
 
 use image::GrayImage;
 
-use super::landmarker::{rect_f64, FaceLandmarker};
+use super::landmarker::FaceLandmarker;
 use super::one_euro::{OneEuroFilter, OneEuroSettings};
 use crate::asm::{align, bounding_box, shape_roll, AsmFit, ImagePyramid};
 use crate::candide::Params;
@@ -289,12 +289,7 @@ impl<'a> Tracker<'a> {
         let mut boxes = boxes.to_vec();
         boxes.sort_by_key(|r| -r.area());
         for r in boxes.into_iter().take(2) {
-            let mut start = model.start_from_box(rect_f64(r), cascade);
-            let mut image_box = r;
-            if let Some(v) = view {
-                start = start.iter().map(|&p| v.to_image(p)).collect();
-                image_box = v.box_to_image(r);
-            }
+            let (start, image_box) = self.landmarker.start_from_box(view, r, cascade);
             let fit = model.search(&frame.pyr, &start, 0);
             if best
                 .as_ref()
