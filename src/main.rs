@@ -94,15 +94,16 @@ fn main() -> ExitCode {
     }
 }
 
-/// Without `XDG_RUNTIME_DIR` (a headless run, a service) Mesa's device-select Vulkan
-/// layer asks libwayland for a display anyway, and libwayland prints "error:
-/// XDG_RUNTIME_DIR is invalid" once per Vulkan instance: lines that say nothing about
-/// the run. The layer only orders adapters, which wgpu does itself. Set before any
-/// thread starts, so no other thread reads the environment meanwhile.
+/// Without a usable `XDG_RUNTIME_DIR` (a headless run, a service, a folder that is
+/// gone) Mesa's device-select Vulkan layer asks libwayland for a display anyway, and
+/// libwayland prints "error: XDG_RUNTIME_DIR is invalid" once per Vulkan instance: lines
+/// that say nothing about the run. The layer only orders adapters, which wgpu does
+/// itself. Set before any thread starts, so no other thread reads the environment
+/// meanwhile.
 fn quiet_vulkan_layers() {
-    if std::env::var_os("XDG_RUNTIME_DIR").is_none()
-        && std::env::var_os("NODEVICE_SELECT").is_none()
-    {
+    let runtime_dir = std::env::var_os("XDG_RUNTIME_DIR").map(PathBuf::from);
+    let usable = runtime_dir.is_some_and(|d| d.is_dir());
+    if !usable && std::env::var_os("NODEVICE_SELECT").is_none() {
         std::env::set_var("NODEVICE_SELECT", "1");
     }
 }

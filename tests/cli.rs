@@ -1056,3 +1056,22 @@ fn an_installed_binary_finds_its_landmark_models_built_in() {
     let line: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(line["faces"][0]["points"].as_array().unwrap().len(), 68);
 }
+
+#[test]
+fn a_headless_run_prints_no_library_chatter_about_xdg_runtime_dir() {
+    let d = scratch("xdg");
+    for runtime_dir in [None, Some("/nonexistent/xdg")] {
+        let mut cmd = Command::new(env!("CARGO_BIN_EXE_facemirror"));
+        cmd.args(["render", "--size", "64x64", "--out"])
+            .arg(d.join("head.png"))
+            .env_remove("WAYLAND_DISPLAY");
+        match runtime_dir {
+            Some(r) => cmd.env("XDG_RUNTIME_DIR", r),
+            None => cmd.env_remove("XDG_RUNTIME_DIR"),
+        };
+        let out = cmd.output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(out.status.success(), "{runtime_dir:?}: {err}");
+        assert!(!err.contains("XDG_RUNTIME_DIR"), "{runtime_dir:?}: {err}");
+    }
+}
