@@ -790,7 +790,7 @@ fn failed_writes_are_errors_and_a_closed_pipe_is_quiet() {
     let o = d.join("x");
     assert_fails_with(
         &["render", "--size", "32x32", "--out", o.to_str().unwrap()],
-        ".png or .jpg",
+        ".png, .jpg or .jpeg",
     );
     // A device is written through (never renamed over), where the format is one stream.
     assert_fails_with(

@@ -280,3 +280,53 @@ fn the_viewer_window_shows_what_render_draws() {
     let head = got.pixels().filter(|p| p.0[..3] != bg.0[..3]).count();
     assert!(head * 10 > (w * h) as usize, "only {head} pixels of head");
 }
+
+/// A signal quits the live window as its close button does: the screenshot on exit and
+/// the stats are written, one line says so, and the status is 1.
+#[test]
+fn a_signal_quits_the_live_window_with_its_outputs_written() {
+    let xvfb = Xvfb::start();
+    let clip = common::data().find("video/talking_cap12.mp4", "").unwrap();
+    let dir = common::TestDir::new("window-signal");
+    let (stats, shot) = (dir.join("stats.json"), dir.join("shot.png"));
+    let mut child = Command::new(env!("CARGO_BIN_EXE_facemirror"))
+        .args(["live", "--input"])
+        .arg(&clip)
+        .arg("--stats")
+        .arg(&stats)
+        .arg("--screenshot-on-exit")
+        .arg(&shot)
+        .env("DISPLAY", &xvfb.display)
+        .env_remove("WAYLAND_DISPLAY")
+        .env("XDG_RUNTIME_DIR", runtime_dir())
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Long enough for the window to be up and tracking.
+    std::thread::sleep(Duration::from_secs(12));
+    // SAFETY: kill(2) on the child this test started.
+    assert_eq!(unsafe { libc::kill(child.id() as i32, libc::SIGTERM) }, 0);
+    let deadline = std::time::Instant::now() + Duration::from_secs(60);
+    let status = loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            break s;
+        }
+        assert!(
+            std::time::Instant::now() < deadline,
+            "the window did not quit"
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    };
+    let mut err = String::new();
+    std::io::Read::read_to_string(&mut child.stderr.take().unwrap(), &mut err).unwrap();
+    assert_eq!(status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("stopped by a signal") && err.contains("stats.json"),
+        "{err}"
+    );
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&stats).unwrap()).unwrap();
+    assert!(json["results_from_tracker"].as_u64().unwrap() > 0, "{json}");
+    check_live_screenshot(&shot);
+}
