@@ -120,6 +120,13 @@ pub enum TrackCmdError {
 
 /// `facemirror track`.
 pub fn run(args: &TrackArgs, data: &DataDirs) -> Result<(), TrackCmdError> {
+    // SIGINT, SIGTERM and SIGHUP (the terminal closed) end the loop between frames, and
+    // every output is finished with the frames so far; taken from the start, so that a
+    // signal while the models load ends the run the same way.
+    let stop = Arc::new(AtomicBool::new(false));
+    for signal in [SIGINT, SIGTERM, SIGHUP] {
+        signal_hook::flag::register(signal, stop.clone()).map_err(TrackCmdError::Signals)?;
+    }
     let _outputs = check_outputs(args)?;
     let mut source = open_input(&args.input, args.fps)?;
     // Only a video announces its length; a folder holds what it holds.
@@ -137,12 +144,6 @@ pub fn run(args: &TrackArgs, data: &DataDirs) -> Result<(), TrackCmdError> {
     let fitter = CandideFitter::new(model, FitSettings::new(model));
     let settings = TrackerSettings::new(!args.no_smoothing, args.calibrate);
     let mut tracker = Tracker::new(&landmarker, &fitter, model.neutral_params(), settings);
-    // SIGINT, SIGTERM and SIGHUP (the terminal closed) end the loop between frames, and
-    // every output is finished with the frames so far.
-    let stop = Arc::new(AtomicBool::new(false));
-    for signal in [SIGINT, SIGTERM, SIGHUP] {
-        signal_hook::flag::register(signal, stop.clone()).map_err(TrackCmdError::Signals)?;
-    }
     let mut outputs = Outputs::open(args, &scene)?;
     let bar = if args.quiet {
         indicatif::ProgressBar::hidden()
