@@ -159,3 +159,40 @@ fn procrustes_is_idempotent_and_pca_reconstruction_improves_with_modes() {
     assert!((b[0] - 3.0 * model.variances[0].sqrt()).abs() < 1e-12);
     assert_eq!(to_points(&model.reconstruct(&b)).len(), 68);
 }
+
+/// The calibration's gate: the model's mean face with the lips together is neutral; the
+/// same face with the mouth open, or with one eye shut, is not.
+#[test]
+fn a_neutral_face_is_told_from_an_open_mouth_and_a_closed_eye() {
+    use facemirror::asm::{
+        eye_corner_distance, looks_neutral, mouth_opening, AsmModel, IMAGE_RIGHT_EYE,
+    };
+    let model = AsmModel::load(
+        Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("assets/asm68.bin")
+            .as_path(),
+    )
+    .expect("the committed model");
+    let mut face = model.reference.clone();
+    let d = eye_corner_distance(&face);
+    // Inner lips together.
+    for (u, l) in [(61, 67), (62, 66), (63, 65)] {
+        face[l] = face[u];
+    }
+    assert!(mouth_opening(&face) < 0.01);
+    assert!(looks_neutral(&face), "the mean face, lips together");
+    let mut open = face.clone();
+    for l in [65, 66, 67] {
+        open[l][1] += 0.25 * d;
+    }
+    assert!(
+        mouth_opening(&open) > 0.2 && !looks_neutral(&open),
+        "an open mouth"
+    );
+    let mut wink = face.clone();
+    // The upper lid of one eye brought down onto the lower one.
+    let e = IMAGE_RIGHT_EYE.start;
+    wink[e + 1] = wink[e + 5];
+    wink[e + 2] = wink[e + 4];
+    assert!(!looks_neutral(&wink), "one eye closed");
+}

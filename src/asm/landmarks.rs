@@ -60,6 +60,34 @@ pub fn eye_corner_distance(p: &[[f64; 2]]) -> f64 {
     (p[l][0] - p[r][0]).hypot(p[l][1] - p[r][1]).max(1e-9)
 }
 
+fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
+    (a[0] - b[0]).hypot(a[1] - b[1])
+}
+
+/// The inner-lip gap over the eye-corner distance: about 0.02 closed, 0.1–0.4 open.
+pub fn mouth_opening(p: &[[f64; 2]]) -> f64 {
+    let (top, bottom) = INNER_LIP_MIDDLE;
+    dist(p[top], p[bottom]) / eye_corner_distance(p)
+}
+
+/// An eye's aspect ratio `(|p₁ − p₅| + |p₂ − p₄|) / (2 |p₀ − p₃|)` over its six points
+/// (`eye` is [`IMAGE_LEFT_EYE`] or [`IMAGE_RIGHT_EYE`]): about 0.25–0.3 open, under 0.15
+/// closed.
+pub fn eye_aspect_ratio(p: &[[f64; 2]], eye: std::ops::Range<usize>) -> f64 {
+    let o = eye.start;
+    (dist(p[o + 1], p[o + 5]) + dist(p[o + 2], p[o + 4])) / (2.0 * dist(p[o], p[o + 3]).max(1e-9))
+}
+
+/// Whether a face looks neutral enough to learn its shape from: mouth closed and both
+/// eyes open. On dlib's points of the two webcam clips the mouth opening is at most 0.03
+/// and the smaller eye ratio at least 0.22 in 90 % of the frames; talking opens the mouth
+/// past 0.1, a blink closes an eye below 0.15.
+pub fn looks_neutral(p: &[[f64; 2]]) -> bool {
+    mouth_opening(p) < 0.08
+        && eye_aspect_ratio(p, IMAGE_LEFT_EYE) > 0.17
+        && eye_aspect_ratio(p, IMAGE_RIGHT_EYE) > 0.17
+}
+
 /// The roll of a shape: the angle of its outer-eye-corner line, radians (image axes).
 pub fn shape_roll(p: &[[f64; 2]]) -> f64 {
     let (l, r) = (p[OUTER_EYE_CORNERS.0], p[OUTER_EYE_CORNERS.1]);

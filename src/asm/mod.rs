@@ -18,9 +18,9 @@ pub use cnn::{default_cnn_paths, LandmarkCnn, Layer, LayerKind, CNN_VERSION};
 pub use descriptor::{describe, FloatImage, ImagePyramid, DESCRIPTOR_LEN};
 pub use file::{default_model_paths, ModelFileError, MODEL_VERSION};
 pub use landmarks::{
-    bounding_box, bounds, eye_corner_distance, mirror_shape, nme, normals, point_errors,
-    shape_roll, BROWS, CONTOURS, IMAGE_LEFT_EYE, IMAGE_RIGHT_EYE, INNER_LIP_MIDDLE, JAW_POINTS,
-    MIRROR, N_POINTS, OUTER_EYE_CORNERS,
+    bounding_box, bounds, eye_aspect_ratio, eye_corner_distance, looks_neutral, mirror_shape,
+    mouth_opening, nme, normals, point_errors, shape_roll, BROWS, CONTOURS, IMAGE_LEFT_EYE,
+    IMAGE_RIGHT_EYE, INNER_LIP_MIDDLE, JAW_POINTS, MIRROR, N_POINTS, OUTER_EYE_CORNERS,
 };
 pub use model::{AsmFit, AsmModel, AsmSettings, BoxMap, CascadeMap, FaceBox, Stage, TrainSample};
 pub use pca::{to_points, to_vector, ShapeModel};

@@ -37,6 +37,10 @@ pub struct EvalTrackArgs {
     /// No One-Euro smoothing of the landmarks (the parameters are fitted to them).
     #[arg(long)]
     pub no_smoothing: bool,
+    /// Calibrate the SUs on the first N tracked neutral frames of each clip and hold them,
+    /// as the window and `track` do (0: every frame fits its own SUs).
+    #[arg(long, value_name = "N", default_value_t = 20)]
+    pub calibrate: usize,
     /// Landmark model: a network file (in front of the default ASM) or an ASM file alone
     /// (default: assets/cnn68.bin in front of assets/asm68.bin).
     #[arg(long, value_name = "FILE")]
@@ -65,7 +69,7 @@ pub fn run(args: &EvalTrackArgs, data: &DataDirs) -> Result<(), EvalTrackError> 
     let model = CandideModel::load(&data.candide()?)?;
     let landmarker = FaceLandmarker::new(args.model.as_deref())?;
     let fitter = CandideFitter::new(&model, FitSettings::new(&model));
-    let settings = TrackerSettings::new(!args.no_smoothing, 0);
+    let settings = TrackerSettings::new(!args.no_smoothing, args.calibrate);
     let clips: Vec<(PathBuf, PathBuf)> = match (&args.input, &args.reference) {
         (Some(v), Some(r)) => vec![(v.clone(), r.clone())],
         _ => ["talking_cap12", "moving_capture5"]

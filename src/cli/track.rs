@@ -35,9 +35,10 @@ pub struct TrackArgs {
     /// …every N frames.
     #[arg(long, default_value_t = 30, value_parser = clap::value_parser!(u64).range(1..))]
     pub every: u64,
-    /// Estimate the SUs from the first N tracked frames (a neutral face), then hold them
-    /// (0: every frame fits its own SUs).
-    #[arg(long, value_name = "N", default_value_t = 0)]
+    /// Estimate the SUs from the first N tracked neutral frames (mouth closed, eyes open)
+    /// and hold them, as the window does, so the file shows what the window would (0:
+    /// every frame fits its own SUs).
+    #[arg(long, value_name = "N", default_value_t = 20)]
     pub calibrate: usize,
     /// Frame rate of a folder's frames (for timestamps and smoothing; a video has its own).
     #[arg(long, default_value_t = 30.0, value_parser = crate::cli::parse_fps)]

@@ -20,8 +20,9 @@
 
 use std::path::{Path, PathBuf};
 
+pub use crate::asm::mouth_opening;
 use crate::asm::{
-    eye_corner_distance, nme, BROWS, IMAGE_LEFT_EYE, IMAGE_RIGHT_EYE, INNER_LIP_MIDDLE,
+    eye_aspect_ratio, eye_corner_distance, nme, BROWS, IMAGE_LEFT_EYE, IMAGE_RIGHT_EYE,
     OUTER_EYE_CORNERS,
 };
 
@@ -116,23 +117,9 @@ pub fn parse_reference(text: &str) -> Result<Vec<ReferenceFrame>, (usize, String
     Ok(out)
 }
 
-fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
-    (a[0] - b[0]).hypot(a[1] - b[1])
-}
-
-/// The inner-lip gap over the eye-corner distance.
-pub fn mouth_opening(p: &[[f64; 2]]) -> f64 {
-    let (top, bottom) = INNER_LIP_MIDDLE;
-    dist(p[top], p[bottom]) / eye_corner_distance(p)
-}
-
 /// Minus the mean eye aspect ratio of both eyes.
 pub fn eye_closure(p: &[[f64; 2]]) -> f64 {
-    let ear = |o: usize| {
-        (dist(p[o + 1], p[o + 5]) + dist(p[o + 2], p[o + 4]))
-            / (2.0 * dist(p[o], p[o + 3]).max(1e-9))
-    };
-    -0.5 * (ear(IMAGE_LEFT_EYE.start) + ear(IMAGE_RIGHT_EYE.start))
+    -0.5 * (eye_aspect_ratio(p, IMAGE_LEFT_EYE) + eye_aspect_ratio(p, IMAGE_RIGHT_EYE))
 }
 
 /// Mean height of the brows above the eyes, along the face's up axis, over the

@@ -260,6 +260,11 @@ impl<'a> Tracker<'a> {
         let Some(c) = &mut self.calibration else {
             return;
         };
+        // A shape is learnt from a neutral face: an open mouth or a blink would be taken
+        // for the person's shape and held.
+        if !crate::asm::looks_neutral(points) {
+            return;
+        }
         c.frames.push(points.to_vec());
         if c.frames.len() < c.wanted {
             return;
