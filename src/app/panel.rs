@@ -257,6 +257,18 @@ pub fn show(ui: &mut egui::Ui, state: &mut PanelState, view: &PanelView) -> Vec<
             {
                 actions.push(PanelAction::Calibrate);
             }
+            // Calibration takes only neutral frames: say why it is not counting.
+            let waiting = result.is_some_and(|r| {
+                r.calibration.is_some()
+                    && r.result.success
+                    && !crate::asm::looks_neutral(&r.result.points)
+            });
+            if waiting {
+                ui.colored_label(
+                    egui::Color32::from_rgb(230, 170, 60),
+                    "waiting for a neutral face: mouth closed, eyes open",
+                );
+            }
             if ui
                 .button("Wear my face")
                 .on_hover_text("Project the current camera frame onto the head's texture")
