@@ -232,12 +232,7 @@ impl Drop for AtomicFile {
 /// regular file (a device such as `/dev/stdout`, a FIFO) is written in place: renaming over
 /// it would replace the device.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> io::Result<()> {
-    if is_special(path) {
-        let mut f = open_special(path)?;
-        f.write_all(bytes)?;
-        return f.flush();
-    }
-    let mut f = AtomicFile::create(path)?;
+    let mut f = OutputFile::create(path)?;
     f.write_all(bytes)?;
     f.commit()
 }

@@ -15,8 +15,6 @@
 //! assert_eq!(size_vint(500), vec![0x41, 0xF4]); // 0b01 marker, then 500
 //! ```
 
-use std::io::{self, Write};
-
 /// `n` as an EBML size: the shortest variable-length integer that holds it (all ones
 /// is reserved for "unknown").
 pub fn size_vint(n: u64) -> Vec<u8> {
@@ -87,12 +85,14 @@ pub fn header(width: u32, height: u32) -> Vec<u8> {
     out
 }
 
-/// Writes one frame's Cluster: its time in microseconds and a SimpleBlock (track 1, no
-/// offset from the cluster's time, a key frame) with `rgba`.
-pub fn write_frame(out: &mut impl Write, time_us: u64, rgba: &[u8]) -> io::Result<()> {
+/// The start of one frame's Cluster, to be followed by the frame's `frame_len` bytes of
+/// RGBA: the cluster's time in microseconds and the head of a SimpleBlock (track 1, no
+/// offset from the cluster's time, a key frame). The pixels are written after it as they
+/// are, not copied in.
+pub fn frame_head(time_us: u64, frame_len: usize) -> Vec<u8> {
     let time = uint(&[0xE7], time_us); // Timestamp
     let block_head = [0x81, 0x00, 0x00, 0x80];
-    let block_len = (block_head.len() + rgba.len()) as u64;
+    let block_len = (block_head.len() + frame_len) as u64;
     let mut simple = vec![0xA3];
     simple.extend(size_vint(block_len));
     let cluster_len = (time.len() + simple.len()) as u64 + block_len;
@@ -101,8 +101,7 @@ pub fn write_frame(out: &mut impl Write, time_us: u64, rgba: &[u8]) -> io::Resul
     head.extend(time);
     head.extend(simple);
     head.extend_from_slice(&block_head);
-    out.write_all(&head)?;
-    out.write_all(rgba)
+    head
 }
 
 /// Frame times in seconds as the stream's microseconds: rounded, and made to rise (a
@@ -160,7 +159,8 @@ mod tests {
         let mut rising = RisingTimes::default();
         for (i, t) in times.iter().enumerate() {
             let rgba = vec![i as u8 * 60; 4 * 2 * 4];
-            write_frame(&mut bytes, rising.next(*t), &rgba).unwrap();
+            bytes.extend(frame_head(rising.next(*t), rgba.len()));
+            bytes.extend(&rgba);
         }
         std::fs::write(&path, bytes).unwrap();
         let out = std::process::Command::new("ffprobe")

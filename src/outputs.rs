@@ -213,7 +213,8 @@ pub fn companion(path: &Path) -> Option<PathBuf> {
     }
 }
 
-fn has_extension(path: &Path, ext: &str) -> bool {
+/// Whether `path` ends in `.ext`, without regard to case.
+pub fn has_extension(path: &Path, ext: &str) -> bool {
     path.extension()
         .and_then(|e| e.to_str())
         .is_some_and(|e| e.eq_ignore_ascii_case(ext))

@@ -151,14 +151,22 @@ impl VideoWriter {
         debug_assert_eq!(frame.dimensions(), self.size);
         let time_us = self.times.next(time);
         let stdin = self.stdin.as_mut().expect("open until finish");
-        let mut cluster = Vec::new();
-        let sent = crate::matroska::write_frame(&mut cluster, time_us, frame.as_raw())
-            .and_then(|_| write_patiently(stdin, &cluster, ENCODER_PATIENCE));
+        let head = crate::matroska::frame_head(time_us, frame.as_raw().len());
+        let sent = write_patiently(stdin, &head, ENCODER_PATIENCE)
+            .and_then(|_| write_patiently(stdin, frame.as_raw(), ENCODER_PATIENCE));
         if let Err(e) = sent {
             return Err(self.failure(e));
         }
         self.frames += 1;
         Ok(())
+    }
+
+    /// What the encoder said on its standard error, once it has closed it.
+    fn said(&mut self) -> String {
+        self.said
+            .take()
+            .and_then(|t| t.join().ok())
+            .unwrap_or_default()
     }
 
     /// The encoder failed or stopped: it is ended, its temporary removed, and its own
@@ -170,11 +178,7 @@ impl VideoWriter {
             let _ = c.wait();
         }
         let _ = std::fs::remove_file(&self.tmp);
-        let said = self
-            .said
-            .take()
-            .and_then(|t| t.join().ok())
-            .unwrap_or_default();
+        let said = self.said();
         let message = match e.kind() {
             std::io::ErrorKind::TimedOut => e.to_string(),
             _ if !said.is_empty() => said,
@@ -200,11 +204,7 @@ impl VideoWriter {
                 return Err(self.failure(e));
             }
         };
-        let said = self
-            .said
-            .take()
-            .and_then(|t| t.join().ok())
-            .unwrap_or_default();
+        let said = self.said();
         if !status.success() {
             let _ = std::fs::remove_file(&self.tmp);
             return Err(VideoError::Encoder {

@@ -176,12 +176,13 @@ pub(crate) struct WindowSettings {
 }
 
 /// How a window ended without an error.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub(crate) enum Ended {
-    /// Closed, a quit key, the frame count or the deadline.
-    Quit,
-    /// SIGINT, SIGTERM or SIGHUP.
-    Signal,
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub(crate) struct Ended {
+    /// By SIGINT, SIGTERM or SIGHUP (else closed, a quit key, the frame count or the
+    /// deadline).
+    pub by_signal: bool,
+    /// The screenshot on quitting, where it was saved.
+    pub screenshot: Option<PathBuf>,
 }
 
 /// Opens the window on `event_loop` and runs `app` in it until it quits; the first
@@ -221,16 +222,18 @@ pub(crate) fn run_window<A: WindowApp>(
         screenshot_wanted: false,
         error: None,
         signalled,
+        saved: None,
     };
     let ran = event_loop.run_app(&mut runner);
     handle.close();
     let _ = watcher.join();
     ran.map_err(|e| A::Error::from(WindowError::from(e)))?;
-    let by_signal = runner.signalled.load(Ordering::SeqCst);
     match runner.error {
         Some(e) => Err(e),
-        None if by_signal => Ok(Ended::Signal),
-        None => Ok(Ended::Quit),
+        None => Ok(Ended {
+            by_signal: runner.signalled.load(Ordering::SeqCst),
+            screenshot: runner.saved,
+        }),
     }
 }
 
@@ -244,6 +247,8 @@ struct Runner<'a, A: WindowApp> {
     screenshot_wanted: bool,
     error: Option<A::Error>,
     signalled: Arc<AtomicBool>,
+    /// The screenshot on quitting, once saved.
+    saved: Option<PathBuf>,
 }
 
 impl<A: WindowApp> Runner<'_, A> {
@@ -342,7 +347,10 @@ impl<A: WindowApp> Runner<'_, A> {
             };
             if let Some(frame) = frame {
                 match self.screenshot(&frame, &path) {
-                    Ok(()) => self.tell(format!("saved {}", path.display())),
+                    Ok(()) => {
+                        self.tell(format!("saved {}", path.display()));
+                        self.saved = Some(path);
+                    }
                     Err(e) => {
                         self.error.get_or_insert(e);
                     }

@@ -332,10 +332,7 @@ fn check_outputs(args: &TrackArgs) -> Result<facemirror::outputs::CheckedOutputs
 
 /// A `.glb` is one stream and can be written through a device; a `.gltf` is two files.
 pub fn gltf_special(path: &std::path::Path) -> Special {
-    let gltf = path
-        .extension()
-        .is_some_and(|e| e.eq_ignore_ascii_case("gltf"));
-    if gltf {
+    if facemirror::outputs::has_extension(path, "gltf") {
         Special::Refuse("a .gltf is written with a .bin beside it: use .glb to write through it")
     } else {
         Special::WriteThrough

@@ -22,7 +22,7 @@ use super::panel_layer::PanelLayer;
 use super::pipeline::{CaptureStatus, CountRate, LiveResult, Pipeline, SourceChoice, Waker};
 use super::quality::{Quality, QualityChoice};
 use super::stats::LiveStats;
-use super::window::{run_window, Ended, WindowSettings};
+use super::window::{run_window, WindowSettings};
 use crate::capture::{list_cameras, CameraRequest};
 use crate::data::DataDirs;
 use crate::render::{HeadRenderer, OrbitCamera, RenderError, Wireframe};
@@ -109,7 +109,6 @@ pub enum LiveError {
 /// Opens the live window. Without a display it says so and shows what the tracker does
 /// on a photo instead (see [`headless::fallback`]).
 pub fn run_live(data: &DataDirs, args: &LiveOptions) -> Result<(), LiveError> {
-    let started = std::time::SystemTime::now();
     // Checked now: the run's stats and screenshot are written when it ends.
     let mut plan = crate::outputs::OutputPlan::default();
     for input in [
@@ -246,27 +245,21 @@ pub fn run_live(data: &DataDirs, args: &LiveOptions) -> Result<(), LiveError> {
             }
         }
     }
-    // Saved by the window as it closed (a file of an earlier run does not count).
-    let saved_now = |p: &PathBuf| {
-        std::fs::metadata(p)
-            .and_then(|m| m.modified())
-            .is_ok_and(|t| t >= started)
-    };
-    if let Some(path) = args.screenshot_on_exit.as_ref().filter(|p| saved_now(p)) {
+    let ended = ran?;
+    if let Some(path) = &ended.screenshot {
         written.push(path.display().to_string());
     }
-    let ended = ran?;
-    match (app.error, app.pipeline.failure(), ended) {
+    match (app.error, app.pipeline.failure(), ended.by_signal) {
         (Some(e), _, _) => Err(e),
         (None, Some(why), _) => Err(LiveError::Tracker(why)),
-        (None, None, Ended::Signal) => Err(LiveError::Interrupted {
+        (None, None, true) => Err(LiveError::Interrupted {
             written: if written.is_empty() {
                 "nothing was asked for".into()
             } else {
                 written.join(", ")
             },
         }),
-        (None, None, Ended::Quit) => Ok(()),
+        (None, None, false) => Ok(()),
     }
 }
 
