@@ -32,43 +32,81 @@ pub struct VideoFile {
 
 /// The `framecrc` listing ffmpeg writes beside the frames: a `#tb 0: num/den` line, then
 /// `0, dts, pts, duration, size, crc` per frame; any other line is ffmpeg's own message.
+/// A thread reads it, so ffmpeg never waits on its error pipe while the frames are read,
+/// and a frame whose line does not come (the two outputs disagree) is not waited for
+/// without end.
 struct FrameTimes {
-    lines: BufReader<ChildStderr>,
-    time_base: Option<f64>,
-    /// The last line that was neither, for an error message.
+    events: std::sync::mpsc::Receiver<TimeEvent>,
+    /// The last message that was no time, for an error message.
     message: String,
+    /// A line did not come in time: later frames are not waited for either.
+    stalled: bool,
 }
 
+enum TimeEvent {
+    /// A frame's presentation time in seconds (`None`: the stream has none).
+    Frame(Option<f64>),
+    Message(String),
+}
+
+/// How long a frame's time line may lag behind the frame.
+const TIME_LINE_WAIT: std::time::Duration = std::time::Duration::from_secs(5);
+
 impl FrameTimes {
+    fn start(stderr: ChildStderr) -> FrameTimes {
+        // Bounded: the lines come with the frames, one per frame.
+        let (tx, events) = std::sync::mpsc::sync_channel(1024);
+        std::thread::spawn(move || {
+            let mut time_base = None;
+            for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+                let event = match parse_time_line(line.trim()) {
+                    TimeLine::TimeBase(tb) => {
+                        time_base = Some(tb);
+                        continue;
+                    }
+                    TimeLine::Frame(pts) => {
+                        TimeEvent::Frame(pts.zip(time_base).map(|(p, tb)| p as f64 * tb))
+                    }
+                    TimeLine::Other if line.starts_with('#') || line.trim().is_empty() => continue,
+                    TimeLine::Other => TimeEvent::Message(line.trim().to_string()),
+                };
+                if tx.send(event).is_err() {
+                    return;
+                }
+            }
+        });
+        FrameTimes {
+            events,
+            message: String::new(),
+            stalled: false,
+        }
+    }
+
     /// The next frame's presentation time in seconds, `None` when ffmpeg gave none.
     fn next_pts(&mut self) -> Option<f64> {
-        let mut line = String::new();
+        let wait = if self.stalled {
+            std::time::Duration::ZERO
+        } else {
+            TIME_LINE_WAIT
+        };
         loop {
-            line.clear();
-            if self.lines.read_line(&mut line).ok()? == 0 {
-                return None;
-            }
-            match parse_time_line(line.trim()) {
-                TimeLine::TimeBase(tb) => self.time_base = Some(tb),
-                TimeLine::Frame(pts) => {
-                    return pts.zip(self.time_base).map(|(p, tb)| p as f64 * tb)
+            match self.events.recv_timeout(wait) {
+                Ok(TimeEvent::Frame(t)) => return t,
+                Ok(TimeEvent::Message(m)) => self.message = m,
+                Err(_) => {
+                    self.stalled = true;
+                    return None;
                 }
-                TimeLine::Other if line.starts_with('#') => {}
-                TimeLine::Other => self.message = line.trim().to_string(),
             }
         }
     }
 
-    /// What ffmpeg said last, for a message about a failed decode.
+    /// What ffmpeg said last, for a message about a failed decode (it has ended).
     fn rest_message(&mut self) -> String {
-        let mut line = String::new();
-        while self.lines.read_line(&mut line).is_ok_and(|n| n > 0) {
-            if let TimeLine::Other = parse_time_line(line.trim()) {
-                if !line.starts_with('#') && !line.trim().is_empty() {
-                    self.message = line.trim().to_string();
-                }
+        while let Ok(e) = self.events.recv_timeout(TIME_LINE_WAIT) {
+            if let TimeEvent::Message(m) = e {
+                self.message = m;
             }
-            line.clear();
         }
         std::mem::take(&mut self.message)
     }
@@ -212,11 +250,7 @@ impl VideoFile {
             .stderr
             .take()
             .ok_or_else(|| err("ffmpeg gave no error pipe".into()))?;
-        let times = FrameTimes {
-            lines: BufReader::new(stderr),
-            time_base: None,
-            message: String::new(),
-        };
+        let times = FrameTimes::start(stderr);
         Ok(VideoFile {
             path: path.to_path_buf(),
             width,
