@@ -4,6 +4,7 @@
 //! caller, see [`prepare`]) → for every pyramid level a window scan with the boosted
 //! cascade → grouping of the raw windows → clipping to the image.
 
+mod batch;
 mod cascade;
 mod chain;
 mod group;

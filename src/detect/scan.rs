@@ -6,12 +6,20 @@
 //! stage already fails skips the next position. Each window is variance-normalised:
 //! feature values are divided by `sqrt(A·Σv² − (Σv)²)` over the window less a 1-pixel
 //! border (`A` its area), and windows of almost no contrast are rejected outright.
+//! Where the CPU has AVX2, a Haar cascade's first stages run on eight windows of a row
+//! at once ([`super::batch`]), with the same results.
 
 use image::GrayImage;
 
+use super::batch::{BatchStages, Early, Planes, LANES};
 use super::cascade::{Cascade, FeatureType, WinRect};
 use super::integral::IntegralImage;
 use super::resize::resize_linear;
+
+/// Stages run eight windows at a time (`None`: one window at a time throughout). Six
+/// measured best on faces68/val for `alt`, `alt2` and `default` (of 2–6 and "while two
+/// windows are alive").
+const BATCH_STAGES: Option<usize> = Some(6);
 use super::Rect;
 
 /// Offsets of a rectangle's four corners from the window origin in a table with row
@@ -350,15 +358,12 @@ impl<'c> Bound<'c> {
     #[inline]
     fn run_at(&self, ii: &IntegralImage, base: usize) -> i32 {
         let c = self.cascade;
-        let win = Window {
-            sum: &ii.sum[base..],
-            tilted: ii.tilted.get(base..).unwrap_or(&[]),
-        };
         if let Compiled::LbpStumps(stumps) = &self.compiled {
-            return run_stages(c, stumps, |s| s.leaf(s.code(win.sum)));
+            let win = &ii.sum[base..];
+            return run_stages(c, stumps, 0, |s| s.leaf(s.code(win)));
         }
         // Variance normalisation over the window less its border.
-        let valsum = sum4(win.sum, &self.norm);
+        let valsum = sum4(&ii.sum[base..], &self.norm);
         let valsq = sum4(&ii.sq_sum[base..], &self.norm) as u32;
         let nf = self.norm_area * valsq as f64 - valsum as f64 * valsum as f64;
         if nf <= 0.0 {
@@ -368,16 +373,27 @@ impl<'c> Bound<'c> {
         if self.norm_area * inv as f64 >= 0.1 {
             return -1;
         }
+        self.run_from(ii, base, 0, inv)
+    }
+
+    /// The stages from `from` on for a Haar cascade's window with normalisation `inv`.
+    #[inline]
+    fn run_from(&self, ii: &IntegralImage, base: usize, from: usize, inv: f32) -> i32 {
+        let c = self.cascade;
+        let win = Window {
+            sum: &ii.sum[base..],
+            tilted: ii.tilted.get(base..).unwrap_or(&[]),
+        };
         match &self.compiled {
-            Compiled::HaarStumps(stumps) => run_stages(c, stumps, |s| {
+            Compiled::HaarStumps(stumps) => run_stages(c, stumps, from, |s| {
                 if s.f.value(&win) * inv < s.threshold {
                     s.left
                 } else {
                     s.right
                 }
             }),
-            Compiled::HaarTrees2(trees) => run_stages(c, trees, |t| t.leaf(&win, inv)),
-            Compiled::HaarTrees(nodes) => run_stages(c, &c.trees, |t| {
+            Compiled::HaarTrees2(trees) => run_stages(c, trees, from, |t| t.leaf(&win, inv)),
+            Compiled::HaarTrees(nodes) => run_stages(c, &c.trees, from, |t| {
                 let tree = &nodes[t.first_node as usize..(t.first_node + t.node_count) as usize];
                 let mut idx = 0i32;
                 loop {
@@ -393,18 +409,18 @@ impl<'c> Bound<'c> {
                 }
                 c.leaves[(t.first_leaf as i32 - idx) as usize]
             }),
-            Compiled::LbpStumps(_) => unreachable!("handled above"),
+            Compiled::LbpStumps(_) => unreachable!("LBP windows need no normalisation"),
         }
     }
 }
 
-/// Runs the boosted stages over `trees` (one entry per weak classifier, in cascade
-/// order), `leaf` giving each one's leaf value for the window: 1 accepted, `-k` rejected
-/// at stage `k`. OpenCV sums the leaves in double precision.
+/// Runs the boosted stages from stage `from` on over `trees` (one entry per weak
+/// classifier, in cascade order), `leaf` giving each one's leaf value for the window:
+/// 1 accepted, `-k` rejected at stage `k`. OpenCV sums the leaves in double precision.
 #[inline(always)]
-fn run_stages<T>(c: &Cascade, trees: &[T], leaf: impl Fn(&T) -> f32) -> i32 {
-    let mut first = 0usize;
-    for (si, st) in c.stages.iter().enumerate() {
+fn run_stages<T>(c: &Cascade, trees: &[T], from: usize, leaf: impl Fn(&T) -> f32) -> i32 {
+    let mut first = c.stages[..from].iter().map(|s| s.tree_count as usize).sum();
+    for (si, st) in c.stages.iter().enumerate().skip(from) {
         let n = st.tree_count as usize;
         let sum: f64 = trees[first..first + n].iter().map(|t| leaf(t) as f64).sum();
         if sum < st.threshold as f64 {
@@ -543,11 +559,38 @@ pub fn scan_level(cascade: &Cascade, gray: &GrayImage, level: &ScaleLevel) -> Ve
         );
         return out;
     }
+    // The first stages eight windows at a time where they apply.
+    let batch = BATCH_STAGES
+        .filter(|_| BatchStages::may_apply(cascade))
+        .and_then(|n| {
+            let planes = Planes::new(&ii, step);
+            BatchStages::new(cascade, &planes, n).map(|b| (planes, b))
+        });
     for y in (0..ys).step_by(step) {
         let mut x = 0;
+        let mut early = [Early::Done(0); LANES];
+        let mut early_from = usize::MAX;
         while x < xs {
-            // Within these bounds OpenCV's own window check (`setWindow`) always passes.
-            let r = bound.run_at(&ii, y * ii.stride + x);
+            let at = y * ii.stride + x;
+            let r = match &batch {
+                Some((planes, b)) => {
+                    let in_batch = x >= early_from && x < early_from + LANES * step;
+                    if !in_batch && x + (LANES - 1) * step < xs {
+                        early = b.run(planes, y * planes.stride + x / step);
+                        early_from = x;
+                    }
+                    if x >= early_from && x < early_from + LANES * step {
+                        match early[(x - early_from) / step] {
+                            Early::Done(r) => r,
+                            Early::Alive(inv) => bound.run_from(&ii, at, b.stage_count(), inv),
+                        }
+                    } else {
+                        bound.run_at(&ii, at)
+                    }
+                }
+                // Within these bounds OpenCV's own window check (`setWindow`) always passes.
+                None => bound.run_at(&ii, at),
+            };
             if r > 0 {
                 out.push(Rect {
                     x: (x as f32 * level.scale).round_ties_even() as i32,
@@ -563,4 +606,70 @@ pub fn scan_level(cascade: &Cascade, gray: &GrayImage, level: &ScaleLevel) -> Ve
         }
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::data::DataDirs;
+
+    /// Every lane of every batch, whatever the number of batched stages (none rejected
+    /// by them, some, all of the cascade), says what the one-window evaluator says of
+    /// that window, on every level of real photos for the three Haar cascades.
+    #[test]
+    fn batched_windows_get_the_one_window_results() {
+        if !std::arch::is_x86_feature_detected!("avx2") {
+            eprintln!("no AVX2 here: the batch never runs");
+            return;
+        }
+        let data = DataDirs::new(None);
+        let mut checked = [0usize; 3];
+        for photo in [
+            "faces68/val/afw_1602308_1.jpg",
+            "faces68/val/helen_train_2170250827_1.jpg",
+        ] {
+            let path = data.find(photo, "").expect("faces68/val in ../shared/data");
+            let gray = super::super::prepare(&crate::imageio::load_rgb(&path).unwrap());
+            for name in ["alt", "alt2", "default"] {
+                let cascade = Cascade::load(name).unwrap();
+                let levels =
+                    scale_levels(&cascade, gray.width(), gray.height(), 1.1, (30, 30), None);
+                for level in levels.iter().step_by(3) {
+                    let img = resize_linear(&gray, level.width, level.height);
+                    let ii = IntegralImage::new(&img, false);
+                    let bound = Bound::new(&cascade, ii.stride as i32);
+                    let step = level.step as usize;
+                    let planes = Planes::new(&ii, step);
+                    let (ow, oh) = (cascade.window.0 as usize, cascade.window.1 as usize);
+                    let xs = (ii.width + 1).saturating_sub(ow);
+                    let ys = (ii.height + 1).saturating_sub(oh);
+                    for n in [1, 6, cascade.stages.len()] {
+                        let b = BatchStages::new(&cascade, &planes, n).unwrap();
+                        for y in (0..ys).step_by(step) {
+                            for x in (0..xs.saturating_sub((LANES - 1) * step)).step_by(step * 3) {
+                                let early = b.run(&planes, y * planes.stride + x / step);
+                                for (l, e) in early.iter().enumerate() {
+                                    let at = y * ii.stride + x + l * step;
+                                    let want = bound.run_at(&ii, at);
+                                    let got = match *e {
+                                        Early::Done(r) => {
+                                            checked[(r == 1) as usize] += 1;
+                                            r
+                                        }
+                                        Early::Alive(inv) => {
+                                            checked[2] += 1;
+                                            bound.run_from(&ii, at, n, inv)
+                                        }
+                                    };
+                                    assert_eq!(got, want, "{name}, {n} stages batched, window ({x} + {l}·{step}, {y}) of level {level:?}");
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        // Each way out of a batch was taken: rejected in it, accepted by it, passed on.
+        assert!(checked.iter().all(|&c| c > 0), "{checked:?}");
+    }
 }
