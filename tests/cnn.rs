@@ -153,6 +153,11 @@ proptest! {
                         prop_assert_eq!(l.inputs, values);
                         values = l.outputs;
                     }
+                    facemirror::asm::LayerKind::PointCells => {
+                        prop_assert_eq!(l.inputs * side * side, values);
+                        prop_assert_eq!(l.outputs, 3 * 68);
+                        values = 136;
+                    }
                 }
             }
             prop_assert_eq!(values, 136);
@@ -251,3 +256,50 @@ const RELIT_FAIL: f64 = 0.09;
 /// over √(w·h) at most). Measured 98 % / 0.0300, 80 % / 0.0621, 27 % / 0.1419; dlib's
 /// on the data's own held-out part: 95 % / 0.036, 58 % / 0.067, 17 % / 0.166.
 const YAW_BOUNDS: [(f64, f64); 3] = [(0.95, 0.034), (0.75, 0.07), (0.24, 0.16)];
+
+/// A version-2 file: one 3 × 3 convolution to four channels and the cell head.
+fn cell_network(version: u32, head_kind: u32) -> Vec<u8> {
+    let mut b = b"FMCNN68\0".to_vec();
+    let u = |b: &mut Vec<u8>, v: u32| b.extend(v.to_le_bytes());
+    let f = |b: &mut Vec<u8>, v: f32| b.extend(v.to_le_bytes());
+    u(&mut b, version);
+    u(&mut b, 16);
+    u(&mut b, 2);
+    f(&mut b, 72.0);
+    for i in 0..136 {
+        f(&mut b, (i % 17) as f32 - 8.0);
+    }
+    for v in [0, 1, 4, 2] {
+        u(&mut b, v);
+    }
+    for i in 0..4 * 9 {
+        f(&mut b, (i % 5) as f32 * 0.1 - 0.2);
+    }
+    (0..4).for_each(|_| f(&mut b, 0.1));
+    for v in [head_kind, 4, 3 * 68, 0] {
+        u(&mut b, v);
+    }
+    for i in 0..3 * 68 * 4 {
+        f(&mut b, ((i * 7) % 11) as f32 * 0.05 - 0.25);
+    }
+    (0..3 * 68).for_each(|_| f(&mut b, 0.0));
+    common::reseal(b)
+}
+
+#[test]
+fn a_network_with_the_cell_head_loads_and_gives_68_points() {
+    let net = LandmarkCnn::from_bytes(&cell_network(2, 2), Path::new("cells.bin")).unwrap();
+    assert_eq!(
+        net.layers.last().unwrap().kind,
+        facemirror::asm::LayerKind::PointCells
+    );
+    let crop: Vec<f32> = (0..16 * 16)
+        .map(|i| ((i * 37) % 23) as f32 / 23.0 - 0.5)
+        .collect();
+    let out = net.forward(crop);
+    assert_eq!(out.len(), 136);
+    assert!(out.iter().all(|v| v.is_finite()));
+    // A version-1 file may not hold the cell head, nor may the head be any but 204 wide.
+    let e = LandmarkCnn::from_bytes(&cell_network(1, 2), Path::new("old.bin")).unwrap_err();
+    assert!(e.to_string().contains("layer 1: kind 2"), "{e}");
+}

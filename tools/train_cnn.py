@@ -21,6 +21,11 @@ Training faces: ../shared/data/faces68/train (300-W) and ../shared/data/aflw2000
 3 mod 7, as `facemirror eval` holds them out); turned faces are shown more often;
 faces68/val is kept for choosing. Everything is seeded: the same command gives
 the same weights file on the same machine and library versions.
+
+Variants measured (docs/landmarks.md): `--extra N` more 3 x 3 layers at the last size,
+`--width F` every layer's channels times F, `--head heatmap` the cell head (a score and
+an offset per point and cell of the 7 x 7 feature map, network file version 2) in place
+of the linear layer.
 """
 
 import argparse
@@ -166,25 +171,102 @@ def aflw_is_val(stem):
     return (int(stem.split("image")[1]) // 100) % 7 == 3
 
 
+GRID = 7  # the points head's cells a side (the last feature map)
+CELL = CROP / GRID  # crop pixels a cell
+CENTRES = (np.arange(GRID) + 0.5) * CELL - 0.5  # cell centres, crop pixel coordinates
+HEAT_SIGMA = 0.8  # cells
+
+
 class Net(nn.Module):
-    def __init__(self):
+    def __init__(self, head="regress", extra=0, width=1.0):
         super().__init__()
         layers, cin = [], 1
-        for cout, stride in LAYERS:
+        self.kind = head
+        plan = [(int(round(c * width)), st) for c, st in LAYERS]
+        self.layer_plan = plan + [(plan[-1][0], 1)] * extra
+        for cout, stride in self.layer_plan:
             layers += [nn.Conv2d(cin, cout, 3, stride, 1, bias=False), nn.BatchNorm2d(cout),
                        nn.ReLU(inplace=True)]
             cin = cout
         self.features = nn.Sequential(*layers)
         side = CROP
-        for _, s in LAYERS:
+        for _, s in self.layer_plan:
             side = (side + 2 - 3) // s + 1
         self.side = side
-        self.head = nn.Linear(cin * side * side, 136)
-        nn.init.zeros_(self.head.weight)
-        nn.init.zeros_(self.head.bias)
+        if head == "heatmap":
+            assert side == GRID
+            # per point: a score per cell, then the point's x and y offsets from each
+            # cell's centre, in cells
+            self.head = nn.Conv2d(cin, 3 * 68, 1)
+            nn.init.normal_(self.head.weight, 0, 1e-3)
+            nn.init.zeros_(self.head.bias)
+            with torch.no_grad():
+                self.head.bias[:68] = -4.0  # most cells hold no point
+        else:
+            self.head = nn.Linear(cin * side * side, 136)
+            nn.init.zeros_(self.head.weight)
+            nn.init.zeros_(self.head.bias)
 
     def forward(self, x):
-        return self.head(self.features(x).flatten(1))
+        f = self.features(x)
+        if self.kind == "heatmap":
+            return self.head(f)
+        return self.head(f.flatten(1))
+
+
+def heat_targets(t):
+    """Per point and cell (n, 68, G, G): the score a cell should give (a Gaussian of its
+    centre's distance to the point, 1 at the nearest cell) and whether its offsets are
+    trained (the 3 x 3 cells around the nearest)."""
+    c = torch.from_numpy(CENTRES.astype(np.float32))
+    dx = (c[None, None, :] - t[:, :, 0:1]) / CELL  # (n, 68, G) over columns
+    dy = (c[None, None, :] - t[:, :, 1:2]) / CELL
+    d2 = dy[..., :, None] ** 2 + dx[..., None, :] ** 2
+    score = torch.exp(-d2 / (2 * HEAT_SIGMA ** 2))
+    score = score / score.amax(dim=(2, 3), keepdim=True)
+    ix = torch.clamp(torch.floor((t[:, :, 0] + 0.5) / CELL), 0, GRID - 1)
+    iy = torch.clamp(torch.floor((t[:, :, 1] + 0.5) / CELL), 0, GRID - 1)
+    g = torch.arange(GRID, dtype=torch.float32)
+    near = ((g[None, None, :] - ix[..., None]).abs() <= 1)[..., None, :] & \
+        ((g[None, None, :] - iy[..., None]).abs() <= 1)[..., :, None]
+    return score, near
+
+
+def heat_loss(out, t):
+    """Binary cross-entropy of the scores against the Gaussian targets, summed over the
+    cells, plus the wing loss (crop pixels) of each trained cell's point."""
+    n = out.shape[0]
+    out = out.reshape(n, 3, 68, GRID, GRID)
+    score, near = heat_targets(t)
+    bce = F.binary_cross_entropy_with_logits(out[:, 0], score, reduction="none")
+    c = torch.from_numpy(CENTRES.astype(np.float32))
+    px = c[None, None, None, :] + out[:, 1] * CELL
+    py = c[None, None, :, None] + out[:, 2] * CELL
+    ex = (px - t[:, :, 0, None, None])[near]
+    ey = (py - t[:, :, 1, None, None])[near]
+    return bce.sum(dim=(2, 3)).mean() + 0.5 * (wing(ex).mean() + wing(ey).mean())
+
+
+def heat_decode(out):
+    """(n, 204, G, G) -> (n, 68, 2) crop pixels: the cells' points around the best cell,
+    weighted by their scores."""
+    out = np.asarray(out).reshape(out.shape[0], 3, 68, GRID, GRID)
+    n = out.shape[0]
+    res = np.zeros((n, 68, 2))
+    for i in range(n):
+        for p in range(68):
+            s = out[i, 0, p]
+            by, bx = np.unravel_index(np.argmax(s), s.shape)
+            acc = np.zeros(2)
+            wsum = 0.0
+            for y in range(max(by - 1, 0), min(by + 2, GRID)):
+                for x in range(max(bx - 1, 0), min(bx + 2, GRID)):
+                    w = 1.0 / (1.0 + math.exp(-float(s[y, x])))
+                    acc += w * np.array([CENTRES[x] + out[i, 1, p, y, x] * CELL,
+                                         CENTRES[y] + out[i, 2, p, y, x] * CELL])
+                    wsum += w
+            res[i, p] = acc / wsum
+    return res
 
 
 def standardise(x):
@@ -293,7 +375,8 @@ def evaluate(net, crops, targets, norms, base):
     net.eval()
     with torch.no_grad():
         x = standardise(torch.from_numpy(crops[:, None]))
-        out = net(x).numpy().reshape(-1, 68, 2) + base
+        out = net(x).numpy()
+    out = heat_decode(out) if net.kind == "heatmap" else out.reshape(-1, 68, 2) + base
     net.train()
     err = np.linalg.norm(out - targets, axis=2).mean(1)  # crop pixels
     img_err = err * norms[:, 2]  # crop pixels -> image pixels
@@ -320,18 +403,21 @@ def export(net, mean, path):
     mods = list(net.features)
     blobs = []
     i = 0
-    for cout, stride in LAYERS:
+    for cout, stride in net.layer_plan:
         conv, bn = mods[i], mods[i + 1]
         i += 3
         g = bn.weight / torch.sqrt(bn.running_var + bn.eps)
         w = conv.weight * g[:, None, None, None]
         bias = bn.bias - bn.running_mean * g
         blobs.append((0, w.shape[1], cout, stride, w, bias))
-    blobs.append((1, net.head.in_features, 136, 0, net.head.weight, net.head.bias))
+    if net.kind == "heatmap":
+        blobs.append((2, net.head.in_channels, 3 * 68, 0, net.head.weight, net.head.bias))
+    else:
+        blobs.append((1, net.head.in_features, 136, 0, net.head.weight, net.head.bias))
     f = io.BytesIO()
     if True:
         f.write(MAGIC)
-        f.write(struct.pack("<III", 1, CROP, len(blobs)))
+        f.write(struct.pack("<III", 2 if net.kind == "heatmap" else 1, CROP, len(blobs)))
         f.write(struct.pack("<f", SPAN))
         f.write(mean.astype("<f4").tobytes())
         for kind, cin, cout, stride, w, b in blobs:
@@ -356,7 +442,9 @@ def write_reference(net, mean, face, path):
     net.eval()
     with torch.no_grad():
         x = standardise(torch.from_numpy(crop[None, None].copy()))
-        out = net(x).numpy().reshape(68, 2) + mean * K + (CROP - 1) / 2.0
+        out = net(x).numpy()
+    out = heat_decode(out)[0] if net.kind == "heatmap" else \
+        out.reshape(68, 2) + mean * K + (CROP - 1) / 2.0
     net.train()
     a, b, tx, ty = sim
     r = (out - (CROP - 1) / 2.0) / K
@@ -378,6 +466,9 @@ def main():
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--no-aflw", action="store_true", help="train on faces68/train alone")
+    ap.add_argument("--head", choices=["regress", "heatmap"], default="regress")
+    ap.add_argument("--extra", type=int, default=0, help="more 3 x 3 layers at the last size")
+    ap.add_argument("--width", type=float, default=1.0, help="every layer's channels times this")
     ap.add_argument("--limit", type=int, default=0, help="first N training faces (a quick run)")
     args = ap.parse_args()
     torch.manual_seed(args.seed)
@@ -403,7 +494,7 @@ def main():
     vx, vt, vn = eval_crops(val, mean, 7)
     ax, at, an = eval_crops(aval, mean, 8)
 
-    net = Net()
+    net = Net(args.head, args.extra, args.width)
     net = net.to(memory_format=torch.channels_last)
     opt = torch.optim.AdamW(net.parameters(), lr=args.lr, weight_decay=1e-4)
     # Turned faces are few (446 of the AFLW2000-3D faces past 30 degrees of yaw against
@@ -430,9 +521,11 @@ def main():
             batch = [aug.sample(train[i]) for i in order[s * args.batch:(s + 1) * args.batch]]
             x = torch.from_numpy(np.stack([b[0] for b in batch])[:, None])
             x = standardise(x).contiguous(memory_format=torch.channels_last)
-            t = torch.from_numpy(np.stack([b[1] for b in batch]).reshape(len(batch), -1)
-                                 .astype(np.float32)) - base_t
-            loss = wing(net(x) - t).mean()
+            t = torch.from_numpy(np.stack([b[1] for b in batch]).astype(np.float32))
+            if net.kind == "heatmap":
+                loss = heat_loss(net(x), t)
+            else:
+                loss = wing(net(x) - (t.reshape(len(batch), -1) - base_t)).mean()
             opt.zero_grad()
             loss.backward()
             opt.step()

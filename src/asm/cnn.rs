@@ -7,15 +7,18 @@
 //! sampled from the image pyramid at the level where one crop pixel is one to two level
 //! pixels (bilinear), standardised to `(x − μ) / (σ + 4)` (σ with Bessel's correction,
 //! as PyTorch's `std`), and run through 3 × 3 convolutions with zero padding, each
-//! followed by ReLU (batch norm folded in by the trainer), and one linear layer whose 136
-//! outputs are the points' offsets, in crop pixels, from the mean shape in the crop.
+//! followed by ReLU (batch norm folded in by the trainer), and a head: one linear layer
+//! whose 136 outputs are the points' offsets, in crop pixels, from the mean shape in the
+//! crop (version 1), or a 1 × 1 convolution giving each point a score and an offset in
+//! every cell of the last feature map (version 2, [`decode_cells`]).
 //!
 //! Each convolution is an im2col product: with `X` the `9·cᵢₙ × hw` matrix of each output
 //! pixel's 3 × 3 input neighbourhoods, the output is `W·X + b` (`W` the `cₒᵤₜ × 9·cᵢₙ`
 //! kernel matrix), then `max(0, ·)`. The trainer is `tools/train_cnn.py`.
 //!
 //! File: `b"FMCNN68\0"`, `u32` version, crop side, layer count, `f32` span, the mean
-//! shape (`68 × 2 f32`), then per layer `u32` kind (0: 3 × 3 convolution, 1: linear),
+//! shape (`68 × 2 f32`), then per layer `u32` kind (0: 3 × 3 convolution, 1: linear,
+//! 2: the cell head, version 2 and last only),
 //! inputs, outputs, stride, its weights (`f32`, PyTorch's order) and biases; then the
 //! `u64` FNV-1a checksum of everything before it, all little endian.
 
@@ -27,8 +30,8 @@ use super::landmarks::N_POINTS;
 use super::procrustes::{align, Similarity};
 
 const MAGIC: &[u8; 8] = b"FMCNN68\0";
-/// The network file version this build reads.
-pub const CNN_VERSION: u32 = 1;
+/// The newest network file version this build reads (version 1 has no cell head).
+pub const CNN_VERSION: u32 = 2;
 /// Times a search from a box runs the network, each pass cropped by the last one's
 /// points ([`LandmarkCnn::search`]).
 pub const CNN_PASSES: usize = 2;
@@ -42,6 +45,10 @@ pub enum LayerKind {
     Conv3x3 { stride: usize },
     /// Fully connected, no activation.
     Linear,
+    /// The points head: a 1 × 1 convolution giving, per point and cell of the last
+    /// feature map, a score and the point's offset from the cell's centre (in cells);
+    /// decoded by [`decode_cells`].
+    PointCells,
 }
 
 /// One layer's weights: `outputs × inputs·taps` row-major, and one bias per output.
@@ -125,7 +132,7 @@ impl LandmarkCnn {
         let mut r = Reader::new(sealed_body(bytes, path)?, path);
         r.take(MAGIC.len(), "the header")?;
         let version = r.u32("the header")?;
-        if version != CNN_VERSION {
+        if !(1..=CNN_VERSION).contains(&version) {
             return Err(r.invalid(format!(
                 "network version {version}, this build reads version {CNN_VERSION}"
             )));
@@ -155,6 +162,7 @@ impl LandmarkCnn {
             let (kind, taps) = match (kind, flat) {
                 (0, false) if (1..=2).contains(&stride) => (LayerKind::Conv3x3 { stride }, 9),
                 (1, _) => (LayerKind::Linear, 1),
+                (2, false) if version >= 2 && i + 1 == n_layers => (LayerKind::PointCells, 1),
                 _ => {
                     return Err(r.invalid(format!(
                         "layer {i}: kind {kind} with stride {stride}{}",
@@ -163,11 +171,15 @@ impl LandmarkCnn {
                 }
             };
             let expected = match kind {
-                LayerKind::Conv3x3 { .. } => channels,
+                LayerKind::Conv3x3 { .. } | LayerKind::PointCells => channels,
                 LayerKind::Linear if flat => channels,
                 LayerKind::Linear => channels * side * side,
             };
-            if inputs != expected || outputs == 0 || outputs > 4096 {
+            let outputs_allowed = match kind {
+                LayerKind::PointCells => outputs == 3 * N_POINTS,
+                _ => outputs > 0 && outputs <= 4096,
+            };
+            if inputs != expected || !outputs_allowed {
                 return Err(r.invalid(format!(
                     "layer {i} takes {inputs} inputs to {outputs} outputs, the layer before gives {expected}"
                 )));
@@ -177,8 +189,12 @@ impl LandmarkCnn {
             match kind {
                 LayerKind::Conv3x3 { stride } => side = (side - 1) / stride + 1,
                 LayerKind::Linear => flat = true,
+                LayerKind::PointCells => flat = true,
             }
-            channels = outputs;
+            channels = match kind {
+                LayerKind::PointCells => 2 * N_POINTS,
+                _ => outputs,
+            };
             layers.push(Layer {
                 kind,
                 inputs,
@@ -279,10 +295,55 @@ impl LandmarkCnn {
                     side = out_side;
                 }
                 LayerKind::Linear => x = product(layer, &x, 1),
+                LayerKind::PointCells => {
+                    let cells = product(layer, &x, side * side);
+                    let cell = self.crop as f64 / side as f64;
+                    let (k, c) = (self.k(), (self.crop as f64 - 1.0) / 2.0);
+                    x = decode_cells(&cells, side, cell)
+                        .iter()
+                        .zip(&self.mean)
+                        .flat_map(|(p, m)| [p[0] - (m[0] * k + c), p[1] - (m[1] * k + c)])
+                        .map(|v| v as f32)
+                        .collect();
+                }
             }
         }
         x
     }
+}
+
+/// The points, crop pixels, from the points head's `3·68 × g²` output (`g` cells a side,
+/// `cell` crop pixels each; rows: the 68 scores, the 68 x offsets, the 68 y offsets).
+///
+/// Each cell `j` with centre `cⱼ` says the point is at `cⱼ + cell·oⱼ`; the point is the
+/// mean of what the best-scoring cell and its (up to) eight neighbours say, weighted by
+/// their scores `σ(sⱼ)`. The neighbours were trained to say the same as the best, so the
+/// point moves smoothly when the best cell changes.
+pub fn decode_cells(cells: &[f32], g: usize, cell: f64) -> Vec<[f64; 2]> {
+    let n = g * g;
+    let centre = |i: usize| (i as f64 + 0.5) * cell - 0.5;
+    (0..N_POINTS)
+        .map(|p| {
+            let score = &cells[p * n..][..n];
+            let (dx, dy) = (
+                &cells[(N_POINTS + p) * n..][..n],
+                &cells[(2 * N_POINTS + p) * n..][..n],
+            );
+            let best = (0..n).fold(0, |b, j| if score[j] > score[b] { j } else { b });
+            let (by, bx) = (best / g, best % g);
+            let (mut acc, mut total) = ([0.0f64; 2], 0.0f64);
+            for y in by.saturating_sub(1)..(by + 2).min(g) {
+                for x in bx.saturating_sub(1)..(bx + 2).min(g) {
+                    let j = y * g + x;
+                    let w = 1.0 / (1.0 + (-(score[j] as f64)).exp());
+                    acc[0] += w * (centre(x) + dx[j] as f64 * cell);
+                    acc[1] += w * (centre(y) + dy[j] as f64 * cell);
+                    total += w;
+                }
+            }
+            [acc[0] / total, acc[1] / total]
+        })
+        .collect()
 }
 
 /// `(x − mean) / (std + 4)`, std with Bessel's correction: the trainer's normalisation,
@@ -379,4 +440,45 @@ fn product(layer: &Layer, x: &[f32], n: usize) -> Vec<f32> {
         );
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Cells that all say where the point is give that point, wherever the best cell is,
+    /// and the scores only choose among what the cells say.
+    #[test]
+    fn cells_that_agree_give_their_point_and_the_best_cell_chooses() {
+        let (g, cell) = (7usize, 16.0f64);
+        let n = g * g;
+        let centre = |i: usize| (i as f64 + 0.5) * cell - 0.5;
+        let mut cells = vec![0f32; 3 * N_POINTS * n];
+        let truth: Vec<[f64; 2]> = (0..N_POINTS)
+            .map(|p| [3.0 + 1.5 * p as f64, 100.0 - 1.3 * p as f64])
+            .collect();
+        for (p, t) in truth.iter().enumerate() {
+            for j in 0..n {
+                let (y, x) = (j / g, j % g);
+                let d2 = ((centre(x) - t[0]).powi(2) + (centre(y) - t[1]).powi(2)) / (cell * cell);
+                cells[p * n + j] = (4.0 - 3.0 * d2) as f32;
+                cells[(N_POINTS + p) * n + j] = ((t[0] - centre(x)) / cell) as f32;
+                cells[(2 * N_POINTS + p) * n + j] = ((t[1] - centre(y)) / cell) as f32;
+            }
+        }
+        for (got, want) in decode_cells(&cells, g, cell).iter().zip(&truth) {
+            assert!(
+                (got[0] - want[0]).abs() < 1e-3 && (got[1] - want[1]).abs() < 1e-3,
+                "{got:?} {want:?}"
+            );
+        }
+        // Point 0's far corner cell says (90, 90) and now scores best: the point is
+        // what it and its neighbours say, weighted by their scores.
+        let far = n - 1;
+        cells[far] = 50.0;
+        cells[N_POINTS * n + far] = ((90.0 - centre(g - 1)) / cell) as f32;
+        cells[2 * N_POINTS * n + far] = ((90.0 - centre(g - 1)) / cell) as f32;
+        let p0 = decode_cells(&cells, g, cell)[0];
+        assert!(p0[0] > 60.0 && p0[1] > 60.0, "the best cell leads: {p0:?}");
+    }
 }

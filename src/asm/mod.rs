@@ -14,7 +14,7 @@ mod ridge;
 mod train;
 mod trees;
 
-pub use cnn::{default_cnn_paths, LandmarkCnn, Layer, LayerKind, CNN_VERSION};
+pub use cnn::{decode_cells, default_cnn_paths, LandmarkCnn, Layer, LayerKind, CNN_VERSION};
 pub use descriptor::{describe, FloatImage, ImagePyramid, DESCRIPTOR_LEN};
 pub use file::{default_model_paths, ModelFileError, MODEL_VERSION};
 pub use landmarks::{
