@@ -26,6 +26,9 @@ struct Feature {
     weight: [f32; 3],
 }
 
+// Trees are read in order from one vector, once per batch: boxing the larger variant
+// would add a pointer chase per tree for no memory that matters (a few hundred trees).
+#[allow(clippy::large_enum_variant)]
 #[derive(Clone, Copy)]
 enum Tree {
     Stump {
