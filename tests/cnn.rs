@@ -29,10 +29,26 @@ fn rust_inference_gives_the_points_pytorch_gave() {
     // Written by tools/train_cnn.py with the committed weights: the same crop of one val
     // photo through PyTorch, so this checks the crop sampling, the standardisation, the
     // folded batch norm, the padding, the strides and the flattening order at once.
-    let text = std::fs::read_to_string(
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/cnn_reference.json"),
-    )
-    .unwrap();
+    pytorch_parity(&network(), "tests/data/cnn_reference.json");
+}
+
+#[test]
+fn the_cell_head_network_gives_the_points_pytorch_gave() {
+    // The cell-head network measured at stop 35 (docs/landmarks.md), kept for `--model`:
+    // its decode (best cell and neighbours, sigmoid weights) is PyTorch's.
+    let net =
+        LandmarkCnn::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/cnn68_cells.bin"))
+            .unwrap();
+    assert_eq!(
+        net.layers.last().unwrap().kind,
+        facemirror::asm::LayerKind::PointCells
+    );
+    pytorch_parity(&net, "tests/data/cnn_cells_reference.json");
+}
+
+fn pytorch_parity(net: &LandmarkCnn, reference: &str) {
+    let text =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join(reference)).unwrap();
     let r: serde_json::Value = serde_json::from_str(&text).unwrap();
     let s: Vec<f64> = serde_json::from_value(r["similarity"].clone()).unwrap();
     let want: Vec<[f64; 2]> = serde_json::from_value(r["points"].clone()).unwrap();
@@ -41,7 +57,6 @@ fn rust_inference_gives_the_points_pytorch_gave() {
         b: s[1],
         t: [s[2], s[3]],
     };
-    let net = network();
     let pyr = ImagePyramid::new(&val_gray(r["photo"].as_str().unwrap()));
     let got = net.locate(&pyr, &t);
     let worst = got
