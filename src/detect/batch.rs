@@ -11,6 +11,8 @@
 #[cfg(target_arch = "x86_64")]
 use std::arch::x86_64::*;
 
+use std::borrow::Cow;
+
 use super::cascade::{Cascade, FeatureType, WinRect};
 use super::integral::IntegralImage;
 
@@ -50,20 +52,25 @@ enum Tree {
     },
 }
 
-/// The tables of one level split into `step` planes by column.
-pub struct Planes {
+/// The tables of one level split into `step` planes by column (at step 1, the tables).
+pub struct Planes<'a> {
     step: usize,
     /// Row length of every plane.
     pub stride: usize,
-    sum: Vec<Vec<i32>>,
-    sq: Vec<Vec<i32>>,
+    sum: Vec<Table<'a>>,
+    sq: Vec<Table<'a>>,
 }
 
-impl Planes {
-    pub fn new(ii: &IntegralImage, step: usize) -> Planes {
+type Table<'a> = Cow<'a, [i32]>;
+
+impl<'a> Planes<'a> {
+    pub fn new(ii: &'a IntegralImage, step: usize) -> Planes<'a> {
         let stride = ii.stride.div_ceil(step);
         let rows = ii.height + 1;
-        let split = |t: &[i32]| -> Vec<Vec<i32>> {
+        let split = |t: &'a [i32]| -> Vec<Table<'a>> {
+            if step == 1 {
+                return vec![Cow::Borrowed(t)];
+            }
             (0..step)
                 .map(|p| {
                     let mut out = vec![0i32; stride * rows];
@@ -72,7 +79,7 @@ impl Planes {
                             *d = *s;
                         }
                     }
-                    out
+                    Cow::Owned(out)
                 })
                 .collect()
         };
@@ -165,24 +172,16 @@ impl BatchStages {
                         right: leaf(root.right),
                     },
                     2 => {
-                        let child = cascade.nodes[t.first_node as usize + 1];
-                        let (child_on_left, root_leaf) = match (root.left, root.right) {
-                            (1, r) if r <= 0 => (true, leaf(r)),
-                            (l, 1) if l <= 0 => (false, leaf(l)),
-                            _ => return None,
-                        };
-                        if child.left > 0 || child.right > 0 {
-                            return None;
-                        }
+                        let t = cascade.two_split(t)?;
                         Tree::Two {
-                            root: feature(root.feature),
-                            root_threshold: root.threshold,
-                            child: feature(child.feature),
-                            child_threshold: child.threshold,
-                            child_on_left,
-                            root_leaf,
-                            child_left: leaf(child.left),
-                            child_right: leaf(child.right),
+                            root: feature(t.root.feature),
+                            root_threshold: t.root.threshold,
+                            child: feature(t.child.feature),
+                            child_threshold: t.child.threshold,
+                            child_on_left: t.child_on_left,
+                            root_leaf: t.root_leaf,
+                            child_left: t.child_left,
+                            child_right: t.child_right,
                         }
                     }
                     _ => return None,
@@ -325,7 +324,7 @@ impl BatchStages {
 #[cfg(target_arch = "x86_64")]
 #[inline]
 #[target_feature(enable = "avx2")]
-unsafe fn load(t: &[Vec<i32>], base: usize, c: Corner) -> __m256i {
+unsafe fn load(t: &[Table], base: usize, c: Corner) -> __m256i {
     // SAFETY: the caller checked `BatchStages::fits`.
     unsafe { _mm256_loadu_si256(t.get_unchecked(c.0).as_ptr().add(base + c.1) as *const __m256i) }
 }
@@ -334,7 +333,7 @@ unsafe fn load(t: &[Vec<i32>], base: usize, c: Corner) -> __m256i {
 #[cfg(target_arch = "x86_64")]
 #[inline]
 #[target_feature(enable = "avx2")]
-unsafe fn sum4(t: &[Vec<i32>], base: usize, c: &[Corner; 4]) -> __m256i {
+unsafe fn sum4(t: &[Table], base: usize, c: &[Corner; 4]) -> __m256i {
     unsafe {
         let v = _mm256_sub_epi32(load(t, base, c[0]), load(t, base, c[1]));
         _mm256_add_epi32(
@@ -348,7 +347,7 @@ unsafe fn sum4(t: &[Vec<i32>], base: usize, c: &[Corner; 4]) -> __m256i {
 #[cfg(target_arch = "x86_64")]
 #[inline]
 #[target_feature(enable = "avx2")]
-unsafe fn value(f: &Feature, t: &[Vec<i32>], base: usize, inv: __m256) -> __m256 {
+unsafe fn value(f: &Feature, t: &[Table], base: usize, inv: __m256) -> __m256 {
     unsafe {
         let s0 = _mm256_cvtepi32_ps(sum4(t, base, &f.corners[0]));
         let s1 = _mm256_cvtepi32_ps(sum4(t, base, &f.corners[1]));
@@ -368,7 +367,7 @@ unsafe fn value(f: &Feature, t: &[Vec<i32>], base: usize, inv: __m256) -> __m256
 #[cfg(target_arch = "x86_64")]
 #[inline]
 #[target_feature(enable = "avx2")]
-unsafe fn tree_leaf(tree: &Tree, t: &[Vec<i32>], base: usize, inv: __m256) -> __m256 {
+unsafe fn tree_leaf(tree: &Tree, t: &[Table], base: usize, inv: __m256) -> __m256 {
     let below = |f: &Feature, th: f32| unsafe {
         _mm256_cmp_ps::<_CMP_LT_OQ>(value(f, t, base, inv), _mm256_set1_ps(th))
     };

@@ -80,6 +80,19 @@ pub struct WeakTree {
     pub first_leaf: u32,
 }
 
+/// A weak tree of two splits, a root and one child (as in `alt2`), with its leaves read
+/// out: the root's own leaf on one side, the child's two on the other.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TwoSplit {
+    pub root: Node,
+    pub child: Node,
+    /// Which way from the root leads to the child.
+    pub child_on_left: bool,
+    pub root_leaf: f32,
+    pub child_left: f32,
+    pub child_right: f32,
+}
+
 /// A boosted stage: the sum of its trees' leaves must reach `threshold`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Stage {
@@ -313,6 +326,32 @@ impl Cascade {
     /// The largest number of nodes in one tree (1: every weak classifier is a stump).
     pub fn max_tree_nodes(&self) -> u32 {
         self.trees.iter().map(|t| t.node_count).max().unwrap_or(0)
+    }
+
+    /// Tree `t` as a root and one child split, or `None` when it is not shaped so.
+    pub fn two_split(&self, t: &WeakTree) -> Option<TwoSplit> {
+        if t.node_count != 2 {
+            return None;
+        }
+        let root = self.nodes[t.first_node as usize];
+        let child = self.nodes[t.first_node as usize + 1];
+        let leaf = |i: i32| self.leaves[(t.first_leaf as i32 - i) as usize];
+        let (child_on_left, root_leaf) = match (root.left, root.right) {
+            (1, r) if r <= 0 => (true, leaf(r)),
+            (l, 1) if l <= 0 => (false, leaf(l)),
+            _ => return None,
+        };
+        if child.left > 0 || child.right > 0 {
+            return None;
+        }
+        Some(TwoSplit {
+            root,
+            child,
+            child_on_left,
+            root_leaf,
+            child_left: leaf(child.left),
+            child_right: leaf(child.right),
+        })
     }
 
     pub fn has_tilted_features(&self) -> bool {

@@ -419,14 +419,13 @@ impl<'c> Bound<'c> {
 /// 1 accepted, `-k` rejected at stage `k`. OpenCV sums the leaves in double precision.
 #[inline(always)]
 fn run_stages<T>(c: &Cascade, trees: &[T], from: usize, leaf: impl Fn(&T) -> f32) -> i32 {
-    let mut first = c.stages[..from].iter().map(|s| s.tree_count as usize).sum();
     for (si, st) in c.stages.iter().enumerate().skip(from) {
-        let n = st.tree_count as usize;
-        let sum: f64 = trees[first..first + n].iter().map(|t| leaf(t) as f64).sum();
+        let first = st.first_tree as usize;
+        let stage = &trees[first..first + st.tree_count as usize];
+        let sum: f64 = stage.iter().map(|t| leaf(t) as f64).sum();
         if sum < st.threshold as f64 {
             return -(si as i32);
         }
-        first += n;
     }
     1
 }
@@ -440,29 +439,16 @@ fn two_split_trees(cascade: &Cascade, haar: &dyn Fn(u32) -> HaarOpt) -> Option<V
         .trees
         .iter()
         .map(|t| {
-            if t.node_count != 2 {
-                return None;
-            }
-            let root = cascade.nodes[t.first_node as usize];
-            let child = cascade.nodes[t.first_node as usize + 1];
-            let leaf = |i: i32| cascade.leaves[(t.first_leaf as i32 - i) as usize];
-            let (child_on_left, root_leaf) = match (root.left, root.right) {
-                (1, r) if r <= 0 => (true, leaf(r)),
-                (l, 1) if l <= 0 => (false, leaf(l)),
-                _ => return None,
-            };
-            if child.left > 0 || child.right > 0 {
-                return None;
-            }
+            let t = cascade.two_split(t)?;
             Some(HaarTree2 {
-                root: haar(root.feature),
-                root_threshold: root.threshold,
-                child: haar(child.feature),
-                child_threshold: child.threshold,
-                child_on_left,
-                root_leaf,
-                child_left: leaf(child.left),
-                child_right: leaf(child.right),
+                root: haar(t.root.feature),
+                root_threshold: t.root.threshold,
+                child: haar(t.child.feature),
+                child_threshold: t.child.threshold,
+                child_on_left: t.child_on_left,
+                root_leaf: t.root_leaf,
+                child_left: t.child_left,
+                child_right: t.child_right,
             })
         })
         .collect()
@@ -574,12 +560,12 @@ pub fn scan_level(cascade: &Cascade, gray: &GrayImage, level: &ScaleLevel) -> Ve
             let at = y * ii.stride + x;
             let r = match &batch {
                 Some((planes, b)) => {
-                    let in_batch = x >= early_from && x < early_from + LANES * step;
-                    if !in_batch && x + (LANES - 1) * step < xs {
+                    let in_batch = |from: usize| x >= from && x < from + LANES * step;
+                    if !in_batch(early_from) && x + (LANES - 1) * step < xs {
                         early = b.run(planes, y * planes.stride + x / step);
                         early_from = x;
                     }
-                    if x >= early_from && x < early_from + LANES * step {
+                    if in_batch(early_from) {
                         match early[(x - early_from) / step] {
                             Early::Done(r) => r,
                             Early::Alive(inv) => bound.run_from(&ii, at, b.stage_count(), inv),
