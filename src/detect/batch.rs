@@ -19,8 +19,9 @@ use super::integral::IntegralImage;
 /// Windows evaluated together.
 pub const LANES: usize = 8;
 
-/// A rectangle corner: which plane, and its offset in it from the lane-0 window's origin.
-type Corner = (usize, usize);
+/// A rectangle corner: its offset in the split tables from the lane-0 window's origin
+/// (plane `p` starts at `p · plane_len`).
+type Corner = u32;
 
 #[derive(Clone, Copy)]
 struct Feature {
@@ -52,47 +53,43 @@ enum Tree {
     },
 }
 
-/// The tables of one level split into `step` planes by column (at step 1, the tables).
+/// The tables of one level split into `step` planes by column, one after another in one
+/// buffer so that a corner is one offset (at step 1, the tables themselves).
 pub struct Planes<'a> {
     step: usize,
     /// Row length of every plane.
     pub stride: usize,
-    sum: Vec<Table<'a>>,
-    sq: Vec<Table<'a>>,
+    /// Entries in one plane.
+    plane_len: usize,
+    sum: Cow<'a, [i32]>,
+    sq: Cow<'a, [i32]>,
 }
-
-type Table<'a> = Cow<'a, [i32]>;
 
 impl<'a> Planes<'a> {
     pub fn new(ii: &'a IntegralImage, step: usize) -> Planes<'a> {
         let stride = ii.stride.div_ceil(step);
-        let rows = ii.height + 1;
-        let split = |t: &'a [i32]| -> Vec<Table<'a>> {
+        let plane_len = stride * (ii.height + 1);
+        let split = |t: &'a [i32]| -> Cow<'a, [i32]> {
             if step == 1 {
-                return vec![Cow::Borrowed(t)];
+                return Cow::Borrowed(t);
             }
-            (0..step)
-                .map(|p| {
-                    let mut out = vec![0i32; stride * rows];
-                    for (row, dst) in t.chunks_exact(ii.stride).zip(out.chunks_exact_mut(stride)) {
-                        for (d, s) in dst.iter_mut().zip(row.iter().skip(p).step_by(step)) {
-                            *d = *s;
-                        }
+            let mut out = vec![0i32; plane_len * step];
+            for (p, plane) in out.chunks_exact_mut(plane_len).enumerate() {
+                for (row, dst) in t.chunks_exact(ii.stride).zip(plane.chunks_exact_mut(stride)) {
+                    for (d, s) in dst.iter_mut().zip(row.iter().skip(p).step_by(step)) {
+                        *d = *s;
                     }
-                    Cow::Owned(out)
-                })
-                .collect()
+                }
+            }
+            Cow::Owned(out)
         };
         Planes {
             step,
             stride,
+            plane_len,
             sum: split(&ii.sum),
             sq: split(&ii.sq_sum),
         }
-    }
-
-    fn len(&self) -> usize {
-        self.sum[0].len()
     }
 }
 
@@ -103,7 +100,7 @@ pub struct BatchStages {
     stages: Vec<(usize, f32)>,
     norm: [Corner; 4],
     norm_area: f64,
-    /// The largest corner offset any batched read uses.
+    /// The largest corner offset inside its plane that any batched read uses.
     reach: usize,
     /// The cascade's stage count: a window past them all is a face.
     cascade_stages: usize,
@@ -128,11 +125,12 @@ impl BatchStages {
         }
         let (step, stride) = (planes.step, planes.stride);
         let mut reach = 0usize;
+        let plane_len = planes.plane_len;
         let mut corner = |dx: i32, dy: i32| -> Corner {
             let (dx, dy) = (dx.max(0) as usize, dy.max(0) as usize);
-            let c = (dx % step, dy * stride + dx / step);
-            reach = reach.max(c.1);
-            c
+            let in_plane = dy * stride + dx / step;
+            reach = reach.max(in_plane);
+            ((dx % step) * plane_len + in_plane) as Corner
         };
         let mut corners = |r: &WinRect| {
             [
@@ -144,7 +142,7 @@ impl BatchStages {
         };
         let mut feature = |fi: u32| {
             let f = &cascade.haar_features[fi as usize];
-            let mut cs = [[(0, 0); 4]; 3];
+            let mut cs = [[0; 4]; 3];
             for (k, c) in cs.iter_mut().enumerate() {
                 // A rectangle of weight 0 reads the window origin, as the one-window code.
                 if f.rects[k].1 != 0.0 {
@@ -217,17 +215,18 @@ impl BatchStages {
         avx2() && cascade.feature_type == FeatureType::Haar && !cascade.has_tilted_features()
     }
 
-    /// Whether a batch whose lane-0 window has plane index `base` reads inside the planes.
+    /// Whether a batch whose lane-0 window has plane index `base` reads inside the planes
+    /// (each read stays in its own plane, so inside the buffers).
     pub fn fits(&self, planes: &Planes, base: usize) -> bool {
-        base + self.reach + LANES <= planes.len()
+        base + self.reach + LANES <= planes.plane_len
     }
 
     /// The eight windows whose lane-0 origin is plane index `base`.
     pub fn run(&self, planes: &Planes, base: usize) -> [Early; LANES] {
         assert!(self.fits(planes, base), "a batch reads outside its level");
         // SAFETY: `new` returned `Some` only where AVX2 is present, and every load reads
-        // `LANES` values from `base + offset` with `offset ≤ reach`, inside every plane
-        // (asserted above: all planes have the same length).
+        // `LANES` values from `p · plane_len + base + offset` with `offset ≤ reach` and
+        // `p < step`: inside plane `p` (asserted above), so inside both buffers.
         #[cfg(target_arch = "x86_64")]
         unsafe {
             self.run_avx2(planes, base)
@@ -240,8 +239,9 @@ impl BatchStages {
     #[target_feature(enable = "avx2")]
     unsafe fn run_avx2(&self, planes: &Planes, base: usize) -> [Early; LANES] {
         // Variance normalisation, in double precision as `run_at`.
-        let valsum = sum4(&planes.sum, base, &self.norm);
-        let valsq = sum4(&planes.sq, base, &self.norm);
+        let sum = planes.sum.as_ptr().add(base);
+        let valsum = sum4(sum, &self.norm);
+        let valsq = sum4(planes.sq.as_ptr().add(base), &self.norm);
         let area = _mm256_set1_pd(self.norm_area);
         let two32 = _mm256_set1_pd(4294967296.0);
         let zero = _mm256_setzero_pd();
@@ -290,7 +290,7 @@ impl BatchStages {
             }
             let (mut lo, mut hi) = (_mm256_set1_pd(0.0), _mm256_set1_pd(0.0));
             for t in &self.trees[first..first + n] {
-                let leaf = tree_leaf(t, &planes.sum, base, inv_v);
+                let leaf = tree_leaf(t, sum, inv_v);
                 lo = _mm256_add_pd(lo, _mm256_cvtps_pd(_mm256_castps256_ps128(leaf)));
                 hi = _mm256_add_pd(hi, _mm256_cvtps_pd(_mm256_extractf128_ps::<1>(leaf)));
             }
@@ -320,26 +320,23 @@ impl BatchStages {
     }
 }
 
-/// Eight table entries from `base + c.1` of plane `c.0`.
+/// Eight table entries from `t + c`, `t` the lane-0 window's origin in the buffer.
 #[cfg(target_arch = "x86_64")]
 #[inline]
 #[target_feature(enable = "avx2")]
-unsafe fn load(t: &[Table], base: usize, c: Corner) -> __m256i {
-    // SAFETY: the caller checked `BatchStages::fits`.
-    unsafe { _mm256_loadu_si256(t.get_unchecked(c.0).as_ptr().add(base + c.1) as *const __m256i) }
+unsafe fn load(t: *const i32, c: Corner) -> __m256i {
+    // SAFETY: the caller checked `BatchStages::fits` for the batch `t` points at.
+    unsafe { _mm256_loadu_si256(t.add(c as usize) as *const __m256i) }
 }
 
 /// `p₀ − p₁ − p₂ + p₃` for eight windows.
 #[cfg(target_arch = "x86_64")]
 #[inline]
 #[target_feature(enable = "avx2")]
-unsafe fn sum4(t: &[Table], base: usize, c: &[Corner; 4]) -> __m256i {
+unsafe fn sum4(t: *const i32, c: &[Corner; 4]) -> __m256i {
     unsafe {
-        let v = _mm256_sub_epi32(load(t, base, c[0]), load(t, base, c[1]));
-        _mm256_add_epi32(
-            _mm256_sub_epi32(v, load(t, base, c[2])),
-            load(t, base, c[3]),
-        )
+        let v = _mm256_sub_epi32(load(t, c[0]), load(t, c[1]));
+        _mm256_add_epi32(_mm256_sub_epi32(v, load(t, c[2])), load(t, c[3]))
     }
 }
 
@@ -347,16 +344,16 @@ unsafe fn sum4(t: &[Table], base: usize, c: &[Corner; 4]) -> __m256i {
 #[cfg(target_arch = "x86_64")]
 #[inline]
 #[target_feature(enable = "avx2")]
-unsafe fn value(f: &Feature, t: &[Table], base: usize, inv: __m256) -> __m256 {
+unsafe fn value(f: &Feature, t: *const i32, inv: __m256) -> __m256 {
     unsafe {
-        let s0 = _mm256_cvtepi32_ps(sum4(t, base, &f.corners[0]));
-        let s1 = _mm256_cvtepi32_ps(sum4(t, base, &f.corners[1]));
+        let s0 = _mm256_cvtepi32_ps(sum4(t, &f.corners[0]));
+        let s1 = _mm256_cvtepi32_ps(sum4(t, &f.corners[1]));
         let mut v = _mm256_add_ps(
             _mm256_mul_ps(_mm256_set1_ps(f.weight[0]), s0),
             _mm256_mul_ps(_mm256_set1_ps(f.weight[1]), s1),
         );
         if f.weight[2] != 0.0 {
-            let s2 = _mm256_cvtepi32_ps(sum4(t, base, &f.corners[2]));
+            let s2 = _mm256_cvtepi32_ps(sum4(t, &f.corners[2]));
             v = _mm256_add_ps(v, _mm256_mul_ps(_mm256_set1_ps(f.weight[2]), s2));
         }
         _mm256_mul_ps(v, inv)
@@ -367,9 +364,9 @@ unsafe fn value(f: &Feature, t: &[Table], base: usize, inv: __m256) -> __m256 {
 #[cfg(target_arch = "x86_64")]
 #[inline]
 #[target_feature(enable = "avx2")]
-unsafe fn tree_leaf(tree: &Tree, t: &[Table], base: usize, inv: __m256) -> __m256 {
+unsafe fn tree_leaf(tree: &Tree, t: *const i32, inv: __m256) -> __m256 {
     let below = |f: &Feature, th: f32| unsafe {
-        _mm256_cmp_ps::<_CMP_LT_OQ>(value(f, t, base, inv), _mm256_set1_ps(th))
+        _mm256_cmp_ps::<_CMP_LT_OQ>(value(f, t, inv), _mm256_set1_ps(th))
     };
     let pick =
         |m: __m256, a: f32, b: f32| _mm256_blendv_ps(_mm256_set1_ps(b), _mm256_set1_ps(a), m);

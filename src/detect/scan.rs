@@ -16,10 +16,10 @@ use super::cascade::{Cascade, FeatureType, WinRect};
 use super::integral::IntegralImage;
 use super::resize::resize_linear;
 
-/// Stages run eight windows at a time (`None`: one window at a time throughout). Six
-/// measured best on faces68/val for `alt`, `alt2` and `default` (of 2–6 and "while two
-/// windows are alive").
-const BATCH_STAGES: Option<usize> = Some(6);
+/// Stages run eight windows at a time (`None`: one window at a time throughout). Ten
+/// measured best on faces68/val for `alt`, `alt2` and `default` (of 4–20 and all; six
+/// before a corner became one offset into one buffer).
+const BATCH_STAGES: Option<usize> = Some(10);
 use super::Rect;
 
 /// Offsets of a rectangle's four corners from the window origin in a table with row
@@ -629,7 +629,7 @@ mod tests {
                     let (ow, oh) = (cascade.window.0 as usize, cascade.window.1 as usize);
                     let xs = (ii.width + 1).saturating_sub(ow);
                     let ys = (ii.height + 1).saturating_sub(oh);
-                    for n in [1, 6, cascade.stages.len()] {
+                    for n in [1, 6, BATCH_STAGES.unwrap_or(10), cascade.stages.len()] {
                         let b = BatchStages::new(&cascade, &planes, n).unwrap();
                         for y in (0..ys).step_by(step) {
                             for x in (0..xs.saturating_sub((LANES - 1) * step)).step_by(step * 3) {
