@@ -6,7 +6,7 @@ mod common;
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
-use facemirror::asm::{nme, AsmModel, AsmSettings, ModelFileError, Similarity, TreeSettings};
+use facemirror::asm::{nme, AsmModel, AsmSettings, ModelFileError, Similarity};
 use facemirror::detect::{DetectorChain, DEFAULT_CHAIN};
 use facemirror::eval::{evaluate, load_training_faces};
 use facemirror::track::FaceLandmarker;
@@ -274,73 +274,16 @@ const MEDIAN_BOUND: f64 = 0.0385;
 const FAIL_BOUND: f64 = 0.05;
 const AUC_BOUND: f64 = 0.49;
 
-/// The small model with two tree levels trained on 60 of its training faces.
-fn small_model_with_trees() -> &'static (AsmModel, Vec<facemirror::asm::TrainSample>) {
-    static MODEL: OnceLock<(AsmModel, Vec<facemirror::asm::TrainSample>)> = OnceLock::new();
-    MODEL.get_or_init(|| {
-        let chain = DetectorChain::standard().unwrap();
-        let samples = load_training_faces(&faces("train")[..60], &chain, || {}).unwrap();
-        let mut m = small_model().clone();
-        let settings = TreeSettings {
-            levels: 2,
-            trees: 40,
-            warps: 1,
-            starts_per_face: 2,
-            ridge_stages: 3,
-            ..TreeSettings::default()
-        };
-        m.train_refiner(&samples, settings, |_, _| {});
-        (m, samples)
-    })
-}
-
+/// A model file of an earlier build that carries regression-tree levels (the `u32` flag
+/// before the checksum set) is refused by name, not misread; a flag of 0 loads.
 #[test]
-fn tree_levels_lower_the_error_on_the_faces_they_learned_from() {
-    let (with, samples) = small_model_with_trees();
-    let without = small_model();
-    let (mut e_with, mut e_without) = (0.0, 0.0);
-    for s in samples {
-        let Some(b) = s.face_box else { continue };
-        let pyr = facemirror::asm::ImagePyramid::new(&s.gray);
-        let start = without.start_from_box(b.rect, b.cascade);
-        e_without += nme(&without.search(&pyr, &start, 0).points, &s.points);
-        e_with += nme(&with.search(&pyr, &start, 0).points, &s.points);
-    }
-    assert!(
-        e_with < 0.9 * e_without,
-        "with trees {e_with:.3}, without {e_without:.3} (sums over the faces)"
-    );
-}
-
-#[test]
-fn a_model_with_trees_round_trips_and_refuses_a_split_outside_its_pool() {
-    let (m, _) = small_model_with_trees();
-    let back = AsmModel::from_bytes(&m.to_bytes(), Path::new("m.bin")).unwrap();
-    assert_eq!(&back, m);
-    let mut bad = m.clone();
-    let r = bad.refiner.as_mut().unwrap();
-    r.levels[1].trees[7].splits[3].u = r.settings.pool as u16 + 2;
-    let e = AsmModel::from_bytes(&bad.to_bytes(), Path::new("m.bin")).unwrap_err();
-    assert!(e.to_string().contains("outside its pool"), "{e}");
-    let mut bad = m.clone();
-    bad.refiner.as_mut().unwrap().levels[0].anchors[5] = 68;
-    let e = AsmModel::from_bytes(&bad.to_bytes(), Path::new("m.bin")).unwrap_err();
-    assert!(e.to_string().contains("tied to no landmark"), "{e}");
-}
-
-#[test]
-fn tree_training_is_deterministic() {
-    let chain = DetectorChain::standard().unwrap();
-    let samples = load_training_faces(&faces("train")[230..250], &chain, || {}).unwrap();
-    let settings = TreeSettings {
-        levels: 1,
-        trees: 6,
-        warps: 2,
-        starts_per_face: 2,
-        ..TreeSettings::default()
-    };
-    let (mut a, mut b) = (small_model().clone(), small_model().clone());
-    a.train_refiner(&samples, settings.clone(), |_, _| {});
-    b.train_refiner(&samples, settings, |_, _| {});
-    assert_eq!(a.to_bytes(), b.to_bytes());
+fn a_model_file_with_regression_tree_levels_is_refused() {
+    let bytes = small_model().to_bytes();
+    let mut body = bytes[..bytes.len() - 8].to_vec();
+    let flag = body.len() - 4;
+    assert_eq!(body[flag..], [0, 0, 0, 0], "the flag ends the body");
+    assert!(AsmModel::from_bytes(&common::reseal(body.clone()), Path::new("m.bin")).is_ok());
+    body[flag] = 1;
+    let e = AsmModel::from_bytes(&common::reseal(body), Path::new("m.bin")).unwrap_err();
+    assert!(e.to_string().contains("regression-tree levels"), "{e}");
 }

@@ -5,9 +5,8 @@
 //! count, basis columns, stage count; the settings; the training counts; the shape model
 //! (`f64`); the reference shape and update basis (`f64`); the cascades and their box
 //! maps; the agreement range; the point means (`f32`); each stage's step, ridge means and
-//! weights (`f32`); the tree refiner if there is one (a `u32` flag; its settings, basis,
-//! and per level the pool's anchors (`u8`) and offsets (`f32`), per tree its splits
-//! (`u16`, `u16`, `f32`), leaf scale (`f32`) and leaves (`i8`)); then the `u64` checksum.
+//! weights (`f32`); a `u32` 0 (version 2: where regression-tree levels, since removed,
+//! were flagged); then the `u64` checksum.
 
 use std::path::{Path, PathBuf};
 
@@ -17,7 +16,6 @@ use super::descriptor::DESCRIPTOR_LEN;
 use super::model::{AsmModel, AsmSettings, BoxMap, CascadeMap, Stage};
 use super::pca::ShapeModel;
 use super::ridge::Ridge;
-use super::trees::{Split, Tree, TreeLevel, TreeRefiner, TreeSettings};
 
 const MAGIC: &[u8; 8] = b"FMASM68\0";
 /// The file version this build reads and writes.
@@ -86,35 +84,6 @@ impl Writer {
     fn f32s(&mut self, v: &[f32]) {
         for x in v {
             self.0.extend_from_slice(&x.to_le_bytes());
-        }
-    }
-    fn refiner(&mut self, r: &TreeRefiner) {
-        let s = &r.settings;
-        for v in [s.levels, s.trees, s.depth, s.pool, s.candidates] {
-            self.u32(v as u32);
-        }
-        self.f64s(&[s.shrinkage, s.locality]);
-        self.u32(s.starts_per_face as u32);
-        self.u32(s.warps as u32);
-        self.f64s(&[s.variance_share]);
-        self.u32(s.ridge_stages as u32);
-        self.u64(s.seed);
-        self.u32(r.basis.ncols() as u32);
-        self.f64s(r.basis.as_slice());
-        for level in &r.levels {
-            self.0.extend_from_slice(&level.anchors);
-            for o in &level.offsets {
-                self.f32s(o);
-            }
-            for t in &level.trees {
-                for sp in &t.splits {
-                    self.0.extend_from_slice(&sp.u.to_le_bytes());
-                    self.0.extend_from_slice(&sp.v.to_le_bytes());
-                    self.f32s(&[sp.threshold]);
-                }
-                self.f32s(&[t.scale]);
-                self.0.extend(t.leaves.iter().map(|&v| v as u8));
-            }
         }
     }
 }
@@ -186,96 +155,6 @@ impl<'a> Reader<'a> {
         }
         Ok(())
     }
-    /// The tree refiner of a model of `n` points; every index within its table and every
-    /// number finite.
-    fn refiner(&mut self, n: usize) -> Result<TreeRefiner, ModelFileError> {
-        const W: &str = "the tree refiner";
-        let mut c = [0usize; 5];
-        for v in c.iter_mut() {
-            *v = self.u32(W)? as usize;
-        }
-        let [levels, trees, depth, pool, candidates] = c;
-        let sl = self.f64s(2, W)?;
-        let starts_per_face = self.u32(W)? as usize;
-        let warps = self.u32(W)? as usize;
-        let variance_share = self.f64(W)?;
-        let ridge_stages = self.u32(W)? as usize;
-        let seed = self.u64(W)?;
-        let cols = self.u32(W)? as usize;
-        if levels > 64
-            || trees > 10_000
-            || !(1..=12).contains(&depth)
-            || !(2..=4096).contains(&pool)
-            || cols == 0
-            || cols > 2 * n
-        {
-            return Err(self.invalid(format!(
-                "refiner of {levels} levels, {trees} trees, depth {depth}, pool {pool}, {cols} basis columns"
-            )));
-        }
-        let basis = DMatrix::from_vec(2 * n, cols, self.f64s(2 * n * cols, W)?);
-        let n_splits = (1usize << depth) - 1;
-        let mut out = Vec::with_capacity(levels);
-        for _ in 0..levels {
-            let anchors = self.take(pool, W)?.to_vec();
-            if anchors.iter().any(|&a| a as usize >= n) {
-                return Err(self.invalid("a refiner pixel tied to no landmark".into()));
-            }
-            let offsets: Vec<[f32; 2]> = self
-                .f32s(2 * pool, W)?
-                .chunks_exact(2)
-                .map(|c| [c[0], c[1]])
-                .collect();
-            let mut ts = Vec::with_capacity(trees);
-            for _ in 0..trees {
-                let mut splits = Vec::with_capacity(n_splits);
-                for _ in 0..n_splits {
-                    let b = self.take(4, W)?;
-                    let u = u16::from_le_bytes([b[0], b[1]]);
-                    let v = u16::from_le_bytes([b[2], b[3]]);
-                    let threshold = self.f32s(1, W)?[0];
-                    if u as usize >= pool || v as usize >= pool {
-                        return Err(self.invalid("a refiner split reads outside its pool".into()));
-                    }
-                    splits.push(Split { u, v, threshold });
-                }
-                let scale = self.f32s(1, W)?[0];
-                let leaves = self
-                    .take((n_splits + 1) * cols, W)?
-                    .iter()
-                    .map(|&b| b as i8)
-                    .collect();
-                ts.push(Tree {
-                    splits,
-                    leaves,
-                    scale,
-                });
-            }
-            out.push(TreeLevel {
-                anchors,
-                offsets,
-                trees: ts,
-            });
-        }
-        Ok(TreeRefiner {
-            settings: TreeSettings {
-                levels,
-                trees,
-                depth,
-                pool,
-                candidates,
-                shrinkage: sl[0],
-                locality: sl[1],
-                starts_per_face,
-                warps,
-                variance_share,
-                ridge_stages,
-                seed,
-            },
-            basis,
-            levels: out,
-        })
-    }
     pub(super) fn invalid(&self, what: String) -> ModelFileError {
         ModelFileError::Invalid {
             path: self.path.to_path_buf(),
@@ -333,10 +212,7 @@ impl AsmModel {
             w.f32s(&st.update.y_mean);
             w.f32s(&st.update.weights);
         }
-        w.u32(self.refiner.is_some() as u32);
-        if let Some(r) = &self.refiner {
-            w.refiner(r);
-        }
+        w.u32(0);
         let sum = checksum(&w.0);
         w.u64(sum);
         w.0
@@ -466,11 +342,16 @@ impl AsmModel {
         } else {
             0
         };
-        let refiner = match flag {
-            0 => None,
-            1 => Some(r.refiner(n)?),
+        match flag {
+            0 => {}
+            1 => {
+                return Err(r.invalid(
+                    "regression-tree levels, which this build no longer runs (retrain the model)"
+                        .into(),
+                ))
+            }
             f => return Err(r.invalid(format!("refiner flag {f}"))),
-        };
+        }
         if r.at != body.len() {
             return Err(r.invalid(format!("{} bytes after the last stage", body.len() - r.at)));
         }
@@ -516,7 +397,6 @@ impl AsmModel {
             agreement_bad: ag[1],
             trained_faces,
             trained_boxes,
-            refiner,
             cnn: None,
             blend_ridge: false,
         })

@@ -12,7 +12,6 @@ mod procrustes;
 mod pts;
 mod ridge;
 mod train;
-mod trees;
 
 pub use cnn::{decode_cells, default_cnn_paths, LandmarkCnn, Layer, LayerKind, CNN_VERSION};
 pub use descriptor::{describe, FloatImage, ImagePyramid, DESCRIPTOR_LEN};
@@ -29,4 +28,3 @@ pub use procrustes::{
 };
 pub use pts::{format_pts, parse_pts, read_pts, write_pts, PtsError};
 pub use ridge::Ridge;
-pub use trees::{Split, Tree, TreeLevel, TreeRefiner, TreeSettings};

@@ -19,7 +19,6 @@ use super::descriptor::{describe, ImagePyramid, DESCRIPTOR_LEN};
 use super::pca::{to_points, to_vector, ShapeModel};
 use super::procrustes::{align, align_weighted, move_in_frame, Similarity};
 use super::ridge::Ridge;
-use super::trees::TreeRefiner;
 
 /// Training settings, stored in the model file.
 #[derive(Debug, Clone, PartialEq)]
@@ -129,8 +128,6 @@ pub struct AsmModel {
     /// Training faces used, and how many had a detector box.
     pub trained_faces: u32,
     pub trained_boxes: u32,
-    /// Regression-tree levels run after the ridge stages, if trained.
-    pub refiner: Option<TreeRefiner>,
     /// The convolutional network that places the points in place of the ridge stages,
     /// when one is attached (its own file: [`LandmarkCnn::load`]); the descriptors
     /// still give the confidence.
@@ -339,11 +336,8 @@ impl AsmModel {
         passes: usize,
         confidence_at_blend: bool,
     ) -> AsmFit {
-        let end = self
-            .refiner
-            .as_ref()
-            .map_or(self.stages.len(), |r| r.settings.ridge_stages);
-        let (mut shape, mut last_feats) = match &self.cnn {
+        let end = self.stages.len();
+        let (shape, last_feats) = match &self.cnn {
             Some(net) if self.blend_ridge => {
                 // The network's points and the ridge stages' from the network's similarity
                 // err in different ways: their mean is better than either.
@@ -362,10 +356,6 @@ impl AsmModel {
             Some(net) => (net.search(pyr, start, passes), None),
             None => self.run_ridge(pyr, start, first, end),
         };
-        if let (Some(r), None) = (&self.refiner, &self.cnn) {
-            shape = r.refine(pyr, &self.reference, &shape);
-            last_feats = None;
-        }
         let agreement = match last_feats {
             Some(f) => self.agreement_of(&f),
             None => self.point_agreement(pyr, &shape),

@@ -1,7 +1,7 @@
 //! Training the Active Shape Model: the shape model and the reference frame from the
 //! annotated faces, the map from detector boxes to first shapes, then each stage's ridge
 //! update learned from many perturbed starts per face (mirrored and warped copies
-//! included), and the optional regression-tree refiner.
+//! included).
 
 use rayon::prelude::*;
 
@@ -15,47 +15,6 @@ use super::model::{
 use super::pca::{to_points, ShapeModel};
 use super::procrustes::{align, generalised_procrustes, residual_in_frame, Similarity};
 use super::ridge::Ridge;
-use super::trees::{RefineSample, TreeRefiner, TreeSettings};
-
-/// Each training face, then `copies − 1` copies of it turned (±25°) and scaled (±15 %)
-/// about the face's centre and relit (gain 0.7–1.3, offset ±20 grey levels) at random: new
-/// pixels for the same face, so that what is learned is less tied to the photos. Copies
-/// have no detector box (their starts are drawn).
-fn warped_copies(samples: &[TrainSample], copies: usize, draws: &mut Draws) -> Vec<TrainSample> {
-    let mut out = Vec::with_capacity(samples.len() * copies.max(1));
-    for s in samples {
-        out.push(TrainSample {
-            gray: s.gray.clone(),
-            points: s.points.clone(),
-            face_box: s.face_box,
-        });
-        for _ in 1..copies.max(1) {
-            let angle = draws.within(-25.0, 25.0).to_radians();
-            let scale = draws.within(0.85, 1.15);
-            let (gain, offset) = (draws.within(0.7, 1.3), draws.within(-20.0, 20.0));
-            let c = super::procrustes::centroid(&s.points);
-            // Output pixel q shows the photo at c + R(θ)(q − c)/s.
-            let (a, b) = (angle.cos() / scale, angle.sin() / scale);
-            let to_src = Similarity {
-                a,
-                b,
-                t: [c[0] - (a * c[0] - b * c[1]), c[1] - (b * c[0] + a * c[1])],
-            };
-            let src = super::descriptor::FloatImage::from_gray(&s.gray);
-            let gray = image::GrayImage::from_fn(s.gray.width(), s.gray.height(), |x, y| {
-                let p = to_src.apply([x as f64, y as f64]);
-                let v = src.sample(p[0], p[1]) as f64 * gain + offset;
-                image::Luma([v.round().clamp(0.0, 255.0) as u8])
-            });
-            out.push(TrainSample {
-                gray,
-                points: to_src.inverse().apply_all(&s.points),
-                face_box: None,
-            });
-        }
-    }
-    out
-}
 
 /// A training face as searched: image (possibly mirrored), truth, starting shapes.
 struct Variant<'a> {
@@ -161,7 +120,6 @@ impl AsmModel {
             agreement_bad: 0.0,
             trained_faces: samples.len() as u32,
             trained_boxes: maps.iter().map(|m| m.faces).sum(),
-            refiner: None,
             cnn: None,
             blend_ridge: false,
         };
@@ -238,66 +196,6 @@ impl AsmModel {
         model.agreement_good = median(ag.iter().map(|a| a.0).collect(), 1.0);
         model.agreement_bad = median(ag.iter().map(|a| a.1).collect(), 0.0);
         model
-    }
-
-    /// Trains the regression-tree levels that refine the ridge stages' result (replacing
-    /// any the model has), on the same faces: each start (drawn as in [`Self::train`]) is
-    /// searched by the ridge stages, and the trees learn what is left. Deterministic;
-    /// `progress(done, total)` counts trees.
-    pub fn train_refiner(
-        &mut self,
-        samples: &[TrainSample],
-        settings: TreeSettings,
-        progress: impl Fn(usize, usize) + Sync,
-    ) {
-        let aligned = aligned_shapes(samples, self.settings.mirror);
-        let fine = ShapeModel::fit(&aligned, settings.variance_share, 2 * self.reference.len());
-        let basis = update_basis(&self.reference, &fine.modes);
-        let residuals = start_residuals(samples, &self.cascades, &self.reference);
-        let mut draws = Draws(settings.seed);
-        let copies = warped_copies(samples, settings.warps, &mut draws);
-        let variants = make_variants(
-            &copies,
-            self.settings.mirror,
-            &self.cascades,
-            &self.reference,
-            &residuals,
-            settings.starts_per_face,
-            &mut draws,
-        );
-        self.refiner = None;
-        let searched: Vec<Vec<Vec<[f64; 2]>>> = variants
-            .par_iter()
-            .map(|v| {
-                let pyr = ImagePyramid::new(&v.gray());
-                v.shapes
-                    .iter()
-                    .map(|s| self.run_ridge(&pyr, s, 0, settings.ridge_stages).0)
-                    .collect()
-            })
-            .collect();
-        let mut train: Vec<RefineSample> = variants
-            .iter()
-            .zip(searched)
-            .enumerate()
-            .flat_map(|(i, (v, shapes))| {
-                shapes.into_iter().map(move |shape| RefineSample {
-                    image: i,
-                    truth: &v.truth,
-                    shape,
-                })
-            })
-            .collect();
-        let refiner = TreeRefiner::train(
-            &mut train,
-            variants.len(),
-            |i| ImagePyramid::new(&variants[i].gray()),
-            &self.reference,
-            basis,
-            settings,
-            progress,
-        );
-        self.refiner = Some(refiner);
     }
 }
 

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 
 use serde_json::json;
 
-use facemirror::asm::{AsmModel, AsmSettings, ModelFileError, TreeSettings};
+use facemirror::asm::{AsmModel, AsmSettings, ModelFileError};
 use facemirror::detect::{CascadeError, DetectorChain, DEFAULT_CHAIN};
 use facemirror::draw::DrawnNames;
 use facemirror::eval::{
@@ -102,28 +102,6 @@ pub struct TrainArgs {
     /// Share of shape variance the PCA shape model keeps, in (0, 1].
     #[arg(long, default_value_t = AsmSettings::default().variance_share, value_parser = crate::cli::parse_share)]
     pub variance_share: f64,
-    /// Keep the ridge stages of this model and train only its regression trees.
-    #[arg(long, value_name = "MODEL")]
-    pub base: Option<PathBuf>,
-    /// Regression-tree levels after the ridge stages (0, the default: none; they do not
-    /// yet beat the ridge stages on faces68/val, see the README).
-    #[arg(long, default_value_t = 0)]
-    pub tree_levels: usize,
-    /// Trees per level.
-    #[arg(long, default_value_t = TreeSettings::default().trees)]
-    pub trees: usize,
-    /// Starting shapes per face for the trees.
-    #[arg(long, default_value_t = TreeSettings::default().starts_per_face)]
-    pub tree_starts: usize,
-    /// Copies of each face the trees learn from (turned, scaled and relit at random).
-    #[arg(long, default_value_t = TreeSettings::default().warps)]
-    pub warps: usize,
-    /// Ridge stages run before the trees.
-    #[arg(long, default_value_t = TreeSettings::default().ridge_stages)]
-    pub ridge_stages: usize,
-    /// Share of each leaf's mean residual a tree applies.
-    #[arg(long, default_value_t = TreeSettings::default().shrinkage)]
-    pub shrinkage: f64,
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
@@ -324,15 +302,11 @@ pub fn run_train(
         None => faces68_dir(data, "train")?,
     };
     // Checked before minutes of training: the model's folder is made, then the file
-    // must be writable and not the base model it starts from.
+    // must be writable.
     if let Some(parent) = args.out.parent().filter(|p| !p.as_os_str().is_empty()) {
         facemirror::fileio::create_folder(parent)?;
     }
-    let mut plan = facemirror::outputs::OutputPlan::default();
-    if let Some(b) = &args.base {
-        plan.input(b);
-    }
-    let _outputs = plan
+    let _outputs = facemirror::outputs::OutputPlan::default()
         .file(
             "--out",
             &args.out,
@@ -364,49 +338,24 @@ pub fn run_train(
     let load_bar = bar(files.len(), "detecting");
     let samples = load_training_faces(&files, &chain, || load_bar.inc(1))?;
     load_bar.finish();
-    let mut model = match &args.base {
-        Some(base) => AsmModel::load(base)?,
-        None => {
-            let settings = AsmSettings {
-                steps: if args.steps.is_empty() {
-                    AsmSettings::default().steps
-                } else {
-                    args.steps.clone()
-                },
-                starts_per_face: args.starts,
-                ridge: args.ridge,
-                variance_share: args.variance_share,
-                max_modes: 136,
-                ..AsmSettings::default()
-            };
-            let train_bar = bar(1, "ridge stages");
-            let model = AsmModel::train(&samples, &DEFAULT_CHAIN, settings, |done, total| {
-                train_bar.set_length(total as u64);
-                train_bar.set_position(done as u64);
-            });
-            train_bar.finish();
-            model
-        }
+    let settings = AsmSettings {
+        steps: if args.steps.is_empty() {
+            AsmSettings::default().steps
+        } else {
+            args.steps.clone()
+        },
+        starts_per_face: args.starts,
+        ridge: args.ridge,
+        variance_share: args.variance_share,
+        max_modes: 136,
+        ..AsmSettings::default()
     };
-    if args.tree_levels > 0 && args.trees > 0 {
-        let trees = TreeSettings {
-            levels: args.tree_levels,
-            trees: args.trees,
-            starts_per_face: args.tree_starts.max(1),
-            shrinkage: args.shrinkage,
-            ridge_stages: args.ridge_stages,
-            warps: args.warps.max(1),
-            ..TreeSettings::default()
-        };
-        let tree_bar = bar(1, "trees");
-        model.train_refiner(&samples, trees, |done, total| {
-            tree_bar.set_length(total as u64);
-            tree_bar.set_position(done as u64);
-        });
-        tree_bar.finish();
-    } else {
-        model.refiner = None;
-    }
+    let train_bar = bar(1, "ridge stages");
+    let model = AsmModel::train(&samples, &DEFAULT_CHAIN, settings, |done, total| {
+        train_bar.set_length(total as u64);
+        train_bar.set_position(done as u64);
+    });
+    train_bar.finish();
     model.save(&args.out)?;
     eprintln!(
         "{}: {} faces ({} with a detector box), {} shape modes, {} stages",

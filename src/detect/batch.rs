@@ -75,7 +75,10 @@ impl<'a> Planes<'a> {
             }
             let mut out = vec![0i32; plane_len * step];
             for (p, plane) in out.chunks_exact_mut(plane_len).enumerate() {
-                for (row, dst) in t.chunks_exact(ii.stride).zip(plane.chunks_exact_mut(stride)) {
+                for (row, dst) in t
+                    .chunks_exact(ii.stride)
+                    .zip(plane.chunks_exact_mut(stride))
+                {
                     for (d, s) in dst.iter_mut().zip(row.iter().skip(p).step_by(step)) {
                         *d = *s;
                     }
