@@ -35,8 +35,23 @@ fn random_params(model: &CandideModel, f: &CandideFitter, rng: &mut common::Rng)
             rng.range(-0.5, 0.5)
         };
     }
+    // A split unit's sides: one value, the sides up to 0.2 apart.
+    for pair in model.side_pairs() {
+        let (l, r) = (pair.left, pair.right);
+        if f.settings.driven_aus.contains(&l) && f.settings.driven_aus.contains(&r) {
+            let d = rng.range(-0.1, 0.1);
+            let m = p.au[l];
+            p.au[l] = m + d;
+            p.au[r] = m - d;
+        }
+    }
     p
 }
+
+/// How far one side of a split unit may miss: each side has half the points (an eye's
+/// four lid points, not eight), so its noise is larger than the unit's. With the sides
+/// free, the units' own bound is 0.06 (0.05 when every unit was symmetric).
+const SIDE_TOLERANCE: f32 = 0.13;
 
 #[test]
 fn synthetic_pose_and_aus_are_recovered_from_noisy_points() {
@@ -63,21 +78,35 @@ fn synthetic_pose_and_aus_are_recovered_from_noisy_points() {
             .abs()
             .max_element()
             .to_degrees();
+        // Each unit, a split one by the mean of its sides; and each side alone.
+        let err = |i: usize| (fit.params.au[i] - truth.au[i]).abs();
+        let pairs = model.side_pairs();
+        let sided = |i: usize| pairs.iter().any(|p| p.left == i || p.right == i);
         let au_err = f
             .settings
             .driven_aus
             .iter()
-            .map(|&i| (fit.params.au[i] - truth.au[i]).abs())
+            .filter(|&&i| !sided(i))
+            .map(|&i| err(i))
+            .chain(pairs.iter().map(|p| {
+                (0.5 * (fit.params.au[p.left] + fit.params.au[p.right])
+                    - 0.5 * (truth.au[p.left] + truth.au[p.right]))
+                    .abs()
+            }))
             .fold(0.0f32, f32::max);
-        if rot_err < 2.0 && au_err < 0.05 {
+        let side_err = pairs
+            .iter()
+            .flat_map(|p| [err(p.left), err(p.right)])
+            .fold(0.0f32, f32::max);
+        if rot_err < 2.0 && au_err < 0.06 && side_err < SIDE_TOLERANCE {
             good += 1;
         } else {
-            worst.push((rot_err, au_err));
+            worst.push((rot_err, au_err, side_err));
         }
     }
     assert!(
         good as f64 >= 0.95 * trials as f64,
-        "{good} of {trials} recovered; misses (rotation °, AU): {worst:?}"
+        "{good} of {trials} recovered; misses (rotation °, AU, side): {worst:?}"
     );
 }
 
@@ -232,5 +261,67 @@ fn calibration_recovers_the_shape_units_of_one_person() {
             su[i],
             person.su[i]
         );
+    }
+}
+
+/// A frontal-ish face (yaw 12°, pitch −8°, roll 5°) of 400 px/unit with `set` applied,
+/// fitted from its points with 1 px of noise: the fitted AUs.
+fn fit_with(model: &CandideModel, f: &CandideFitter, set: &[(&str, f32)], seed: u64) -> Vec<f32> {
+    let mut truth = model.neutral_params();
+    truth.pose = Pose {
+        rotation: Vec3::new(12f32.to_radians(), -8f32.to_radians(), 5f32.to_radians()),
+        translation: Vec3::new(960.0, 540.0, 0.0),
+        scale: 400.0,
+    };
+    for &(name, v) in set {
+        truth.au[model.au_index(name).unwrap()] = v;
+    }
+    let mut rng = common::Rng::new(seed);
+    let pts: Vec<[f64; 2]> = f
+        .synthetic_points(&truth)
+        .iter()
+        .map(|p| {
+            let mut n = || (0..3).map(|_| rng.range(-1.0, 1.0)).sum::<f32>() as f64;
+            [p[0] + n(), p[1] + n()]
+        })
+        .collect();
+    f.fit(&pts, &truth.su, facemirror::fit::History::NONE)
+        .unwrap()
+        .params
+        .au
+}
+
+/// One side moves alone (a wink of either eye, a one-sided smile, one brow up): the fit
+/// gives it to that side; the same on both sides through the symmetric unit gives equal
+/// sides. Sides are the person's own.
+#[test]
+fn one_sided_expressions_reach_their_own_side_and_symmetric_ones_both() {
+    use facemirror::candide::side_unit_name;
+    let model = common::model();
+    let f = fitter(&model);
+    let amount = |au: &[f32], name: &str, left: bool| model.au_amount(au, name, Some(left));
+    for (name, v) in [
+        ("Eyes closed", 0.9),
+        ("Lip corner depressor", -0.6),
+        ("Outer brow raiser", 0.6),
+        ("Brow lowerer", 0.6),
+    ] {
+        for left in [true, false] {
+            let side = side_unit_name(name, left);
+            let au = fit_with(&model, &f, &[(&side, v)], 3);
+            let (this, other) = (amount(&au, name, left), amount(&au, name, !left));
+            assert!(
+                (this - v).abs() < 0.2 * v.abs() && other.abs() < 0.2 * v.abs(),
+                "{side} = {v}: fitted {this:.3} there, {other:.3} on the other side"
+            );
+        }
+        for seed in 1..4 {
+            let au = fit_with(&model, &f, &[(name, v)], seed);
+            let (l, r) = (amount(&au, name, true), amount(&au, name, false));
+            assert!(
+                (l - r).abs() < 0.1 && (0.5 * (l + r) - v).abs() < 0.1,
+                "{name} = {v} on both sides: fitted {l:.3} left, {r:.3} right"
+            );
+        }
     }
 }

@@ -109,8 +109,8 @@ fn the_exported_head_is_valid_gltf_whose_morph_targets_are_the_aus() {
     let (errors, warnings, messages) = validate(&gltf_path);
     assert_eq!((errors, warnings), (0, 0), "{messages:#}");
 
-    // Read back by the gltf crate: 14 named targets, and applying weights reproduces the
-    // CPU deformation of the head.
+    // Read back by the gltf crate: a named target per AU (the file's 14 and the split
+    // units' sides), and applying weights reproduces the CPU deformation of the head.
     let (doc, buffers, images) = gltf::import(&glb).expect("the gltf crate reads it");
     assert_eq!(images.len(), 1, "the texture is embedded");
     let model = common::model();
@@ -120,7 +120,7 @@ fn the_exported_head_is_valid_gltf_whose_morph_targets_are_the_aus() {
     let names: Vec<&str> = model.aus.iter().map(|u| u.name.as_str()).collect();
     assert_eq!(extras["targetNames"], serde_json::json!(names));
     for prim in mesh.primitives() {
-        assert_eq!(prim.morph_targets().count(), 14);
+        assert_eq!(prim.morph_targets().count(), model.aus.len());
     }
     assert!(
         (mesh.weights().unwrap()[3] - 0.4).abs() < 1e-6,
@@ -142,7 +142,29 @@ fn the_exported_head_is_valid_gltf_whose_morph_targets_are_the_aus() {
     }
     let cpu = basis.shape(&params);
     let file = morphed(&doc, &buffers, &params.au);
-    let file_base = morphed(&doc, &buffers, &[0.0; 14]);
+    let file_base = morphed(&doc, &buffers, &vec![0.0; model.aus.len()]);
+    // Each split unit's two sides at one weight are the unit itself, on the smooth head.
+    for pair in model.side_pairs() {
+        let mut both = vec![0.0; model.aus.len()];
+        let mut sides = both.clone();
+        both[pair.symmetric] = 0.8;
+        sides[pair.left] = 0.8;
+        sides[pair.right] = 0.8;
+        let (a, b) = (
+            morphed(&doc, &buffers, &both),
+            morphed(&doc, &buffers, &sides),
+        );
+        let worst = a
+            .iter()
+            .zip(&b)
+            .map(|(p, q)| (0..3).map(|c| (p[c] - q[c]).abs()).fold(0.0f32, f32::max))
+            .fold(0.0f32, f32::max);
+        assert!(
+            worst < 1e-5,
+            "{}: sides differ by {worst}",
+            model.aus[pair.symmetric].name
+        );
+    }
     let total: usize = mesh
         .primitives()
         .map(|p| p.get(&gltf::Semantic::Positions).unwrap().count())
@@ -213,12 +235,13 @@ fn a_tracked_clip_becomes_an_animation_with_its_duration_and_weights() {
         match reader.read_outputs().unwrap() {
             gltf::animation::util::ReadOutputs::MorphTargetWeights(w) => {
                 let w: Vec<f32> = w.into_f32().collect();
-                assert_eq!(w.len(), rows.len() * 14);
+                let n = model.aus.len();
+                assert_eq!(w.len(), rows.len() * n);
                 // A tracked frame's weights are the CSV's AUs.
                 let k = rows.iter().rposition(|r| r[col("success")] == 1.0).unwrap();
                 for (i, u) in model.aus.iter().enumerate() {
                     let csv = rows[k][col(&format!("au_{}", u.name.replace(' ', "_")))];
-                    assert!((w[k * 14 + i] as f64 - csv).abs() < 2e-4, "{}", u.name);
+                    assert!((w[k * n + i] as f64 - csv).abs() < 2e-4, "{}", u.name);
                 }
             }
             gltf::animation::util::ReadOutputs::Rotations(r) => {
@@ -258,7 +281,7 @@ fn bad_outputs_are_one_line_and_leave_nothing() {
 }
 
 /// The head rebuilt from the file alone (positions, texture coordinates, `_SURFACE`,
-/// triangles, the 14 targets and the embedded texture), for our own renderer.
+/// triangles, the AU targets and the embedded texture), for our own renderer.
 fn head_from_gltf(path: &Path) -> facemirror::scene::HeadScene {
     use facemirror::candide::{skin_tone, MeshPart, VertexFans};
     let (doc, buffers, images) = gltf::import(path).unwrap();

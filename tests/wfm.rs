@@ -12,7 +12,8 @@ fn real_file_has_the_documented_counts_and_names() {
     let m = common::model();
     assert_eq!(m.vertices.len(), 113);
     assert_eq!(m.faces.len(), 184);
-    assert_eq!(m.aus.len(), 14);
+    // 14 in the file, and a left and a right unit for each of the six split ones.
+    assert_eq!(m.aus.len(), 14 + 2 * facemirror::candide::SIDED_AUS.len());
     assert_eq!(m.sus.len(), 38);
     assert_eq!(m.uvs.len(), 113);
     assert!(m
@@ -28,7 +29,7 @@ fn real_file_has_the_documented_counts_and_names() {
     assert_eq!(m.aus[13].name, "Upper lid raiser");
     assert_eq!(m.sus[0].name, "Head height");
     assert_eq!(m.sus[37].name, "Jaw z-position");
-    assert_eq!(m.default_au, vec![0.0; 14]);
+    assert_eq!(m.default_au, vec![0.0; m.aus.len()]);
     assert_eq!(m.default_su, vec![0.0; 38]);
     assert_eq!(
         m.vertices[5],

@@ -19,6 +19,7 @@ mod head;
 mod layout;
 mod obj;
 mod params;
+mod sides;
 mod subdivide;
 mod texture;
 mod wfm;
@@ -29,6 +30,7 @@ pub use hair::Hairline;
 pub use head::{HeadMesh, MeshPart, HAIR_COLOUR};
 pub use obj::{export_obj, import_neutral_obj, ObjError};
 pub use params::{ParamSpec, Params, ParamsError, Pose, UnitKind};
+pub use sides::{side_unit_name, unsided_name, SidePair, MIDLINE_BLEND, SIDED_AUS};
 pub use subdivide::{Stencils, Subdivision, MAX_SUBDIVISION};
 pub use texture::{paint_default_texture, rasterize_mask, skin_tone, uv_to_texel};
 pub use wfm::{parse_wfm, read_wfm, WfmError};
@@ -43,8 +45,9 @@ pub struct Unit {
     pub deltas: Vec<(u32, Vec3)>,
 }
 
-/// The model as the `.wfm` file defines it.
-#[derive(Debug, Clone, PartialEq)]
+/// The model as the `.wfm` file defines it (with [`CandideModel::load`], also the per-side
+/// units of [`SIDED_AUS`]).
+#[derive(Debug, Clone, PartialEq, Default)]
 pub struct CandideModel {
     pub vertices: Vec<Vec3>,
     pub faces: Vec<[u32; 3]>,
@@ -65,9 +68,10 @@ pub struct CandideModel {
 }
 
 impl CandideModel {
-    /// Reads a model from a `.wfm` file.
+    /// Reads a model from a `.wfm` file and appends the per-side units
+    /// ([`CandideModel::with_side_units`]).
     pub fn load(path: &std::path::Path) -> Result<Self, WfmError> {
-        read_wfm(path)
+        read_wfm(path).map(CandideModel::with_side_units)
     }
 
     /// The index of the animation unit with this name (case-insensitive).

@@ -122,6 +122,14 @@ pub fn eye_closure(p: &[[f64; 2]]) -> f64 {
     -0.5 * (eye_aspect_ratio(p, IMAGE_LEFT_EYE) + eye_aspect_ratio(p, IMAGE_RIGHT_EYE))
 }
 
+/// Each eye's closure, the person's left eye (iBUG 42–47, the image's right) first.
+pub fn eye_closure_sides(p: &[[f64; 2]]) -> [f64; 2] {
+    [
+        -eye_aspect_ratio(p, IMAGE_RIGHT_EYE),
+        -eye_aspect_ratio(p, IMAGE_LEFT_EYE),
+    ]
+}
+
 /// Mean height of the brows above the eyes, along the face's up axis, over the
 /// eye-corner distance.
 pub fn brow_height(p: &[[f64; 2]]) -> f64 {
@@ -193,6 +201,8 @@ pub struct TrackedFrame {
     pub jaw_drop: f64,
     pub eyes_closed: f64,
     pub brow_raise: f64,
+    /// Eyes closed on the person's left and right.
+    pub eyes_closed_sides: [f64; 2],
 }
 
 /// A tracked clip measured against a reference tracker's points.
@@ -214,6 +224,10 @@ pub struct ClipReport {
     pub mouth_r: f64,
     pub eyes_r: f64,
     pub brows_r: f64,
+    /// Each side's eye closure with the reference's eye of that side (left, right), and
+    /// the difference of the sides (left − right) with the reference's: a wink.
+    pub eye_sides_r: [f64; 2],
+    pub wink_r: f64,
     /// Point jitter, ours and the reference's, over the frames both have.
     pub jitter: f64,
     pub reference_jitter: f64,
@@ -221,18 +235,21 @@ pub struct ClipReport {
 
 impl ClipReport {
     /// The columns of [`Self::row`].
-    pub const HEADER: &'static str = "frames | dlib agreement | mean error | tracked | jaw~mouth r | eyes r | brows r | jitter / dlib's";
+    pub const HEADER: &'static str = "frames | dlib agreement | mean error | tracked | jaw~mouth r | eyes r | eyes left / right r | wink r | brows r | jitter / dlib's";
 
     /// One table row of the report.
     pub fn row(&self) -> String {
         format!(
-            "{} | {:.1} % | {:.4} | {:.1} % | {:.2} | {:.2} | {:.2} | {:.4} / {:.4} = {:.2}",
+            "{} | {:.1} % | {:.4} | {:.1} % | {:.2} | {:.2} | {:.2} / {:.2} | {:.2} | {:.2} | {:.4} / {:.4} = {:.2}",
             self.frames,
             100.0 * self.agreement,
             self.mean_error,
             100.0 * self.tracked,
             self.mouth_r,
             self.eyes_r,
+            self.eye_sides_r[0],
+            self.eye_sides_r[1],
+            self.wink_r,
             self.brows_r,
             self.jitter,
             self.reference_jitter,
@@ -268,6 +285,8 @@ pub fn measure_clip(ours: &[TrackedFrame], reference: &[ReferenceFrame]) -> Clip
     let mut refs = 0usize;
     let (mut jaw, mut mouth, mut eyes, mut closure, mut brows, mut height) =
         (vec![], vec![], vec![], vec![], vec![], vec![]);
+    // Per side: ours then the reference's, for the left, the right and their difference.
+    let mut sides: [[Vec<f64>; 2]; 3] = Default::default();
     let mut both_ours: Vec<ReferenceFrame> = Vec::with_capacity(n);
     let mut both_ref: Vec<ReferenceFrame> = Vec::with_capacity(n);
     for i in 0..n {
@@ -289,6 +308,18 @@ pub fn measure_clip(ours: &[TrackedFrame], reference: &[ReferenceFrame]) -> Clip
                 closure.push(eye_closure(r));
                 brows.push(o.brow_raise);
                 height.push(brow_height(r));
+                let (o2, r2) = (o.eyes_closed_sides, eye_closure_sides(r));
+                for (k, (a, b)) in [
+                    (o2[0], r2[0]),
+                    (o2[1], r2[1]),
+                    (o2[0] - o2[1], r2[0] - r2[1]),
+                ]
+                .into_iter()
+                .enumerate()
+                {
+                    sides[k][0].push(a);
+                    sides[k][1].push(b);
+                }
                 both_ours.push(Some(p.clone()));
                 both_ref.push(Some(r.clone()));
             }
@@ -307,6 +338,11 @@ pub fn measure_clip(ours: &[TrackedFrame], reference: &[ReferenceFrame]) -> Clip
         mouth_r: pearson(&jaw, &mouth),
         eyes_r: pearson(&eyes, &closure),
         brows_r: pearson(&brows, &height),
+        eye_sides_r: [
+            pearson(&sides[0][0], &sides[0][1]),
+            pearson(&sides[1][0], &sides[1][1]),
+        ],
+        wink_r: pearson(&sides[2][0], &sides[2][1]),
         jitter: point_jitter(&both_ours),
         reference_jitter: point_jitter(&both_ref),
     }

@@ -9,7 +9,7 @@ use super::measures::{
     TrackedFrame,
 };
 use super::sequence::{MovingSequence, CUT, STILL};
-use crate::candide::{CandideModel, Params};
+use crate::candide::CandideModel;
 use crate::capture::{open_input, CaptureError};
 use crate::data::{DataDirs, DataNotFound};
 use crate::detect::to_gray;
@@ -40,21 +40,15 @@ pub enum TrialError {
 
 /// The clip measures' view of a tracker result.
 pub fn tracked_frame(model: &CandideModel, r: &TrackResult) -> TrackedFrame {
-    let au = |name: &str| au_value(model, &r.params, name);
+    let au = |name: &str| model.au_amount(&r.params.au, name, None) as f64;
     TrackedFrame {
         points: r.success.then(|| r.points.clone()),
         jaw_drop: au("Jaw drop"),
         eyes_closed: au("Eyes closed"),
         brow_raise: 0.5 * (au("Outer brow raiser") + au("Inner brows raiser")),
+        eyes_closed_sides: [true, false]
+            .map(|left| model.au_amount(&r.params.au, "Eyes closed", Some(left)) as f64),
     }
-}
-
-fn au_value(model: &CandideModel, p: &Params, name: &str) -> f64 {
-    model
-        .au_index(name)
-        .and_then(|i| p.au.get(i))
-        .copied()
-        .unwrap_or(0.0) as f64
 }
 
 /// Tracks a video and measures it against its reference; also the median track ms.

@@ -69,6 +69,9 @@ pub struct FitSettings {
     pub au_prior: f64,
     /// Weight of the pull of SUs toward 0.
     pub su_prior: f64,
+    /// Weight of the pull of each driven left unit toward its right unit: the sides move
+    /// together unless the points disagree.
+    pub side_prior: f64,
     pub lm: LmSettings,
 }
 
@@ -96,12 +99,14 @@ pub struct CandideFitter {
     pub(super) sites: Vec<Site>,
     pub(super) fixed_landmarks: Vec<usize>,
     pub(super) fixed_weights: Vec<f64>,
+    /// Each split AU's (left, right) model indices.
+    pub(super) side_pairs: Vec<(usize, usize)>,
 }
 
 /// The AU ranges: 0 … 1.2 for the jaw drop, −1 … 1 otherwise (a negative brow raiser is
 /// a lowered brow; a negative "Eyes closed" a wide-open eye).
 fn au_bound(name: &str) -> (f64, f64) {
-    match name.to_ascii_lowercase().as_str() {
+    match crate::candide::unsided_name(&name.to_ascii_lowercase()) {
         "jaw drop" => (-0.1, 1.2),
         "eyes closed" => (-0.6, 1.2),
         _ => (-1.0, 1.0),
@@ -112,7 +117,8 @@ fn au_bound(name: &str) -> (f64, f64) {
 /// face tell apart within 0.05 (measured by `tests/fit.rs`). The nose wrinkler, the
 /// jaw's side and depth pushes, the lip presser, the lid tightener and the upper lid
 /// raiser move too few landmarks, or the same ones as a driven AU, to be told apart;
-/// a raised upper lid shows as a negative "Eyes closed".
+/// a raised upper lid shows as a negative "Eyes closed". Where the model has a unit's two
+/// sides (`CandideModel::with_side_units`), the sides are driven in its place.
 pub const DEFAULT_DRIVEN_AUS: [&str; 8] = [
     "Jaw drop",
     "Upper lip raiser",
@@ -124,13 +130,23 @@ pub const DEFAULT_DRIVEN_AUS: [&str; 8] = [
     "Eyes closed",
 ];
 
-/// Indices of [`DEFAULT_DRIVEN_AUS`] in `model`.
+/// Indices of [`DEFAULT_DRIVEN_AUS`] in `model`, each split one as its left and right.
 pub fn default_driven_aus(model: &CandideModel) -> Vec<usize> {
+    let side = |n: &str, left| model.au_index(&crate::candide::side_unit_name(n, left));
     DEFAULT_DRIVEN_AUS
         .iter()
-        .filter_map(|n| model.au_index(n))
+        .flat_map(|n| match (side(n, true), side(n, false)) {
+            (Some(l), Some(r)) => vec![l, r],
+            _ => model.au_index(n).into_iter().collect(),
+        })
         .collect()
 }
+
+/// [`FitSettings::side_prior`]'s default: a difference of 1 between the sides costs as
+/// much as one landmark off by 0.03 model units (the face is about 2 wide), about the
+/// noise of points 1 px off on a 250 px/unit face. Stronger (0.01) held a raised brow to
+/// both sides in renders; weaker lets point noise split a symmetric face.
+pub const SIDE_PRIOR: f64 = 0.001;
 
 impl FitSettings {
     pub fn new(model: &CandideModel) -> Self {
@@ -138,6 +154,7 @@ impl FitSettings {
             driven_aus: default_driven_aus(model),
             au_prior: 1e-5,
             su_prior: 3e-3,
+            side_prior: SIDE_PRIOR,
             lm: LmSettings::default(),
         }
     }
@@ -186,6 +203,11 @@ impl CandideFitter {
             sites,
             fixed_landmarks: FIXED_POINTS.iter().map(|p| p.landmark).collect(),
             fixed_weights: FIXED_POINTS.iter().map(|p| p.weight as f64).collect(),
+            side_pairs: model
+                .side_pairs()
+                .iter()
+                .map(|p| (p.left, p.right))
+                .collect(),
         }
     }
 
@@ -260,6 +282,7 @@ impl CandideFitter {
             inv_scale: 1.0 / s0,
             au_prior: self.settings.au_prior,
             su_prior: self.settings.su_prior,
+            side_prior: self.settings.side_prior,
         };
         let report = solve(&problem, &mut theta, &self.settings.lm);
         let mut params = Params {
@@ -345,6 +368,7 @@ impl CandideFitter {
             inv_scale: 1.0,
             au_prior: 0.0,
             su_prior: 0.0,
+            side_prior: 0.0,
         };
         let q = project(&theta, &problem.sites(&theta));
         let mut out = vec![[0.0; 2]; N_POINTS];

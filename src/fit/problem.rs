@@ -31,11 +31,21 @@ pub(super) struct Problem<'a> {
     pub(super) inv_scale: f64,
     pub(super) au_prior: f64,
     pub(super) su_prior: f64,
+    pub(super) side_prior: f64,
 }
 
 impl Problem<'_> {
     pub(super) fn n(&self) -> usize {
         POSE_LEN + self.aus.len() + self.sus.len()
+    }
+
+    /// The split AUs whose two sides are both in the solve, as their positions in `aus`.
+    fn active_side_pairs(&self) -> impl Iterator<Item = (usize, usize)> + '_ {
+        let at = |u: usize| self.aus.iter().position(|&a| a == u);
+        self.f
+            .side_pairs
+            .iter()
+            .filter_map(move |&(l, r)| Some((at(l)?, at(r)?)))
     }
 
     /// Site positions (pre-pose) for `theta`, and the image projections.
@@ -72,7 +82,7 @@ impl Problem<'_> {
 impl Residuals for Problem<'_> {
     fn residual_count(&self) -> usize {
         let fixed = 2 * self.f.fixed_landmarks.len() + JAW_POINTS;
-        let priors = self.aus.len() + self.sus.len();
+        let priors = self.aus.len() + self.sus.len() + self.active_side_pairs().count();
         fixed + priors
     }
 
@@ -179,6 +189,16 @@ impl Residuals for Problem<'_> {
             }
             row += 1;
         }
+        // Pulls of each side toward the other.
+        let w = self.side_prior.sqrt();
+        for (l, rt) in self.active_side_pairs() {
+            r[row] = w * (theta[POSE_LEN + l] - theta[POSE_LEN + rt]);
+            if let Some(j) = jac.as_deref_mut() {
+                j[(row, POSE_LEN + l)] = w;
+                j[(row, POSE_LEN + rt)] = -w;
+            }
+            row += 1;
+        }
         debug_assert_eq!(row, r.len());
     }
 
@@ -225,6 +245,7 @@ impl JointSuProblem<'_> {
             au_prior: self.fitter.settings.au_prior,
             // Each frame carries its share of the SU prior.
             su_prior: self.fitter.settings.su_prior / self.frames.len() as f64,
+            side_prior: self.fitter.settings.side_prior,
         }
     }
 }
@@ -381,6 +402,7 @@ mod tests {
             inv_scale: 1.0 / 140.0,
             au_prior: 0.3,
             su_prior: 0.2,
+            side_prior: 0.4,
         }
     }
 

@@ -8,8 +8,10 @@
 //! sent as 0, never guessed.
 //!
 //! **Left and right** are the person's own, as in ARKit: CANDIDE's +x is the image's
-//! right in an unmirrored frame, which is the person's left. CANDIDE's AUs are
-//! symmetric, so both sides of a pair get the same value — except the jaw's side push.
+//! right in an unmirrored frame, which is the person's left. A pair's sides come from the
+//! split units (`Eyes closed left`, …: see `candide::SIDED_AUS`) plus the symmetric unit;
+//! the units CANDIDE has only symmetric (the lid tightener, the lip presser, the nose
+//! wrinkler) give both sides the same value.
 //!
 //! ```
 //! use facemirror::send::{BlendshapeSet, BlendshapeTable};
@@ -73,54 +75,112 @@ const JAW: f32 = 1.25;
 const WIDE: f32 = 1.6;
 
 const JAW_OPEN: &[Drive] = &[up("Jaw drop", JAW)];
-const BLINK: &[Drive] = &[up("Eyes closed", 1.0)];
-const EYE_WIDE: &[Drive] = &[down("Eyes closed", WIDE), up("Upper lid raiser", 1.0)];
 const SQUINT: &[Drive] = &[up("Lid tightener", 1.0)];
-const SMILE: &[Drive] = &[down("Lip corner depressor", 1.0)];
-const FROWN: &[Drive] = &[up("Lip corner depressor", 1.0)];
-const STRETCH: &[Drive] = &[up("Lip stretcher", 1.0)];
 const PUCKER: &[Drive] = &[down("Lip stretcher", 1.0)];
 const PRESS: &[Drive] = &[up("Lip presser", 1.0)];
-const UPPER_UP: &[Drive] = &[up("Upper lip raiser", 1.0)];
-const BROW_DOWN: &[Drive] = &[up("Brow lowerer", 1.0), down("Inner brows raiser", 0.5)];
 const BROW_INNER_UP: &[Drive] = &[up("Inner brows raiser", 1.0)];
-const BROW_OUTER_UP: &[Drive] = &[up("Outer brow raiser", 1.0)];
 const SNEER: &[Drive] = &[up("Nose wrinkler", 1.0)];
 const NONE: &[Drive] = &[];
+
+/// The drives of one side's blendshape from a split AU: the symmetric unit and the side's
+/// own (a fit drives one or the other; a params file may set either).
+macro_rules! sided {
+    ($dir:ident, $name:literal, $gain:expr) => {
+        [
+            &[$dir($name, $gain), $dir(concat!($name, " left"), $gain)],
+            &[$dir($name, $gain), $dir(concat!($name, " right"), $gain)],
+        ]
+    };
+}
+
+/// Left and right (the person's own) of each one-sided blendshape.
+const BLINK: [&[Drive]; 2] = sided!(up, "Eyes closed", 1.0);
+const EYE_WIDE: [&[Drive]; 2] = [
+    &[
+        down("Eyes closed", WIDE),
+        down("Eyes closed left", WIDE),
+        up("Upper lid raiser", 1.0),
+    ],
+    &[
+        down("Eyes closed", WIDE),
+        down("Eyes closed right", WIDE),
+        up("Upper lid raiser", 1.0),
+    ],
+];
+const SMILE: [&[Drive]; 2] = sided!(down, "Lip corner depressor", 1.0);
+const FROWN: [&[Drive]; 2] = sided!(up, "Lip corner depressor", 1.0);
+const STRETCH: [&[Drive]; 2] = sided!(up, "Lip stretcher", 1.0);
+const UPPER_UP: [&[Drive]; 2] = sided!(up, "Upper lip raiser", 1.0);
+const BROW_DOWN: [&[Drive]; 2] = [
+    &[
+        up("Brow lowerer", 1.0),
+        up("Brow lowerer left", 1.0),
+        down("Inner brows raiser", 0.5),
+    ],
+    &[
+        up("Brow lowerer", 1.0),
+        up("Brow lowerer right", 1.0),
+        down("Inner brows raiser", 0.5),
+    ],
+];
+const BROW_OUTER_UP: [&[Drive]; 2] = sided!(up, "Outer brow raiser", 1.0);
+
+/// Both sides at once, as their mean.
+macro_rules! both {
+    ($dir:ident, $name:literal, $gain:expr) => {
+        &[
+            $dir($name, $gain),
+            $dir(concat!($name, " left"), 0.5 * $gain),
+            $dir(concat!($name, " right"), 0.5 * $gain),
+        ]
+    };
+}
+const BLINK_BOTH: &[Drive] = both!(up, "Eyes closed", 1.0);
+const SMILE_BOTH: &[Drive] = both!(down, "Lip corner depressor", 1.0);
+const FROWN_BOTH: &[Drive] = both!(up, "Lip corner depressor", 1.0);
+const STRETCH_BOTH: &[Drive] = both!(up, "Lip stretcher", 1.0);
+const BROW_DOWN_BOTH: &[Drive] = &[
+    up("Brow lowerer", 1.0),
+    up("Brow lowerer left", 0.5),
+    up("Brow lowerer right", 0.5),
+    down("Inner brows raiser", 0.5),
+];
+const L: usize = 0;
+const R: usize = 1;
 
 /// The VRM 0.x blendshape presets. `E`, `O` and `Fun` are not driven: no AU tells those
 /// mouth shapes (or that mood) apart from `A`, `U` and `Joy`.
 pub const VRM: [Blendshape; 12] = [
     shape("A", JAW_OPEN),
-    shape("I", STRETCH),
+    shape("I", STRETCH_BOTH),
     shape("U", PUCKER),
     shape("E", NONE),
     shape("O", NONE),
-    shape("Blink", BLINK),
-    shape("Blink_L", BLINK),
-    shape("Blink_R", BLINK),
-    shape("Joy", SMILE),
-    shape("Angry", BROW_DOWN),
-    shape("Sorrow", FROWN),
+    shape("Blink", BLINK_BOTH),
+    shape("Blink_L", BLINK[L]),
+    shape("Blink_R", BLINK[R]),
+    shape("Joy", SMILE_BOTH),
+    shape("Angry", BROW_DOWN_BOTH),
+    shape("Sorrow", FROWN_BOTH),
     shape("Fun", NONE),
 ];
 
 /// Apple ARKit's 52 blendshapes ("perfect sync"), in ARKit's order.
 pub const ARKIT: [Blendshape; 52] = [
-    shape("eyeBlinkLeft", BLINK),
+    shape("eyeBlinkLeft", BLINK[L]),
     shape("eyeLookDownLeft", NONE),
     shape("eyeLookInLeft", NONE),
     shape("eyeLookOutLeft", NONE),
     shape("eyeLookUpLeft", NONE),
     shape("eyeSquintLeft", SQUINT),
-    shape("eyeWideLeft", EYE_WIDE),
-    shape("eyeBlinkRight", BLINK),
+    shape("eyeWideLeft", EYE_WIDE[L]),
+    shape("eyeBlinkRight", BLINK[R]),
     shape("eyeLookDownRight", NONE),
     shape("eyeLookInRight", NONE),
     shape("eyeLookOutRight", NONE),
     shape("eyeLookUpRight", NONE),
     shape("eyeSquintRight", SQUINT),
-    shape("eyeWideRight", EYE_WIDE),
+    shape("eyeWideRight", EYE_WIDE[R]),
     shape("jawForward", &[up("Jaw z-push", 1.0)]),
     // CANDIDE's +x is the person's left (see the module docs).
     shape("jawLeft", &[up("Jaw x-push", 1.0)]),
@@ -131,14 +191,14 @@ pub const ARKIT: [Blendshape; 52] = [
     shape("mouthPucker", PUCKER),
     shape("mouthLeft", NONE),
     shape("mouthRight", NONE),
-    shape("mouthSmileLeft", SMILE),
-    shape("mouthSmileRight", SMILE),
-    shape("mouthFrownLeft", FROWN),
-    shape("mouthFrownRight", FROWN),
+    shape("mouthSmileLeft", SMILE[L]),
+    shape("mouthSmileRight", SMILE[R]),
+    shape("mouthFrownLeft", FROWN[L]),
+    shape("mouthFrownRight", FROWN[R]),
     shape("mouthDimpleLeft", NONE),
     shape("mouthDimpleRight", NONE),
-    shape("mouthStretchLeft", STRETCH),
-    shape("mouthStretchRight", STRETCH),
+    shape("mouthStretchLeft", STRETCH[L]),
+    shape("mouthStretchRight", STRETCH[R]),
     shape("mouthRollLower", NONE),
     shape("mouthRollUpper", NONE),
     shape("mouthShrugLower", NONE),
@@ -147,13 +207,13 @@ pub const ARKIT: [Blendshape; 52] = [
     shape("mouthPressRight", PRESS),
     shape("mouthLowerDownLeft", NONE),
     shape("mouthLowerDownRight", NONE),
-    shape("mouthUpperUpLeft", UPPER_UP),
-    shape("mouthUpperUpRight", UPPER_UP),
-    shape("browDownLeft", BROW_DOWN),
-    shape("browDownRight", BROW_DOWN),
+    shape("mouthUpperUpLeft", UPPER_UP[L]),
+    shape("mouthUpperUpRight", UPPER_UP[R]),
+    shape("browDownLeft", BROW_DOWN[L]),
+    shape("browDownRight", BROW_DOWN[R]),
     shape("browInnerUp", BROW_INNER_UP),
-    shape("browOuterUpLeft", BROW_OUTER_UP),
-    shape("browOuterUpRight", BROW_OUTER_UP),
+    shape("browOuterUpLeft", BROW_OUTER_UP[L]),
+    shape("browOuterUpRight", BROW_OUTER_UP[R]),
     shape("cheekPuff", NONE),
     shape("cheekSquintLeft", NONE),
     shape("cheekSquintRight", NONE),
@@ -270,7 +330,37 @@ mod tests {
         ]
         .iter()
         .map(|s| s.to_string())
+        .chain(
+            crate::candide::SIDED_AUS
+                .iter()
+                .flat_map(|n| [true, false].map(|left| crate::candide::side_unit_name(n, left))),
+        )
         .collect()
+    }
+
+    /// A left wink (the person's left) closes `eyeBlinkLeft` and `Blink_L` only, and
+    /// VRM's `Blink` by half; a right smile lifts `mouthSmileRight` only; one brow up
+    /// lifts only its own `browOuterUp*`.
+    #[test]
+    fn a_split_unit_drives_its_own_side_only() {
+        let names = candide_names();
+        let t = BlendshapeTable::new(BlendshapeSet::Both, &names);
+        let at = |n: &str| names.iter().position(|m| m == n).unwrap();
+        let mut au = vec![0.0; names.len()];
+        au[at("Eyes closed left")] = 1.0;
+        au[at("Lip corner depressor right")] = -0.6;
+        au[at("Outer brow raiser left")] = 0.5;
+        let v = t.values(&au);
+        let get = |n: &str| v.iter().find(|(k, _)| *k == n).unwrap().1;
+        assert_eq!((get("eyeBlinkLeft"), get("eyeBlinkRight")), (1.0, 0.0));
+        assert_eq!(
+            (get("Blink_L"), get("Blink_R"), get("Blink")),
+            (1.0, 0.0, 0.5)
+        );
+        assert!((get("mouthSmileRight") - 0.6).abs() < 1e-6);
+        assert_eq!(get("mouthSmileLeft"), 0.0);
+        assert!((get("browOuterUpLeft") - 0.5).abs() < 1e-6);
+        assert_eq!(get("browOuterUpRight"), 0.0);
     }
 
     #[test]
@@ -303,7 +393,7 @@ mod tests {
     fn each_side_of_an_au_drives_only_its_own_shapes() {
         let names = candide_names();
         let t = BlendshapeTable::new(BlendshapeSet::Arkit, &names);
-        let mut au = vec![0.0; 14];
+        let mut au = vec![0.0; names.len()];
         au[6] = -0.6; // lip corners up: a smile
         let v = t.values(&au);
         let get = |n: &str| v.iter().find(|(k, _)| *k == n).unwrap().1;
@@ -323,9 +413,12 @@ mod tests {
     fn neutral_sends_zeros_and_values_stay_in_range() {
         let names = candide_names();
         let t = BlendshapeTable::new(BlendshapeSet::Both, &names);
-        assert!(t.values(&[0.0; 14]).iter().all(|(_, v)| *v == 0.0));
+        assert!(t
+            .values(&vec![0.0; names.len()])
+            .iter()
+            .all(|(_, v)| *v == 0.0));
         for x in [-5.0, -1.0, 0.3, 1.0, 7.0, f32::NAN, f32::INFINITY] {
-            for (n, v) in t.values(&[x; 14]) {
+            for (n, v) in t.values(&vec![x; names.len()]) {
                 assert!((0.0..=1.0).contains(&v), "{n} = {v} at {x}");
             }
         }
