@@ -1,5 +1,6 @@
 //! The live window left running: resident memory stays flat after it has settled (the
-//! live window under Xvfb on a real clip, tracker running, sampled once a second).
+//! live window under Xvfb on a real clip, tracker running, sampled once a second, the
+//! smoothing fixed so that no quality change falls in the minute measured).
 
 mod common;
 
@@ -24,6 +25,12 @@ fn the_live_window_keeps_memory_flat_for_a_minute() {
         .args([
             "--exit-after-seconds",
             &(SETTLE_S + SAMPLE_S + 30).to_string(),
+            // The smoothing fixed at the level `auto` starts from on a CPU: on this
+            // machine the frames sit at the edge of the clip's 40 ms, and `auto` dropping
+            // a step mid-soak rebuilds the head (a one-off step in resident memory that
+            // is not growth).
+            "--smooth",
+            "1",
         ])
         .env("DISPLAY", &xvfb.display)
         .env_remove("WAYLAND_DISPLAY")
