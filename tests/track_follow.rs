@@ -130,7 +130,8 @@ fn tracked_parameters_are_a_fresh_fit_of_the_reported_points() {
     let model = common::model();
     let fitter = CandideFitter::new(&model, FitSettings::new(&model));
     let jaw = model.au_index("Jaw drop").unwrap();
-    let eyes = model.au_index("Eyes closed").unwrap();
+    // The eyes' driven units are their sides (the symmetric one stays 0).
+    let eyes = ["Eyes closed left", "Eyes closed right"].map(|n| model.au_index(n).unwrap());
     // The jaw opens and closes, the head turns a little.
     let r = run(&model, true, 0.5, 60, |i| {
         let mut p = face(&model, (0.5 - 0.5 * (i as f32 / 6.0).cos()) * 0.9);
@@ -148,7 +149,7 @@ fn tracked_parameters_are_a_fresh_fit_of_the_reported_points() {
                 facemirror::fit::History::NONE,
             )
             .unwrap();
-        for au in [jaw, eyes] {
+        for au in [jaw, eyes[0], eyes[1]] {
             worst = worst.max((fresh.params.au[au] - t.params.au[au]).abs());
         }
     }

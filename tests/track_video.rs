@@ -17,6 +17,17 @@ use facemirror::track::{FaceLandmarker, Tracker, TrackerSettings};
 use image::GrayImage;
 
 fn clip(model: &CandideModel, lm: &FaceLandmarker, name: &str) -> (ClipReport, f64) {
+    clip_calibrated(model, lm, name, 0)
+}
+
+/// [`clip`] with the SUs calibrated on the first `calibrate` neutral frames and held (as
+/// the window and `track` do by default); the fresh fits then hold them too.
+fn clip_calibrated(
+    model: &CandideModel,
+    lm: &FaceLandmarker,
+    name: &str,
+    calibrate: usize,
+) -> (ClipReport, f64) {
     let data = common::data();
     let video = data.find(&format!("video/{name}.mp4"), "").unwrap();
     let reference = data
@@ -25,6 +36,18 @@ fn clip(model: &CandideModel, lm: &FaceLandmarker, name: &str) -> (ClipReport, f
     let fitter = CandideFitter::new(model, FitSettings::new(model));
     // The tracked AUs against a fresh fit of the reported points (every 10th frame).
     let all: Vec<usize> = (0..model.sus.len()).collect();
+    let free: &[usize] = if calibrate == 0 { &all } else { &[] };
+    // With per-frame SUs the mouth's AUs trade against the mouth's SUs along a flat
+    // valley (a warm and a cold start part by up to 0.13 on the lips' sides), so there
+    // the jaw and the eyes are compared; with held SUs, every driven AU.
+    let checked: Vec<usize> = if calibrate == 0 {
+        ["Jaw drop", "Eyes closed left", "Eyes closed right"]
+            .iter()
+            .filter_map(|n| model.au_index(n))
+            .collect()
+    } else {
+        fitter.settings.driven_aus.clone()
+    };
     let mut worst = 0f64;
     let (c, _) = eval_clip(
         &video,
@@ -32,14 +55,18 @@ fn clip(model: &CandideModel, lm: &FaceLandmarker, name: &str) -> (ClipReport, f
         lm,
         &fitter,
         model,
-        &TrackerSettings::new(true, 0),
+        &TrackerSettings::new(true, calibrate),
         |t, r| {
             if r.success && r.frame % 10 == 0 {
                 let fresh = fitter
-                    .fit_units(&r.points, &t.su, &all, facemirror::fit::History::NONE)
+                    .fit_units(
+                        &r.points,
+                        &r.params.su,
+                        free,
+                        facemirror::fit::History::NONE,
+                    )
                     .unwrap();
-                for au in ["Jaw drop", "Eyes closed"] {
-                    let i = model.au_index(au).unwrap();
+                for &i in &checked {
                     worst = worst.max((fresh.params.au[i] - r.params.au[i]).abs() as f64);
                 }
             }
@@ -92,6 +119,30 @@ fn the_talking_clip_is_mirrored() {
         "brow raisers ~ brow height r = {:.2}",
         c.brows_r
     );
+    assert!(
+        worst < 0.1,
+        "tracked AUs differ from a fresh fit by {worst:.3}"
+    );
+}
+
+/// With the SUs held (the default of the window and `track`), the brow units follow
+/// dlib's brow height and each eye's units follow dlib's eye of that side.
+#[test]
+fn the_talking_clip_with_held_sus_moves_brows_and_each_eye() {
+    let model = common::model();
+    let lm = FaceLandmarker::new(None).unwrap();
+    let (c, worst) = clip_calibrated(&model, &lm, "talking_cap12", 20);
+    assert!(
+        c.brows_r >= 0.7,
+        "brow raisers ~ brow height r = {:.2}",
+        c.brows_r
+    );
+    for (side, r) in ["left", "right"].iter().zip(c.eye_sides_r) {
+        assert!(
+            r >= 0.6,
+            "eyes closed {side} ~ dlib's {side} eye r = {r:.2}"
+        );
+    }
     assert!(
         worst < 0.1,
         "tracked AUs differ from a fresh fit by {worst:.3}"
