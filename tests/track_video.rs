@@ -56,7 +56,7 @@ fn clip_calibrated(
         &fitter,
         model,
         &TrackerSettings::new(true, calibrate),
-        |t, r| {
+        |_, r| {
             if r.success && r.frame % 10 == 0 {
                 let fresh = fitter
                     .fit_units(
