@@ -281,7 +281,7 @@ fn fit_with(model: &CandideModel, f: &CandideFitter, set: &[(&str, f32)], seed: 
         .synthetic_points(&truth)
         .iter()
         .map(|p| {
-            let mut n = || (0..3).map(|_| rng.range(-1.0, 1.0)).sum::<f32>() as f64;
+            let mut n = || rng.near_gaussian() as f64;
             [p[0] + n(), p[1] + n()]
         })
         .collect();

@@ -41,8 +41,8 @@ fn run(
                 .synthetic_points(&params(i))
                 .iter()
                 .map(|p| {
-                    // The sum of three uniforms: near-Gaussian, σ = noise.
-                    let mut n = || (0..3).map(|_| rng.range(-1.0, 1.0)).sum::<f32>() as f64;
+                    // Near-Gaussian, σ = noise.
+                    let mut n = || rng.near_gaussian() as f64;
                     [p[0] + noise as f64 * n(), p[1] + noise as f64 * n()]
                 })
                 .collect();

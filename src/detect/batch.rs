@@ -190,13 +190,7 @@ impl BatchStages {
             }
             stages.push((st.tree_count as usize, st.threshold));
         }
-        let (w, h) = (cascade.window.0 as i32, cascade.window.1 as i32);
-        let norm_rect = WinRect {
-            x: 1,
-            y: 1,
-            w: w - 2,
-            h: h - 2,
-        };
+        let norm_rect = cascade.norm_rect();
         let norm = corners(&norm_rect);
         Some(BatchStages {
             trees,

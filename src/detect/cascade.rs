@@ -354,6 +354,18 @@ impl Cascade {
         })
     }
 
+    /// The rectangle a window's variance is normalised over: the window less a 1-pixel
+    /// border, as OpenCV's `HaarEvaluator` takes it.
+    pub fn norm_rect(&self) -> WinRect {
+        let (w, h) = (self.window.0 as i32, self.window.1 as i32);
+        WinRect {
+            x: 1,
+            y: 1,
+            w: w - 2,
+            h: h - 2,
+        }
+    }
+
     pub fn has_tilted_features(&self) -> bool {
         self.haar_features.iter().any(|f| f.tilted)
     }

@@ -232,13 +232,7 @@ impl Compiled {
 
 impl<'c> Bound<'c> {
     fn new(cascade: &'c Cascade, stride: i32) -> Self {
-        let (w, h) = (cascade.window.0 as i32, cascade.window.1 as i32);
-        let norm_rect = WinRect {
-            x: 1,
-            y: 1,
-            w: w - 2,
-            h: h - 2,
-        };
+        let norm_rect = cascade.norm_rect();
         let haar = |fi: u32| {
             let f = &cascade.haar_features[fi as usize];
             let off = if f.tilted {

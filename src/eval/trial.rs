@@ -40,14 +40,15 @@ pub enum TrialError {
 
 /// The clip measures' view of a tracker result.
 pub fn tracked_frame(model: &CandideModel, r: &TrackResult) -> TrackedFrame {
-    let au = |name: &str| model.au_amount(&r.params.au, name, None) as f64;
+    let amount = |name: &str, side| model.au_amount(&r.params.au, name, side) as f64;
+    let au = |name: &str| amount(name, None);
+    let eyes = [true, false].map(|left| amount("Eyes closed", Some(left)));
     TrackedFrame {
         points: r.success.then(|| r.points.clone()),
         jaw_drop: au("Jaw drop"),
-        eyes_closed: au("Eyes closed"),
+        eyes_closed: 0.5 * (eyes[0] + eyes[1]),
         brow_raise: 0.5 * (au("Outer brow raiser") + au("Inner brows raiser")),
-        eyes_closed_sides: [true, false]
-            .map(|left| model.au_amount(&r.params.au, "Eyes closed", Some(left)) as f64),
+        eyes_closed_sides: eyes,
     }
 }
 

@@ -132,12 +132,13 @@ pub const DEFAULT_DRIVEN_AUS: [&str; 8] = [
 
 /// Indices of [`DEFAULT_DRIVEN_AUS`] in `model`, each split one as its left and right.
 pub fn default_driven_aus(model: &CandideModel) -> Vec<usize> {
-    let side = |n: &str, left| model.au_index(&crate::candide::side_unit_name(n, left));
+    let pairs = model.side_pairs();
     DEFAULT_DRIVEN_AUS
         .iter()
-        .flat_map(|n| match (side(n, true), side(n, false)) {
-            (Some(l), Some(r)) => vec![l, r],
-            _ => model.au_index(n).into_iter().collect(),
+        .filter_map(|n| model.au_index(n))
+        .flat_map(|i| match pairs.iter().find(|p| p.symmetric == i) {
+            Some(p) => vec![p.left, p.right],
+            None => vec![i],
         })
         .collect()
 }

@@ -83,55 +83,35 @@ const SNEER: &[Drive] = &[up("Nose wrinkler", 1.0)];
 const NONE: &[Drive] = &[];
 
 /// The drives of one side's blendshape from a split AU: the symmetric unit and the side's
-/// own (a fit drives one or the other; a params file may set either).
+/// own (a fit drives one or the other; a params file may set either), then any `extra`
+/// drives.
 macro_rules! sided {
-    ($dir:ident, $name:literal, $gain:expr) => {
+    ($dir:ident, $name:literal, $gain:expr $(; $extra:expr)*) => {
         [
-            &[$dir($name, $gain), $dir(concat!($name, " left"), $gain)],
-            &[$dir($name, $gain), $dir(concat!($name, " right"), $gain)],
+            &[$dir($name, $gain), $dir(concat!($name, " left"), $gain) $(, $extra)*],
+            &[$dir($name, $gain), $dir(concat!($name, " right"), $gain) $(, $extra)*],
         ]
     };
 }
 
 /// Left and right (the person's own) of each one-sided blendshape.
 const BLINK: [&[Drive]; 2] = sided!(up, "Eyes closed", 1.0);
-const EYE_WIDE: [&[Drive]; 2] = [
-    &[
-        down("Eyes closed", WIDE),
-        down("Eyes closed left", WIDE),
-        up("Upper lid raiser", 1.0),
-    ],
-    &[
-        down("Eyes closed", WIDE),
-        down("Eyes closed right", WIDE),
-        up("Upper lid raiser", 1.0),
-    ],
-];
+const EYE_WIDE: [&[Drive]; 2] = sided!(down, "Eyes closed", WIDE; up("Upper lid raiser", 1.0));
 const SMILE: [&[Drive]; 2] = sided!(down, "Lip corner depressor", 1.0);
 const FROWN: [&[Drive]; 2] = sided!(up, "Lip corner depressor", 1.0);
 const STRETCH: [&[Drive]; 2] = sided!(up, "Lip stretcher", 1.0);
 const UPPER_UP: [&[Drive]; 2] = sided!(up, "Upper lip raiser", 1.0);
-const BROW_DOWN: [&[Drive]; 2] = [
-    &[
-        up("Brow lowerer", 1.0),
-        up("Brow lowerer left", 1.0),
-        down("Inner brows raiser", 0.5),
-    ],
-    &[
-        up("Brow lowerer", 1.0),
-        up("Brow lowerer right", 1.0),
-        down("Inner brows raiser", 0.5),
-    ],
-];
+const BROW_DOWN: [&[Drive]; 2] = sided!(up, "Brow lowerer", 1.0; down("Inner brows raiser", 0.5));
 const BROW_OUTER_UP: [&[Drive]; 2] = sided!(up, "Outer brow raiser", 1.0);
 
-/// Both sides at once, as their mean.
+/// Both sides at once, as their mean, then any `extra` drives.
 macro_rules! both {
-    ($dir:ident, $name:literal, $gain:expr) => {
+    ($dir:ident, $name:literal, $gain:expr $(; $extra:expr)*) => {
         &[
             $dir($name, $gain),
             $dir(concat!($name, " left"), 0.5 * $gain),
-            $dir(concat!($name, " right"), 0.5 * $gain),
+            $dir(concat!($name, " right"), 0.5 * $gain)
+            $(, $extra)*
         ]
     };
 }
@@ -139,12 +119,7 @@ const BLINK_BOTH: &[Drive] = both!(up, "Eyes closed", 1.0);
 const SMILE_BOTH: &[Drive] = both!(down, "Lip corner depressor", 1.0);
 const FROWN_BOTH: &[Drive] = both!(up, "Lip corner depressor", 1.0);
 const STRETCH_BOTH: &[Drive] = both!(up, "Lip stretcher", 1.0);
-const BROW_DOWN_BOTH: &[Drive] = &[
-    up("Brow lowerer", 1.0),
-    up("Brow lowerer left", 0.5),
-    up("Brow lowerer right", 0.5),
-    down("Inner brows raiser", 0.5),
-];
+const BROW_DOWN_BOTH: &[Drive] = both!(up, "Brow lowerer", 1.0; down("Inner brows raiser", 0.5));
 const L: usize = 0;
 const R: usize = 1;
 

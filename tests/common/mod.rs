@@ -37,6 +37,11 @@ impl Rng {
         self.0.wrapping_mul(0x2545_F491_4F6C_DD1D)
     }
     /// Uniform in [lo, hi).
+    /// Near-Gaussian with σ = 1: the sum of three uniforms on [−1, 1].
+    pub fn near_gaussian(&mut self) -> f32 {
+        (0..3).map(|_| self.range(-1.0, 1.0)).sum()
+    }
+
     pub fn range(&mut self, lo: f32, hi: f32) -> f32 {
         lo + (hi - lo) * ((self.next_u64() >> 40) as f32 / (1u64 << 24) as f32)
     }
