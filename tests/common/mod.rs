@@ -198,31 +198,42 @@ pub fn assert_success(out: &std::process::Output) {
 /// NAME the binary's tests share. Extracted into a folder of its own and renamed into
 /// place, so tests asking at the same time never see a half-written folder.
 pub fn talking_frames(name: &str) -> PathBuf {
+    // Tests of one binary run as threads: one extracts, the others wait for it, so no
+    // test sees the folder half made or removed under it.
+    static EXTRACTING: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    let _one_at_a_time = EXTRACTING.lock().unwrap_or_else(|e| e.into_inner());
     let dir = shared_dir().join(name);
-    if dir.join("f30.png").exists() {
-        return dir;
-    }
-    let tmp = shared_dir().join(format!(
-        "{name}.{}.{:?}",
-        std::process::id(),
-        std::thread::current().id()
-    ));
-    let _ = std::fs::remove_dir_all(&tmp);
-    std::fs::create_dir_all(&tmp).unwrap();
-    let clip = data().find("video/talking_cap12.mp4", "").unwrap();
-    let status = std::process::Command::new("ffmpeg")
-        .args(["-loglevel", "error", "-y", "-i"])
-        .arg(&clip)
-        .args(["-frames:v", "30", "-start_number", "1"])
-        .arg(tmp.join("f%02d.png"))
-        .status()
-        .unwrap();
-    assert!(status.success(), "ffmpeg extracts the clip's frames");
-    let _ = std::fs::remove_dir_all(&dir);
-    if std::fs::rename(&tmp, &dir).is_err() {
-        // Another test renamed its copy first.
+    let tmp = shared_dir().join(format!("{name}.{}", std::process::id()));
+    for _ in 0..2 {
+        if dir.join("f30.png").exists() {
+            return dir;
+        }
         let _ = std::fs::remove_dir_all(&tmp);
+        std::fs::create_dir_all(&tmp).unwrap();
+        let clip = data().find("video/talking_cap12.mp4", "").unwrap();
+        let status = std::process::Command::new("ffmpeg")
+            .args(["-loglevel", "error", "-y", "-i"])
+            .arg(&clip)
+            .args(["-frames:v", "30", "-start_number", "1"])
+            .arg(tmp.join("f%02d.png"))
+            .status()
+            .unwrap();
+        assert!(status.success(), "ffmpeg extracts the clip's frames");
+        // The folder appears whole, by rename; a process that renamed first keeps its
+        // copy (renaming onto a folder that has files fails) and nobody removes a
+        // finished one. An unfinished one (an interrupted run) goes, and we try again.
+        if std::fs::rename(&tmp, &dir).is_err() {
+            let _ = std::fs::remove_dir_all(&tmp);
+            if !dir.join("f30.png").exists() {
+                let _ = std::fs::remove_dir_all(&dir);
+            }
+        }
     }
+    assert!(
+        dir.join("f30.png").exists(),
+        "{}: frames extracted",
+        dir.display()
+    );
     dir
 }
 
