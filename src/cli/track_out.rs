@@ -14,7 +14,7 @@ use facemirror::capture::Frame;
 use facemirror::fileio::{OutputFile, StdoutError, WriteError};
 use facemirror::render::{Gpu, OrbitCamera, SnapshotOptions, Snapshotter};
 use facemirror::scene::HeadScene;
-use facemirror::track::{TrackResult, Tracker};
+use facemirror::track::{EyeGaze, Gaze, TrackResult, Tracker};
 use facemirror::video_out::{FrameComposer, VideoWriter};
 
 use super::track::{TrackArgs, TrackCmdError};
@@ -153,10 +153,31 @@ fn column_name(prefix: &str, name: &str) -> String {
     format!("{prefix}_{}", name.replace(' ', "_"))
 }
 
-/// The CSV header: frame, timestamp, success, confidence, pose, AUs, SUs, x_i, y_i.
+/// The gaze columns, in OpenFace's names and order (then the irises, and their
+/// confidences, which OpenFace does not have).
+const GAZE_COLUMNS: [&str; 14] = [
+    "gaze_0_x",
+    "gaze_0_y",
+    "gaze_0_z",
+    "gaze_1_x",
+    "gaze_1_y",
+    "gaze_1_z",
+    "gaze_angle_x",
+    "gaze_angle_y",
+    "iris_x_0",
+    "iris_y_0",
+    "iris_x_1",
+    "iris_y_1",
+    "iris_confidence_0",
+    "iris_confidence_1",
+];
+
+/// The CSV header: frame, timestamp, success, confidence, gaze and irises, pose, AUs,
+/// SUs, x_i, y_i.
 pub fn csv_header(model: &CandideModel) -> String {
     let mut cols: Vec<String> = ["frame", "timestamp", "success", "confidence"]
         .iter()
+        .chain(&GAZE_COLUMNS)
         .map(|s| s.to_string())
         .collect();
     for p in ["rx", "ry", "rz", "scale", "tx", "ty"] {
@@ -188,6 +209,7 @@ pub fn csv_row(r: &TrackResult) -> String {
         (r.success as u8).to_string(),
         format!("{:.3}", r.confidence),
     ];
+    v.extend(gaze_cells(r.gaze.as_ref()));
     v.extend(pose_values(&r.params).iter().map(|x| format!("{x:.5}")));
     v.extend(
         r.params
@@ -208,6 +230,51 @@ pub fn csv_row(r: &TrackResult) -> String {
     v.join(",")
 }
 
+/// The [`GAZE_COLUMNS`] of a frame; empty where no iris was found.
+fn gaze_cells(gaze: Option<&Gaze>) -> Vec<String> {
+    let eyes = gaze.map_or([None, None], |g| g.eyes);
+    let mut v = Vec::with_capacity(GAZE_COLUMNS.len());
+    for e in &eyes {
+        for k in 0..3 {
+            v.push(e.map_or(String::new(), |e| format!("{:.4}", e.direction[k])));
+        }
+    }
+    let angle = gaze.and_then(Gaze::angle);
+    for k in 0..2 {
+        v.push(angle.map_or(String::new(), |a| format!("{:.4}", a[k])));
+    }
+    for e in &eyes {
+        for k in 0..2 {
+            v.push(e.map_or(String::new(), |e| format!("{:.2}", e.iris.centre[k])));
+        }
+    }
+    for e in &eyes {
+        v.push(e.map_or(String::new(), |e| format!("{:.3}", e.iris.confidence)));
+    }
+    v
+}
+
+/// The gaze of a JSON line: OpenFace's vectors and angles, the irises and their
+/// confidences (`null` where not found).
+fn gaze_json(gaze: Option<&Gaze>) -> serde_json::Value {
+    let eyes = gaze.map_or([None, None], |g| g.eyes);
+    let eye = |e: &Option<EyeGaze>| {
+        e.map_or(serde_json::Value::Null, |e| {
+            json!({
+                "direction": e.direction,
+                "iris": e.iris.centre,
+                "confidence": e.iris.confidence,
+                "yaw": e.yaw,
+                "pitch": e.pitch,
+            })
+        })
+    };
+    json!({
+        "eyes": [eye(&eyes[0]), eye(&eyes[1])],
+        "angle": gaze.and_then(Gaze::angle),
+    })
+}
+
 /// One JSON line.
 pub fn json_row(model: &CandideModel, r: &TrackResult) -> serde_json::Value {
     let mut v = r.params.to_json(model);
@@ -218,9 +285,10 @@ pub fn json_row(model: &CandideModel, r: &TrackResult) -> serde_json::Value {
     o.insert("confidence".into(), json!(r.confidence));
     o.insert("state".into(), json!(r.state.name()));
     o.insert("points".into(), json!(r.points));
+    o.insert("gaze".into(), gaze_json(r.gaze.as_ref()));
     o.insert(
         "ms".into(),
-        json!({"detect": r.ms.detect, "landmarks": r.ms.landmarks, "fit": r.ms.fit, "total": r.ms.total}),
+        json!({"detect": r.ms.detect, "landmarks": r.ms.landmarks, "fit": r.ms.fit, "gaze": r.ms.gaze, "total": r.ms.total}),
     );
     v
 }

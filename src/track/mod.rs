@@ -1,10 +1,18 @@
-//! The per-frame pipeline: faces, landmarks, the fit, the tracker's state and smoothing.
+//! The per-frame pipeline: faces, landmarks, the fit, gaze, the tracker's state and
+//! smoothing.
 
+mod gaze;
+mod iris;
 mod landmarker;
 mod one_euro;
 mod tracker;
 mod wear;
 
+pub use gaze::{
+    eye_gaze, gaze_smoothing, head_direction, measure_gaze, raw_turn, EyeGaze, Gaze, GazeRest,
+    GazeSmoother, DEFAULT_REST_PITCH, EYEBALL_DEPTH, EYEBALL_RADIUS, EYE_POINTS, TRUSTED_IRIS,
+};
+pub use iris::{find_iris, Iris, SAMPLES_ACROSS};
 pub use landmarker::{
     load_model, outline, rect_f64, FaceLandmarker, FaceLandmarks, ImageLandmarks, LandmarkerError,
     ACCEPT_CONFIDENCE, ROLLS, SETTLE_TURN_DEG,

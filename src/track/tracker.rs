@@ -18,6 +18,7 @@ use std::time::Instant;
 
 use image::GrayImage;
 
+use super::gaze::{measure_gaze, Gaze, GazeRest, GazeSmoother};
 use super::landmarker::FaceLandmarker;
 use super::one_euro::{OneEuroFilter, OneEuroSettings};
 use crate::asm::{align, bounding_box, shape_roll, AsmFit, ImagePyramid};
@@ -126,6 +127,7 @@ pub struct StageTimes {
     pub detect: f64,
     pub landmarks: f64,
     pub fit: f64,
+    pub gaze: f64,
     pub total: f64,
 }
 
@@ -143,6 +145,9 @@ pub struct TrackResult {
     /// Smoothed parameters (neutral before the first face).
     pub params: Params,
     pub face_box: Option<Rect>,
+    /// Where the eyes look (`None` without a face, or from [`Tracker::process_landmarks`],
+    /// which has no image).
+    pub gaze: Option<Gaze>,
     pub ms: StageTimes,
 }
 
@@ -155,6 +160,8 @@ pub struct Tracker<'a> {
     pub su: Vec<f32>,
     /// Whether `su` holds the person's shape; until then each frame fits its own SUs.
     pub calibrated: bool,
+    /// The person's straight-ahead gaze (from calibration; a typical one until then).
+    pub gaze_rest: GazeRest,
     calibration: Option<Calibration>,
     state: TrackState,
     /// The last search's points (unsmoothed): where the next search starts from.
@@ -165,6 +172,7 @@ pub struct Tracker<'a> {
     fitted: Option<Params>,
     held: Params,
     filter: OneEuroFilter,
+    gaze_smoother: GazeSmoother,
     lost_frames: u32,
     last_time: Option<f64>,
     /// Which whole-frame scan runs next.
@@ -208,11 +216,13 @@ impl<'a> Tracker<'a> {
             fitter,
             su: neutral.su.clone(),
             calibrated: false,
+            gaze_rest: GazeRest::default(),
             calibration: (settings.calibrate_frames > 0).then(|| Calibration {
                 wanted: settings.calibrate_frames,
                 frames: Vec::new(),
             }),
             filter: OneEuroFilter::new(settings.smoothing),
+            gaze_smoother: GazeSmoother::default(),
             settings,
             state: TrackState::Acquire,
             shape: None,
@@ -440,7 +450,23 @@ impl<'a> Tracker<'a> {
             }
             _ => self.scan(&mut images, &mut ms),
         };
-        self.follow(found, state, frame, timestamp, start, ms)
+        let dt = self
+            .last_time
+            .map_or(1.0 / 30.0, |t| (timestamp - t).max(1e-3));
+        let mut result = self.follow(found, state, frame, timestamp, start, ms);
+        if result.success {
+            let t = Instant::now();
+            // The iris is sought between this frame's own points, not the smoothed ones,
+            // which trail a moving eye.
+            let points = self.shape.as_deref().unwrap_or(&result.points);
+            let mut gaze = measure_gaze(gray, points, &result.params.pose, &self.gaze_rest);
+            self.gaze_smoother
+                .apply(&mut gaze, &result.params.pose, dt, self.settings.smooth);
+            result.gaze = Some(gaze);
+            result.ms.gaze = t.elapsed().as_secs_f64() * 1e3;
+            result.ms.total = start.elapsed().as_secs_f64() * 1e3;
+        }
+        result
     }
 
     /// A frame's landmarks from another source (`None`: no face), taken as a search's
@@ -530,6 +556,7 @@ impl<'a> Tracker<'a> {
             points: reported.points,
             params: reported.params,
             face_box: reported.face_box,
+            gaze: None,
             ms,
         }
     }
@@ -570,6 +597,7 @@ impl<'a> Tracker<'a> {
                     best = again;
                     // A new face: its smoothing starts afresh.
                     self.filter.reset();
+                    self.gaze_smoother.reset();
                 }
             }
         }
@@ -586,6 +614,7 @@ impl<'a> Tracker<'a> {
         }
         self.fitted = None;
         self.filter.reset();
+        self.gaze_smoother.reset();
         for a in self.held.au.iter_mut() {
             *a *= self.settings.lost_decay;
         }

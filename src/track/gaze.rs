@@ -1,0 +1,244 @@
+//! Where each eye looks: the iris centre turned into a direction with the head's pose.
+//!
+//! Each eye is a ball of radius `r` whose centre lies a depth `d` behind the midpoint of
+//! its corners, both in eye widths (`r` = [`EYEBALL_RADIUS`], `d` = [`EYEBALL_DEPTH`]).
+//! With the fitted weak-perspective pose (`R`, scale `s`) an eye `W` model units wide shows
+//! `W·|(R x̂)ₓᵧ|` pixels wide, which gives `W`; the ball's centre appears at the corners'
+//! midpoint less `s·d·W·(R ẑ)ₓᵧ` and the iris at `s·r·W·(oₓ, −oᵧ)` from it, so the unit
+//! vector `o = (oₓ, oᵧ, √(1 − oₓ² − oᵧ²))` is the eye's direction in the camera's frame
+//! (x right, y up, z toward the camera, as the model's). `Rᵀ o` is the turn of the eye in
+//! the head: its yaw `atan2(x, z)` (+ toward the person's left) and pitch `atan2(y, z)`
+//! (+ up), less the person's resting gaze (`GazeRest`, learned by calibration).
+//!
+//! Outputs follow OpenFace: `direction` in its camera frame (x right, y down, z away from
+//! the camera, so a look into the lens is about (0, 0, −1)); eye 0 is the eye of iBUG
+//! points 36–41.
+
+use glam::Vec3;
+
+use super::iris::{find_iris, Iris};
+use super::one_euro::{OneEuroFilter, OneEuroSettings};
+use crate::candide::{rotation_matrix, Pose};
+use image::GrayImage;
+
+/// The eyeball's radius at the iris, in eye widths (corner to corner): about 11 mm of a
+/// 30 mm eye.
+pub const EYEBALL_RADIUS: f64 = 0.37;
+/// How far the eyeball's centre lies behind the corners' midpoint, in eye widths.
+pub const EYEBALL_DEPTH: f64 = 0.2;
+
+/// The iBUG points of eye 0 and eye 1, in [`find_iris`]'s order.
+pub const EYE_POINTS: [[usize; 6]; 2] = [[36, 37, 38, 39, 40, 41], [42, 43, 44, 45, 46, 47]];
+
+/// The eye-in-head turn of a person looking straight ahead, per eye (radians).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GazeRest {
+    pub yaw: [f64; 2],
+    pub pitch: [f64; 2],
+}
+
+impl Default for GazeRest {
+    /// The iris sits a little above the corners' line: the resting pitch measured on
+    /// faces looking into the lens.
+    fn default() -> Self {
+        GazeRest {
+            yaw: [0.0; 2],
+            pitch: [DEFAULT_REST_PITCH; 2],
+        }
+    }
+}
+
+/// The eye-in-head pitch of a look into the lens (see [`GazeRest`]'s default).
+pub const DEFAULT_REST_PITCH: f64 = 0.08;
+
+/// One eye's gaze.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EyeGaze {
+    pub iris: Iris,
+    /// Unit direction in OpenFace's camera frame (x right, y down, z away from the camera).
+    pub direction: [f64; 3],
+    /// The eye's turn in the head less the resting gaze, radians: + toward the person's
+    /// left, + up.
+    pub yaw: f64,
+    pub pitch: f64,
+}
+
+/// Both eyes' gaze.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Gaze {
+    /// Eye 0 (iBUG 36–41), eye 1 (42–47); `None` where no iris was found.
+    pub eyes: [Option<EyeGaze>; 2],
+}
+
+impl Gaze {
+    /// OpenFace's `gaze_angle_x, gaze_angle_y`: the mean direction's angles in radians
+    /// (`atan2(x, −z)`, `atan2(y, −z)`), each eye weighted by its confidence (equal where
+    /// both have none); `None` without an iris.
+    pub fn angle(&self) -> Option<[f64; 2]> {
+        let found: Vec<&EyeGaze> = self.eyes.iter().flatten().collect();
+        if found.is_empty() {
+            return None;
+        }
+        let total: f64 = found.iter().map(|e| e.iris.confidence).sum();
+        let weight = |e: &EyeGaze| {
+            if total > 1e-9 {
+                e.iris.confidence / total
+            } else {
+                1.0 / found.len() as f64
+            }
+        };
+        let mut d = [0.0; 3];
+        for e in &found {
+            for (k, v) in d.iter_mut().enumerate() {
+                *v += weight(e) * e.direction[k];
+            }
+        }
+        Some([d[0].atan2(-d[2]), d[1].atan2(-d[2])])
+    }
+}
+
+/// Finds both irises between the eye points and turns them into gaze with the pose.
+pub fn measure_gaze(gray: &GrayImage, points: &[[f64; 2]], pose: &Pose, rest: &GazeRest) -> Gaze {
+    let mut eyes = [None, None];
+    if points.len() < 48 {
+        return Gaze { eyes };
+    }
+    for (e, idx) in EYE_POINTS.iter().enumerate() {
+        let pts: [[f64; 2]; 6] = std::array::from_fn(|k| points[idx[k]]);
+        if let Some(iris) = find_iris(gray, &pts) {
+            eyes[e] = Some(eye_gaze(iris, &pts, pose, rest, e));
+        }
+    }
+    Gaze { eyes }
+}
+
+/// The gaze of eye `e` whose iris is `iris`, its points `pts` (see [`find_iris`]).
+pub fn eye_gaze(
+    iris: Iris,
+    pts: &[[f64; 2]; 6],
+    pose: &Pose,
+    rest: &GazeRest,
+    e: usize,
+) -> EyeGaze {
+    let r = rotation_matrix(pose.rotation);
+    let (ax, az) = (r * Vec3::X, r * Vec3::Z);
+    let s = pose.scale as f64;
+    let shown = (ax.x as f64).hypot(ax.y as f64).max(0.2);
+    let width = iris.width / (s.max(1e-9) * shown);
+    // The mean of all six points: steadier than the corners alone.
+    let mid = pts
+        .iter()
+        .fold([0.0; 2], |m, p| [m[0] + p[0] / 6.0, m[1] + p[1] / 6.0]);
+    let depth = s * EYEBALL_DEPTH * width;
+    // Image y is down, the model's up.
+    let ball = [mid[0] - depth * az.x as f64, mid[1] + depth * az.y as f64];
+    let radius = s * EYEBALL_RADIUS * width;
+    let mut o = [
+        (iris.centre[0] - ball[0]) / radius,
+        -(iris.centre[1] - ball[1]) / radius,
+    ];
+    let len = o[0].hypot(o[1]);
+    if len > 0.99 {
+        o = [o[0] * 0.99 / len, o[1] * 0.99 / len];
+    }
+    let oz = (1.0 - o[0] * o[0] - o[1] * o[1]).sqrt();
+    let in_head = r.transpose() * Vec3::new(o[0] as f32, o[1] as f32, oz as f32);
+    let yaw = (in_head.x as f64).atan2(in_head.z as f64) - rest.yaw[e];
+    let pitch = (in_head.y as f64).atan2(in_head.z as f64) - rest.pitch[e];
+    let d = r * head_direction(yaw, pitch);
+    EyeGaze {
+        iris,
+        direction: [d.x as f64, -d.y as f64, -d.z as f64],
+        yaw,
+        pitch,
+    }
+}
+
+/// The unit direction in the head's frame of an eye turned by `yaw` and `pitch`.
+pub fn head_direction(yaw: f64, pitch: f64) -> Vec3 {
+    let (x, y) = (yaw.tan(), pitch.tan());
+    Vec3::new(x as f32, y as f32, 1.0).normalize()
+}
+
+/// The raw turn of the eye in the head (the rest not subtracted), for calibration.
+pub fn raw_turn(g: &EyeGaze, rest: &GazeRest, e: usize) -> (f64, f64) {
+    (g.yaw + rest.yaw[e], g.pitch + rest.pitch[e])
+}
+
+/// An eye whose iris confidence is below this takes its turn from the other eye, or
+/// holds its last one: a closed lid hides where it looks.
+pub const TRUSTED_IRIS: f64 = 0.5;
+
+/// The gaze smoothing: a still eye's turn is held (2 Hz), a saccade (several radians a
+/// second) followed within a frame or two.
+pub fn gaze_smoothing() -> OneEuroSettings {
+    OneEuroSettings {
+        min_cutoff: 2.0,
+        beta: 1.5,
+        d_cutoff: 1.0,
+    }
+}
+
+/// Smooths the eyes' turns over time, and fills an eye that cannot be seen from the other
+/// one (eyes turn together) or, with both closed, from the last look.
+#[derive(Debug, Clone)]
+pub struct GazeSmoother {
+    filter: OneEuroFilter,
+    last: Option<[f64; 4]>,
+}
+
+impl Default for GazeSmoother {
+    fn default() -> Self {
+        GazeSmoother {
+            filter: OneEuroFilter::new(gaze_smoothing()),
+            last: None,
+        }
+    }
+}
+
+impl GazeSmoother {
+    /// Forgets the past (a new face).
+    pub fn reset(&mut self) {
+        self.filter.reset();
+        self.last = None;
+    }
+
+    /// Rewrites each found eye's turn and direction with the smoothed ones (`smooth`
+    /// false: only the filling), `dt` seconds after the last frame.
+    pub fn apply(&mut self, gaze: &mut Gaze, pose: &Pose, dt: f64, smooth: bool) {
+        let seen = |e: &Option<EyeGaze>| e.filter(|e| e.iris.confidence >= TRUSTED_IRIS);
+        let turn = |e: &EyeGaze| [e.yaw, e.pitch];
+        let (a, b) = (seen(&gaze.eyes[0]), seen(&gaze.eyes[1]));
+        let fallback = |k: usize| self.last.map(|l| [l[2 * k], l[2 * k + 1]]);
+        let t0 = a
+            .as_ref()
+            .map(turn)
+            .or(b.as_ref().map(turn))
+            .or(fallback(0));
+        let t1 = b
+            .as_ref()
+            .map(turn)
+            .or(a.as_ref().map(turn))
+            .or(fallback(1));
+        let (Some(t0), Some(t1)) = (t0, t1) else {
+            return;
+        };
+        let x = [t0[0], t0[1], t1[0], t1[1]];
+        let y = if smooth {
+            let out = self.filter.filter(&x, dt, &[1.0; 4]);
+            [out[0], out[1], out[2], out[3]]
+        } else {
+            x
+        };
+        self.last = Some(y);
+        let r = rotation_matrix(pose.rotation);
+        for (k, eye) in gaze.eyes.iter_mut().enumerate() {
+            if let Some(e) = eye {
+                e.yaw = y[2 * k];
+                e.pitch = y[2 * k + 1];
+                let d = r * head_direction(e.yaw, e.pitch);
+                e.direction = [d.x as f64, -d.y as f64, -d.z as f64];
+            }
+        }
+    }
+}
