@@ -242,3 +242,155 @@ impl GazeSmoother {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Eye 1 of a head at `pose` looking by `yaw`, `pitch` in the head: its six points and
+    /// its iris as the weak-perspective camera shows them.
+    fn seen(pose: &Pose, yaw: f64, pitch: f64) -> ([[f64; 2]; 6], [f64; 2]) {
+        let r = rotation_matrix(pose.rotation);
+        let s = pose.scale as f64;
+        let project = |p: Vec3| {
+            let q = r * p;
+            [
+                pose.translation.x as f64 + s * q.x as f64,
+                pose.translation.y as f64 - s * q.y as f64,
+            ]
+        };
+        let w = 0.3f32;
+        let ball = Vec3::new(0.35, 0.2, 0.4);
+        let front = ball + Vec3::Z * (EYEBALL_DEPTH as f32 * w);
+        let at = |a: f32, b: f32| project(front + Vec3::new(a * w, b * w, 0.0));
+        let pts = [
+            at(-0.5, 0.0),
+            at(-0.17, 0.15),
+            at(0.17, 0.15),
+            at(0.5, 0.0),
+            at(0.17, -0.15),
+            at(-0.17, -0.15),
+        ];
+        let iris = project(ball + head_direction(yaw, pitch) * (EYEBALL_RADIUS as f32 * w));
+        (pts, iris)
+    }
+
+    #[test]
+    fn the_eye_turn_is_recovered_whatever_the_head_pose() {
+        let rest = GazeRest {
+            yaw: [0.0; 2],
+            pitch: [0.0; 2],
+        };
+        for &(rx, ry, rz) in &[(0.0, 0.0, 0.0), (0.15, -0.4, 0.1), (-0.2, 0.35, -0.2)] {
+            let pose = Pose {
+                rotation: Vec3::new(rx, ry, rz),
+                translation: Vec3::new(200.0, 150.0, 0.0),
+                scale: 120.0,
+            };
+            for &(yaw, pitch) in &[(0.0, 0.0), (0.3, -0.1), (-0.25, 0.2)] {
+                let (pts, centre) = seen(&pose, yaw, pitch);
+                let w = (pts[3][0] - pts[0][0]).hypot(pts[3][1] - pts[0][1]);
+                let iris = Iris {
+                    centre,
+                    confidence: 1.0,
+                    openness: 0.3,
+                    width: w,
+                };
+                let g = eye_gaze(iris, &pts, &pose, &rest, 1);
+                assert!(
+                    (g.yaw - yaw).abs() < 1e-3 && (g.pitch - pitch).abs() < 1e-3,
+                    "pose ({rx}, {ry}, {rz}), look ({yaw}, {pitch}): got ({:.4}, {:.4})",
+                    g.yaw,
+                    g.pitch
+                );
+                // OpenFace's frame: the direction is the head's turned look, y and z flipped.
+                let d = rotation_matrix(pose.rotation) * head_direction(yaw, pitch);
+                let want = [d.x as f64, -d.y as f64, -d.z as f64];
+                for k in 0..3 {
+                    assert!(
+                        (g.direction[k] - want[k]).abs() < 1e-3,
+                        "{:?} vs {want:?}",
+                        g.direction
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn a_look_into_the_lens_is_minus_z_and_a_look_to_the_image_right_is_plus_x() {
+        let pose = Pose {
+            translation: Vec3::new(200.0, 150.0, 0.0),
+            scale: 120.0,
+            ..Pose::default()
+        };
+        let rest = GazeRest {
+            yaw: [0.0; 2],
+            pitch: [0.0; 2],
+        };
+        let angle = |yaw: f64, pitch: f64| {
+            let (pts, centre) = seen(&pose, yaw, pitch);
+            let iris = Iris {
+                centre,
+                confidence: 1.0,
+                openness: 0.3,
+                width: 36.0,
+            };
+            let e = eye_gaze(iris, &pts, &pose, &rest, 1);
+            Gaze {
+                eyes: [None, Some(e)],
+            }
+            .angle()
+            .unwrap()
+        };
+        let ahead = angle(0.0, 0.0);
+        assert!(ahead[0].abs() < 1e-3 && ahead[1].abs() < 1e-3, "{ahead:?}");
+        // The person's left is the image's right; looking up is image up, OpenFace's −y.
+        let left = angle(0.3, 0.0);
+        assert!((left[0] - 0.3).abs() < 1e-3, "{left:?}");
+        let up = angle(0.0, 0.2);
+        assert!((up[1] + 0.2).abs() < 1e-3, "{up:?}");
+    }
+
+    #[test]
+    fn a_closed_eye_takes_the_open_eyes_turn_and_both_closed_hold_the_last() {
+        let pose = Pose::default();
+        let iris = |confidence| Iris {
+            centre: [0.0; 2],
+            confidence,
+            openness: 0.3,
+            width: 30.0,
+        };
+        let eye = |yaw, confidence| EyeGaze {
+            iris: iris(confidence),
+            direction: [0.0, 0.0, -1.0],
+            yaw,
+            pitch: 0.0,
+        };
+        let mut smoother = GazeSmoother::default();
+        let mut g = Gaze {
+            eyes: [Some(eye(0.2, 1.0)), Some(eye(0.25, 1.0))],
+        };
+        smoother.apply(&mut g, &pose, 1.0 / 30.0, false);
+        assert_eq!(g.eyes[1].unwrap().yaw, 0.25);
+        let mut wink = Gaze {
+            eyes: [Some(eye(0.1, 1.0)), Some(eye(-0.6, 0.0))],
+        };
+        smoother.apply(&mut wink, &pose, 1.0 / 30.0, false);
+        assert_eq!(
+            wink.eyes[1].unwrap().yaw,
+            0.1,
+            "the closed eye follows the open one"
+        );
+        let mut closed = Gaze {
+            eyes: [Some(eye(0.7, 0.1)), Some(eye(-0.6, 0.0))],
+        };
+        smoother.apply(&mut closed, &pose, 1.0 / 30.0, false);
+        assert_eq!(
+            closed.eyes[0].unwrap().yaw,
+            0.1,
+            "both closed: the last look held"
+        );
+        assert_eq!(closed.eyes[1].unwrap().yaw, 0.1);
+    }
+}

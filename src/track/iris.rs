@@ -262,3 +262,102 @@ fn inside(poly: &[[f64; 2]], p: [f64; 2]) -> bool {
     }
     inside
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use image::Luma;
+
+    /// An eye `width` px wide at `(cx, cy)`, rolled by `roll`, lids `gap` eye widths
+    /// apart, with a dark iris of radius 0.22·width at `iris` (in eye widths along and
+    /// across the eye from its centre); the image and its six points.
+    fn eye(width: f64, roll: f64, gap: f64, iris: [f64; 2]) -> (GrayImage, [[f64; 2]; 6]) {
+        let (cx, cy) = (100.0, 90.0);
+        let (c, s) = (roll.cos(), roll.sin());
+        let at = |a: f64, b: f64| [cx + width * (a * c - b * s), cy + width * (a * s + b * c)];
+        let pts = [
+            at(-0.5, 0.0),
+            at(-0.17, -gap / 2.0),
+            at(0.17, -gap / 2.0),
+            at(0.5, 0.0),
+            at(0.17, gap / 2.0),
+            at(-0.17, gap / 2.0),
+        ];
+        let centre = at(iris[0], iris[1]);
+        let radius = 0.22 * width;
+        let img = GrayImage::from_fn(200, 180, |x, y| {
+            let (dx, dy) = (x as f64 - centre[0], y as f64 - centre[1]);
+            // Skin around the eye, sclera in it, the iris darkest; the lids cover all.
+            let (a, b) = (
+                ((x as f64 - cx) * c + (y as f64 - cy) * s) / width,
+                (-(x as f64 - cx) * s + (y as f64 - cy) * c) / width,
+            );
+            let open = b.abs() < gap / 2.0 * (1.0 - (2.0 * a).powi(2)).max(0.0).sqrt();
+            let v = if !open {
+                150.0
+            } else if dx * dx + dy * dy < radius * radius {
+                50.0
+            } else {
+                225.0
+            };
+            Luma([v as u8])
+        });
+        (img, pts)
+    }
+
+    #[test]
+    fn the_iris_is_found_wherever_it_looks_at_any_size_and_roll() {
+        let mut worst = 0f64;
+        for &width in &[14.0, 24.0, 60.0] {
+            for &roll in &[-0.5, 0.0, 0.3] {
+                for &along in &[-0.2, 0.0, 0.15] {
+                    for &across in &[-0.04, 0.03] {
+                        let (img, pts) = eye(width, roll, 0.34, [along, across]);
+                        let found = find_iris(&img, &pts).unwrap();
+                        let (c, s) = (f64::cos(roll), f64::sin(roll));
+                        let truth = [
+                            100.0 + width * (along * c - across * s),
+                            90.0 + width * (along * s + across * c),
+                        ];
+                        let err =
+                            (found.centre[0] - truth[0]).hypot(found.centre[1] - truth[1]) / width;
+                        worst = worst.max(err);
+                        assert!(
+                            err < 0.06,
+                            "width {width}, roll {roll}, at ({along}, {across}): off by {err:.3} \
+                             eye widths"
+                        );
+                        assert!(found.confidence > 0.9, "{found:?}");
+                    }
+                }
+            }
+        }
+        eprintln!("worst iris error {worst:.3} eye widths");
+    }
+
+    #[test]
+    fn a_closed_or_tiny_eye_has_no_confidence_and_an_open_one_full() {
+        let (img, pts) = eye(30.0, 0.0, 0.05, [0.0, 0.0]);
+        let closed = find_iris(&img, &pts).map_or(0.0, |i| i.confidence);
+        assert!(closed < 0.01, "closed: {closed}");
+        let (img, pts) = eye(30.0, 0.0, 0.15, [0.0, 0.0]);
+        let half = find_iris(&img, &pts).unwrap().confidence;
+        assert!(half > 0.2 && half < 0.9, "half closed: {half}");
+        let (img, pts) = eye(4.0, 0.0, 0.34, [0.0, 0.0]);
+        let tiny = find_iris(&img, &pts).map_or(0.0, |i| i.confidence);
+        assert!(tiny < 0.01, "4 px wide: {tiny}");
+        let (img, pts) = eye(30.0, 0.0, 0.34, [0.0, 0.0]);
+        assert!(find_iris(&img, &pts).unwrap().confidence > 0.99);
+    }
+
+    #[test]
+    fn an_eye_off_the_image_or_without_width_gives_nothing() {
+        let (img, mut pts) = eye(30.0, 0.0, 0.34, [0.0, 0.0]);
+        let at = pts[0];
+        assert!(find_iris(&img, &[at; 6]).is_none());
+        for p in pts.iter_mut() {
+            p[0] += 500.0;
+        }
+        assert!(find_iris(&img, &pts).is_none());
+    }
+}

@@ -1,0 +1,167 @@
+//! Gaze on the real talking clip against a reference we did not write (MediaPipe Face
+//! Mesh's iris points, `assets/reference/`, made by `tools/mediapipe_reference.py`), and
+//! its mirrored twin: the flipped clip swaps the eyes and turns each the other way.
+
+mod common;
+
+use facemirror::capture::open_input;
+use facemirror::detect::to_gray;
+use facemirror::fit::{CandideFitter, FitSettings};
+use facemirror::track::{FaceLandmarker, TrackResult, Tracker, TrackerSettings};
+use serde_json::Value;
+
+/// Frames of the talking clip tracked here (the first 25 s; enough for both measures).
+const FRAMES: u64 = 600;
+
+fn track(flip: bool) -> Vec<TrackResult> {
+    let model = common::model();
+    let lm = FaceLandmarker::new(None).unwrap();
+    let fitter = CandideFitter::new(&model, FitSettings::new(&model));
+    let video = common::data().find("video/talking_cap12.mp4", "").unwrap();
+    let mut source = open_input(&video, 30.0).unwrap();
+    let mut t = Tracker::new(
+        &lm,
+        &fitter,
+        model.neutral_params(),
+        TrackerSettings::new(true, 20),
+    );
+    let mut out = Vec::new();
+    while let Some(frame) = source.next_frame() {
+        let frame = frame.unwrap();
+        if frame.index >= FRAMES {
+            break;
+        }
+        let mut image = frame.image;
+        if flip {
+            image::imageops::flip_horizontal_in_place(&mut image);
+        }
+        out.push(t.process(&to_gray(&image), frame.index, frame.timestamp));
+    }
+    out
+}
+
+/// MediaPipe's face on each frame: (iris centres, eye corners), eye 0 first.
+fn mediapipe() -> Vec<Option<([[f64; 2]; 2], [[f64; 2]; 4])>> {
+    let text = std::fs::read_to_string(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("assets/reference/talking_cap12.mediapipe.jsonl"),
+    )
+    .unwrap();
+    let pt = |v: &Value| [v[0].as_f64().unwrap(), v[1].as_f64().unwrap()];
+    text.lines()
+        .map(|l| {
+            let v: Value = serde_json::from_str(l).unwrap();
+            let face = v["faces"].get(0)?;
+            let iris = [pt(&face["iris"][0]), pt(&face["iris"][1])];
+            let corners = std::array::from_fn(|k| pt(&face["corners"][k]));
+            Some((iris, corners))
+        })
+        .collect()
+}
+
+fn pearson(a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len() as f64;
+    let (ma, mb) = (a.iter().sum::<f64>() / n, b.iter().sum::<f64>() / n);
+    let cov: f64 = a.iter().zip(b).map(|(x, y)| (x - ma) * (y - mb)).sum();
+    let va: f64 = a.iter().map(|x| (x - ma).powi(2)).sum();
+    let vb: f64 = b.iter().map(|y| (y - mb).powi(2)).sum();
+    cov / (va * vb).sqrt()
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+#[test]
+fn irises_lie_where_mediapipe_finds_them_and_the_eyes_turn_as_its_irises_do() {
+    let ours = track(false);
+    let reference = mediapipe();
+    let (mut errors, mut yaw, mut offset, mut confident, mut found) =
+        (vec![], vec![], vec![], 0, 0);
+    for r in &ours {
+        let (Some(gaze), Some(Some((iris, corners)))) = (&r.gaze, reference.get(r.frame as usize))
+        else {
+            continue;
+        };
+        let eye_distance = (corners[3][0] - corners[0][0]).hypot(corners[3][1] - corners[0][1]);
+        for (k, e) in gaze.eyes.iter().enumerate() {
+            let Some(e) = e else { continue };
+            found += 1;
+            confident += (e.iris.confidence > 0.5) as usize;
+            let c = e.iris.centre;
+            errors.push((c[0] - iris[k][0]).hypot(c[1] - iris[k][1]) / eye_distance);
+        }
+        if let [Some(a), Some(b)] = gaze.eyes {
+            yaw.push((a.yaw + b.yaw) / 2.0);
+            // MediaPipe's iris offset from its own eye corners' midpoints, image-right +.
+            let mid = |i: usize, j: usize| (corners[i][0] + corners[j][0]) / 2.0;
+            offset.push(((iris[0][0] - mid(0, 1)) + (iris[1][0] - mid(2, 3))) / 2.0 / eye_distance);
+        }
+    }
+    let error = median(errors);
+    let r = pearson(&yaw, &offset);
+    eprintln!(
+        "irises on {} frames: median error {error:.4} of the eye-corner distance, {confident} of \
+         {found} eyes confident; eye yaw against MediaPipe's iris offset r = {r:.3}",
+        yaw.len()
+    );
+    assert!(
+        yaw.len() as u64 > FRAMES * 9 / 10,
+        "both irises on most frames"
+    );
+    assert!(confident * 10 > found * 9, "open eyes are confident");
+    // The issue's bound is 0.05; we measure 0.012.
+    assert!(error < 0.03, "median iris error {error:.4}");
+    // The person barely looks aside here (MediaPipe's offset moves by 0.005 of the
+    // eye-corner distance, a third of a pixel), so the correlation is noise-bound.
+    assert!(
+        r > 0.7,
+        "eye yaw follows MediaPipe's iris offset: r = {r:.3}"
+    );
+}
+
+#[test]
+fn the_mirrored_clip_swaps_the_eyes_and_turns_them_the_other_way() {
+    let (plain, mirrored) = std::thread::scope(|s| {
+        let a = s.spawn(|| track(false));
+        let b = s.spawn(|| track(true));
+        (a.join().unwrap(), b.join().unwrap())
+    });
+    let width = 400.0;
+    let (mut iris_gap, mut yaw, mut yaw_mirrored, mut pitch, mut pitch_mirrored) =
+        (vec![], vec![], vec![], vec![], vec![]);
+    for (p, m) in plain.iter().zip(&mirrored) {
+        let (Some(gp), Some(gm)) = (&p.gaze, &m.gaze) else {
+            continue;
+        };
+        for k in 0..2 {
+            // Eye 0 of the plain clip is eye 1 of the mirrored one.
+            let (Some(a), Some(b)) = (gp.eyes[k], gm.eyes[1 - k]) else {
+                continue;
+            };
+            iris_gap.push((a.iris.centre[0] - (width - 1.0 - b.iris.centre[0])).abs());
+            yaw.push(a.yaw);
+            yaw_mirrored.push(-b.yaw);
+            pitch.push(a.pitch);
+            pitch_mirrored.push(b.pitch);
+        }
+    }
+    let gap = median(iris_gap);
+    let (ry, rp) = (
+        pearson(&yaw, &yaw_mirrored),
+        pearson(&pitch, &pitch_mirrored),
+    );
+    eprintln!(
+        "{} eyes: mirrored iris {gap:.2} px from the plain one's mirror image; yaw r {ry:.3} \
+         (against the mirrored eye's negated yaw), pitch r {rp:.3}",
+        yaw.len()
+    );
+    assert!(yaw.len() as u64 > FRAMES, "eyes found in both clips");
+    assert!(
+        gap < 0.5,
+        "the iris is found at its mirror image: {gap:.2} px"
+    );
+    assert!(ry > 0.9, "yaw swaps sign with the eyes: r = {ry:.3}");
+    assert!(rp > 0.9, "pitch stays: r = {rp:.3}");
+}
