@@ -179,6 +179,8 @@ fn vmc_layout(blendshapes: usize) -> Vec<(&'static str, &'static str)> {
         ("/VMC/Ext/Root/Pos", "sfffffff"),
         ("/VMC/Ext/Bone/Pos", "sfffffff"),
         ("/VMC/Ext/Bone/Pos", "sfffffff"),
+        ("/VMC/Ext/Bone/Pos", "sfffffff"),
+        ("/VMC/Ext/Bone/Pos", "sfffffff"),
     ];
     v.extend(std::iter::repeat_n(
         ("/VMC/Ext/Blend/Val", "sf"),
@@ -234,7 +236,7 @@ fn vmc_and_faceosc_from_a_tracked_clip_reach_a_real_receiver() {
         "{} bundles for {n} frames",
         vmc_bundles.len()
     );
-    let layout = vmc_layout(64);
+    let layout = vmc_layout(68);
     for b in &vmc_bundles {
         let got = addresses_and_types(b);
         assert_eq!(got, layout, "a VMC bundle as oscdump read it");
@@ -242,6 +244,10 @@ fn vmc_and_faceosc_from_a_tracked_clip_reach_a_real_receiver() {
         assert_eq!(
             (b[3].args[0].as_str(), b[4].args[0].as_str()),
             ("Neck", "Head")
+        );
+        assert_eq!(
+            (b[5].args[0].as_str(), b[6].args[0].as_str()),
+            ("LeftEye", "RightEye")
         );
     }
 
@@ -260,6 +266,7 @@ fn vmc_and_faceosc_from_a_tracked_clip_reach_a_real_receiver() {
     };
     let (mut jaw, mut jaw_open, mut a, mut yaw, mut avatar_yaw) =
         (vec![], vec![], vec![], vec![], vec![]);
+    let (mut eye_yaw, mut avatar_eye_yaw, mut look_gap) = (vec![], vec![], 0f64);
     for b in &vmc_bundles {
         let i = row_of(b[1].float(0));
         if rows["success"][i] != 1.0 {
@@ -274,7 +281,25 @@ fn vmc_and_faceosc_from_a_tracked_clip_reach_a_real_receiver() {
         let forward = neck * head * glam::Vec3::Z;
         yaw.push(rows["pose_ry"][i]);
         avatar_yaw.push(forward.x.atan2(forward.z) as f64);
+        // The left eye's turn in the head (the CSV's gaze unit) turns the LeftEye bone,
+        // and its look out is the positive part of that turn.
+        let left = rows["au_Eye_yaw_left"][i];
+        let eye = quat(&b[5]) * glam::Vec3::Z;
+        eye_yaw.push(left);
+        avatar_eye_yaw.push(eye.x.atan2(eye.z) as f64);
+        let out = (2.0 * left.max(0.0)).min(1.0);
+        look_gap = look_gap.max((blend(b, "eyeLookOutLeft") - out).abs());
     }
+    let r_eye = correlation(&eye_yaw, &avatar_eye_yaw);
+    println!("r(left eye yaw, LeftEye bone yaw) = {r_eye:.3}, eyeLookOutLeft off by {look_gap:.4}");
+    assert!(
+        r_eye <= -0.99,
+        "the avatar's eye turns as the person's: r = {r_eye:.3}"
+    );
+    assert!(
+        look_gap < 2e-3,
+        "eyeLookOutLeft is the left eye's turn out: {look_gap}"
+    );
     assert!(
         jaw.len() * 10 >= n * 9,
         "{} tracked bundles of {n}",
@@ -479,7 +504,7 @@ fn the_live_window_sends_vmc_from_its_tracker() {
     // The tracker runs at the folder's 30 fps for most of the 8 s (the window takes a
     // moment to open): a steady stream, every bundle whole, the face tracked.
     assert!(all.len() >= 60, "{} bundles in 8 s", all.len());
-    let layout = vmc_layout(64);
+    let layout = vmc_layout(68);
     for b in &all {
         let got = addresses_and_types(b);
         assert_eq!(got, layout);
@@ -509,7 +534,32 @@ fn the_native_form_names_every_unit() {
     let model = common::model();
     let rows = read_csv(&csv);
     for (k, b) in all.iter().enumerate() {
-        assert_eq!(b.len(), 3 + model.aus.len() + model.sus.len());
+        // A tracked frame with an iris ends in its gaze.
+        let gaze = !rows["gaze_angle_x"][k].is_nan();
+        assert_eq!(
+            b.len(),
+            3 + model.aus.len() + model.sus.len() + gaze as usize
+        );
+        if gaze {
+            let g = &b[b.len() - 1];
+            assert_eq!(
+                (g.addr.as_str(), g.types.as_str()),
+                ("/facemirror/gaze", "ffffffff")
+            );
+            for (j, col) in [
+                "gaze_0_x",
+                "gaze_0_z",
+                "gaze_1_y",
+                "gaze_angle_x",
+                "gaze_angle_y",
+            ]
+            .iter()
+            .enumerate()
+            {
+                let at = [0, 2, 4, 6, 7][j];
+                assert!((g.float(at) - rows[*col][k]).abs() < 1e-3, "{col}");
+            }
+        }
         assert_eq!(
             (b[0].addr.as_str(), b[0].types.as_str()),
             ("/facemirror/found", "i")

@@ -12,8 +12,12 @@ fn real_file_has_the_documented_counts_and_names() {
     let m = common::model();
     assert_eq!(m.vertices.len(), 113);
     assert_eq!(m.faces.len(), 184);
-    // 14 in the file, and a left and a right unit for each of the six split ones.
-    assert_eq!(m.aus.len(), 14 + 2 * facemirror::candide::SIDED_AUS.len());
+    // 14 in the file, a left and a right unit for each of the six split ones, and the
+    // four gaze units.
+    assert_eq!(
+        m.aus.len(),
+        14 + 2 * facemirror::candide::SIDED_AUS.len() + facemirror::candide::GAZE_UNITS.len()
+    );
     assert_eq!(m.sus.len(), 38);
     assert_eq!(m.uvs.len(), 113);
     assert!(m

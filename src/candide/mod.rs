@@ -13,6 +13,7 @@
 //! the face (the nose tip has the largest z).
 
 mod deform;
+mod eyes;
 mod gltf;
 mod hair;
 mod head;
@@ -25,6 +26,7 @@ mod texture;
 mod wfm;
 
 pub use deform::{rotation_matrix, vertex_normals, DeformBasis, VertexFans};
+pub use eyes::{GAZE_UNITS, LID_UNITS};
 pub use gltf::{head_rotation, write_gltf, GltfError, GltfHead, Performance, METRES_PER_UNIT};
 pub use hair::Hairline;
 pub use head::{HeadMesh, MeshPart, HAIR_COLOUR};
@@ -68,10 +70,12 @@ pub struct CandideModel {
 }
 
 impl CandideModel {
-    /// Reads a model from a `.wfm` file and appends the per-side units
-    /// ([`CandideModel::with_side_units`]).
+    /// Reads a model from a `.wfm` file, makes its lids cover the irises
+    /// ([`CandideModel::with_closing_lids`]) and appends the per-side units
+    /// ([`CandideModel::with_side_units`]) and the gaze units
+    /// ([`CandideModel::with_gaze_units`]).
     pub fn load(path: &std::path::Path) -> Result<Self, WfmError> {
-        read_wfm(path).map(CandideModel::with_side_units)
+        read_wfm(path).map(|m| m.with_closing_lids().with_side_units().with_gaze_units())
     }
 
     /// The index of the animation unit with this name (case-insensitive).

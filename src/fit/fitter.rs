@@ -101,6 +101,9 @@ pub struct CandideFitter {
     pub(super) fixed_weights: Vec<f64>,
     /// Each split AU's (left, right) model indices.
     pub(super) side_pairs: Vec<(usize, usize)>,
+    /// The gaze units (`candide::GAZE_UNITS`, in their order): never fitted (no landmark
+    /// lies on an iris), held at 0 by the fit and set by the tracker from the gaze.
+    pub gaze_units: [Option<usize>; 4],
 }
 
 /// The AU ranges: 0 … 1.2 for the jaw drop, −1 … 1 otherwise (a negative brow raiser is
@@ -209,6 +212,7 @@ impl CandideFitter {
                 .iter()
                 .map(|p| (p.left, p.right))
                 .collect(),
+            gaze_units: model.gaze_units(),
         }
     }
 

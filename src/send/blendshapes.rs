@@ -4,7 +4,7 @@
 //! A blendshape's value is `clamp(Σ gain · max(0, sign · au), 0, 1)` over the [`Drive`]s
 //! of its row: each AU contributes only on one side of neutral, so the "lip corner
 //! depressor" drives `mouthFrown*` when positive and `mouthSmile*` when negative. A row
-//! with no drives is a name the tracker cannot measure (gaze, cheeks, tongue, ...): it is
+//! with no drives is a name the tracker cannot measure (cheeks, tongue, ...): it is
 //! sent as 0, never guessed.
 //!
 //! **Left and right** are the person's own, as in ARKit: CANDIDE's +x is the image's
@@ -123,9 +123,49 @@ const BROW_DOWN_BOTH: &[Drive] = both!(up, "Brow lowerer", 1.0; down("Inner brow
 const L: usize = 0;
 const R: usize = 1;
 
+/// An eyeLook blendshape is full at a turn of half a radian (29°) aside or 0.4 rad (23°)
+/// up or down: the gaze units are the eyes' turns in radians (`candide::GAZE_UNITS`).
+const LOOK_ASIDE: f32 = 2.0;
+const LOOK_UP: f32 = 2.5;
+/// Each eye's look out (away from the nose), in, up and down. The person's left eye looks
+/// out toward their left, CANDIDE's +x: a positive yaw; the right eye's out is negative.
+const LOOK_OUT: [&[Drive]; 2] = [
+    &[up("Eye yaw left", LOOK_ASIDE)],
+    &[down("Eye yaw right", LOOK_ASIDE)],
+];
+const LOOK_IN: [&[Drive]; 2] = [
+    &[down("Eye yaw left", LOOK_ASIDE)],
+    &[up("Eye yaw right", LOOK_ASIDE)],
+];
+const LOOK_UP_: [&[Drive]; 2] = [
+    &[up("Eye pitch left", LOOK_UP)],
+    &[up("Eye pitch right", LOOK_UP)],
+];
+const LOOK_DOWN: [&[Drive]; 2] = [
+    &[down("Eye pitch left", LOOK_UP)],
+    &[down("Eye pitch right", LOOK_UP)],
+];
+/// Both eyes' look, as their mean (VRM's LookLeft is the avatar's left: the person's).
+const LOOK_LEFT_BOTH: &[Drive] = &[
+    up("Eye yaw left", 0.5 * LOOK_ASIDE),
+    up("Eye yaw right", 0.5 * LOOK_ASIDE),
+];
+const LOOK_RIGHT_BOTH: &[Drive] = &[
+    down("Eye yaw left", 0.5 * LOOK_ASIDE),
+    down("Eye yaw right", 0.5 * LOOK_ASIDE),
+];
+const LOOK_UP_BOTH: &[Drive] = &[
+    up("Eye pitch left", 0.5 * LOOK_UP),
+    up("Eye pitch right", 0.5 * LOOK_UP),
+];
+const LOOK_DOWN_BOTH: &[Drive] = &[
+    down("Eye pitch left", 0.5 * LOOK_UP),
+    down("Eye pitch right", 0.5 * LOOK_UP),
+];
+
 /// The VRM 0.x blendshape presets. `E`, `O` and `Fun` are not driven: no AU tells those
 /// mouth shapes (or that mood) apart from `A`, `U` and `Joy`.
-pub const VRM: [Blendshape; 12] = [
+pub const VRM: [Blendshape; 16] = [
     shape("A", JAW_OPEN),
     shape("I", STRETCH_BOTH),
     shape("U", PUCKER),
@@ -138,22 +178,26 @@ pub const VRM: [Blendshape; 12] = [
     shape("Angry", BROW_DOWN_BOTH),
     shape("Sorrow", FROWN_BOTH),
     shape("Fun", NONE),
+    shape("LookUp", LOOK_UP_BOTH),
+    shape("LookDown", LOOK_DOWN_BOTH),
+    shape("LookLeft", LOOK_LEFT_BOTH),
+    shape("LookRight", LOOK_RIGHT_BOTH),
 ];
 
 /// Apple ARKit's 52 blendshapes ("perfect sync"), in ARKit's order.
 pub const ARKIT: [Blendshape; 52] = [
     shape("eyeBlinkLeft", BLINK[L]),
-    shape("eyeLookDownLeft", NONE),
-    shape("eyeLookInLeft", NONE),
-    shape("eyeLookOutLeft", NONE),
-    shape("eyeLookUpLeft", NONE),
+    shape("eyeLookDownLeft", LOOK_DOWN[L]),
+    shape("eyeLookInLeft", LOOK_IN[L]),
+    shape("eyeLookOutLeft", LOOK_OUT[L]),
+    shape("eyeLookUpLeft", LOOK_UP_[L]),
     shape("eyeSquintLeft", SQUINT),
     shape("eyeWideLeft", EYE_WIDE[L]),
     shape("eyeBlinkRight", BLINK[R]),
-    shape("eyeLookDownRight", NONE),
-    shape("eyeLookInRight", NONE),
-    shape("eyeLookOutRight", NONE),
-    shape("eyeLookUpRight", NONE),
+    shape("eyeLookDownRight", LOOK_DOWN[R]),
+    shape("eyeLookInRight", LOOK_IN[R]),
+    shape("eyeLookOutRight", LOOK_OUT[R]),
+    shape("eyeLookUpRight", LOOK_UP_[R]),
     shape("eyeSquintRight", SQUINT),
     shape("eyeWideRight", EYE_WIDE[R]),
     shape("jawForward", &[up("Jaw z-push", 1.0)]),
@@ -229,6 +273,8 @@ type ResolvedDrive = (usize, Side, f32);
 pub struct BlendshapeTable {
     /// Each name with its drives; AUs the model lacks are left out.
     rows: Vec<(&'static str, Vec<ResolvedDrive>)>,
+    /// The gaze units' indices (`candide::GAZE_UNITS`' order), for the eye bones.
+    gaze_units: [Option<usize>; 4],
 }
 
 impl BlendshapeTable {
@@ -248,7 +294,20 @@ impl BlendshapeTable {
                 (b.name, drives)
             })
             .collect();
-        BlendshapeTable { rows }
+        let gaze_units = crate::candide::GAZE_UNITS.map(|g| au_names.iter().position(|n| n == g));
+        BlendshapeTable { rows, gaze_units }
+    }
+
+    /// The eyes' turns in the head, `[left, right]` (the person's) × `[yaw, pitch]` in
+    /// radians, from the gaze units (0 where the model lacks one).
+    pub fn eye_turns(&self, au: &[f32]) -> [[f32; 2]; 2] {
+        let v = |k: usize| {
+            self.gaze_units[k]
+                .and_then(|i| au.get(i))
+                .copied()
+                .unwrap_or(0.0)
+        };
+        [[v(0), v(1)], [v(2), v(3)]]
     }
 
     /// Every name of the set with its value in [0, 1] for these AU weights.
@@ -310,7 +369,30 @@ mod tests {
                 .iter()
                 .flat_map(|n| [true, false].map(|left| crate::candide::side_unit_name(n, left))),
         )
+        .chain(crate::candide::GAZE_UNITS.iter().map(|s| s.to_string()))
         .collect()
+    }
+
+    /// Both eyes turned to the person's left and down: the left eye looks out, the right
+    /// in, both down; VRM's LookLeft and LookDown; the eye bones' turns read back.
+    #[test]
+    fn a_look_aside_drives_each_eyes_own_out_and_in() {
+        let names = candide_names();
+        let t = BlendshapeTable::new(BlendshapeSet::Both, &names);
+        let at = |n: &str| names.iter().position(|m| m == n).unwrap();
+        let mut au = vec![0.0; names.len()];
+        au[at("Eye yaw left")] = 0.25;
+        au[at("Eye yaw right")] = 0.25;
+        au[at("Eye pitch left")] = -0.2;
+        au[at("Eye pitch right")] = -0.2;
+        let v = t.values(&au);
+        let get = |n: &str| v.iter().find(|(k, _)| *k == n).unwrap().1;
+        assert_eq!((get("eyeLookOutLeft"), get("eyeLookInLeft")), (0.5, 0.0));
+        assert_eq!((get("eyeLookInRight"), get("eyeLookOutRight")), (0.5, 0.0));
+        assert_eq!((get("eyeLookDownLeft"), get("eyeLookUpRight")), (0.5, 0.0));
+        assert_eq!((get("LookLeft"), get("LookRight")), (0.5, 0.0));
+        assert_eq!((get("LookDown"), get("LookUp")), (0.5, 0.0));
+        assert_eq!(t.eye_turns(&au), [[0.25, -0.2], [0.25, -0.2]]);
     }
 
     /// A left wink (the person's left) closes `eyeBlinkLeft` and `Blink_L` only, and
@@ -351,7 +433,7 @@ mod tests {
             unique.dedup();
             assert_eq!(unique.len(), names.len(), "{set:?}");
         }
-        assert_eq!(BlendshapeSet::Both.rows().count(), 64);
+        assert_eq!(BlendshapeSet::Both.rows().count(), 68);
     }
 
     #[test]

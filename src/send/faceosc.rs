@@ -102,7 +102,10 @@ pub fn address_part(name: &str) -> String {
 
 /// facemirror's own messages: `/facemirror/found i`, `/facemirror/time f`,
 /// `/facemirror/pose rx ry rz scale tx ty`, one `/facemirror/au/<name> f` per AU and
-/// one `/facemirror/su/<name> f` per SU, named as [`address_part`] makes them.
+/// one `/facemirror/su/<name> f` per SU, named as [`address_part`] makes them, and on a
+/// frame where an iris was found `/facemirror/gaze x0 y0 z0 x1 y1 z1 angle_x angle_y`
+/// (OpenFace's gaze vectors of eye 0 and eye 1 and its gaze angles; an eye without an
+/// iris takes the other's vector).
 pub fn native_messages(
     frame: &FaceFrame,
     au_addresses: &[String],
@@ -132,6 +135,20 @@ pub fn native_messages(
     }
     for (addr, v) in su_addresses.iter().zip(&frame.params.su) {
         out.push(message(addr, floats([*v])));
+    }
+    if let Some(g) = &frame.gaze {
+        if let Some(angle) = g.angle() {
+            let d = |k: usize| {
+                g.eyes[k]
+                    .or(g.eyes[1 - k])
+                    .map_or([0.0; 3], |e| e.direction)
+            };
+            let (a, b) = (d(0), d(1));
+            out.push(message(
+                "/facemirror/gaze",
+                floats([a[0], a[1], a[2], b[0], b[1], b[2], angle[0], angle[1]].map(|v| v as f32)),
+            ));
+        }
     }
     out
 }

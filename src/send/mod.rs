@@ -26,7 +26,7 @@ pub use vmc::{neck_and_head, unity_position, unity_rotation, METRES_PER_UNIT, NE
 use rosc::{OscBundle, OscPacket, OscTime};
 
 use crate::candide::{CandideModel, Params};
-use crate::track::TrackResult;
+use crate::track::{Gaze, TrackResult};
 
 /// The VMC protocol's default port (the marionette listens there).
 pub const VMC_PORT: u16 = 39539;
@@ -47,6 +47,8 @@ pub struct FaceFrame {
     pub points: Vec<[f64; 2]>,
     /// The frame's width and height in pixels.
     pub image_size: (u32, u32),
+    /// Where the eyes look (`None`: no iris measured on this frame).
+    pub gaze: Option<Gaze>,
 }
 
 impl FaceFrame {
@@ -58,6 +60,7 @@ impl FaceFrame {
             params: result.params.clone(),
             points: result.points.clone(),
             image_size,
+            gaze: result.gaze,
         }
     }
 }

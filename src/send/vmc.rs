@@ -40,6 +40,17 @@ pub const NECK_SHARE: f32 = 0.3;
 /// typical VRM humanoid, sent as the bones' positions: receivers apply the rotations.
 const NECK_OFFSET: Vec3 = Vec3::new(0.0, 0.1, 0.0);
 const HEAD_OFFSET: Vec3 = Vec3::new(0.0, 0.08, 0.0);
+/// The eyes' local offsets from the head (the avatar's left is Unity's −x).
+const LEFT_EYE_OFFSET: Vec3 = Vec3::new(-0.03, 0.06, 0.05);
+const RIGHT_EYE_OFFSET: Vec3 = Vec3::new(0.03, 0.06, 0.05);
+
+/// An eye bone's local rotation in Unity's frame for an eye turned `yaw` (+ toward the
+/// person's left) and `pitch` (+ up) in the head: the CANDIDE rotation that takes the
+/// head's forward (+z) there (`ry = yaw`, `rx = −pitch`: rx < 0 lifts +z), changed to
+/// Unity's axes as the head's is.
+pub fn eye_rotation(yaw: f32, pitch: f32) -> Quat {
+    unity_rotation(Vec3::new(-pitch, yaw, 0.0))
+}
 
 /// The head's rotation in Unity's frame (see the module docs).
 pub fn unity_rotation(rotation: Vec3) -> Quat {
@@ -89,7 +100,7 @@ fn transform(name: &str, p: Vec3, q: Quat) -> Vec<OscType> {
 }
 
 /// The frame's messages, in the order a VMC performer sends them: state, time, root,
-/// bones, blendshape values, apply.
+/// bones (neck, head, the eyes turned by the gaze), blendshape values, apply.
 pub fn messages(frame: &FaceFrame, table: &BlendshapeTable) -> Vec<OscPacket> {
     // `/VMC/Ext/OK loaded calibration_state calibration_mode tracking_status`; the
     // calibration state 3 is "calibrated", 0 "uncalibrated".
@@ -118,6 +129,19 @@ pub fn messages(frame: &FaceFrame, table: &BlendshapeTable) -> Vec<OscPacket> {
     out.push(message(
         "/VMC/Ext/Bone/Pos",
         transform("Head", HEAD_OFFSET, head),
+    ));
+    let [left, right] = table.eye_turns(&frame.params.au);
+    out.push(message(
+        "/VMC/Ext/Bone/Pos",
+        transform("LeftEye", LEFT_EYE_OFFSET, eye_rotation(left[0], left[1])),
+    ));
+    out.push(message(
+        "/VMC/Ext/Bone/Pos",
+        transform(
+            "RightEye",
+            RIGHT_EYE_OFFSET,
+            eye_rotation(right[0], right[1]),
+        ),
     ));
     for (name, value) in table.values(&frame.params.au) {
         out.push(message(
@@ -155,6 +179,16 @@ mod tests {
         // leaning to their left: the avatar's up leans to its left (−x).
         let q = unity_rotation(Vec3::new(0.0, 0.0, -0.3));
         assert!((q * Vec3::Y).x < -0.2);
+    }
+
+    #[test]
+    fn an_eye_looking_to_the_persons_left_and_up_turns_the_avatars_eye_to_its_left_and_up() {
+        // The avatar faces +z with its left at −x (see the module docs).
+        let q = eye_rotation(0.4, 0.0);
+        assert!((q * Vec3::Z).x < -0.3, "{:?}", q * Vec3::Z);
+        let q = eye_rotation(0.0, 0.3);
+        assert!((q * Vec3::Z).y > 0.2, "{:?}", q * Vec3::Z);
+        assert_eq!(eye_rotation(0.0, 0.0), Quat::IDENTITY);
     }
 
     #[test]

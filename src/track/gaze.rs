@@ -165,6 +165,28 @@ pub fn raw_turn(g: &EyeGaze, rest: &GazeRest, e: usize) -> (f64, f64) {
     (g.yaw + rest.yaw[e], g.pitch + rest.pitch[e])
 }
 
+/// The largest eye turn the head shows (radians): aside, and up or down.
+pub const MAX_YAW: f64 = 0.6;
+pub const MAX_PITCH: f64 = 0.4;
+
+/// Sets the gaze units (`candide::GAZE_UNITS`' indices in their order: the left eye's yaw
+/// and pitch, the right eye's) from the eyes' turns. The person's left eye is eye 1 (iBUG
+/// 42–47). An eye without an iris keeps its values.
+pub fn set_gaze_units(au: &mut [f32], units: &[Option<usize>; 4], gaze: &Gaze) {
+    for (k, eye) in [gaze.eyes[1], gaze.eyes[0]].iter().enumerate() {
+        let Some(e) = eye else { continue };
+        let turns = [
+            e.yaw.clamp(-MAX_YAW, MAX_YAW),
+            e.pitch.clamp(-MAX_PITCH, MAX_PITCH),
+        ];
+        for (j, t) in turns.iter().enumerate() {
+            if let Some(v) = units[2 * k + j].and_then(|i| au.get_mut(i)) {
+                *v = *t as f32;
+            }
+        }
+    }
+}
+
 /// An eye whose iris confidence is below this takes its turn from the other eye, or
 /// holds its last one: a closed lid hides where it looks.
 pub const TRUSTED_IRIS: f64 = 0.5;

@@ -18,7 +18,9 @@ use std::time::Instant;
 
 use image::GrayImage;
 
-use super::gaze::{measure_gaze, Gaze, GazeRest, GazeSmoother};
+use super::gaze::{
+    measure_gaze, raw_turn, set_gaze_units, Gaze, GazeRest, GazeSmoother, TRUSTED_IRIS,
+};
 use super::landmarker::FaceLandmarker;
 use super::one_euro::{OneEuroFilter, OneEuroSettings};
 use crate::asm::{align, bounding_box, shape_roll, AsmFit, ImagePyramid};
@@ -188,6 +190,8 @@ const ACQUIRE_REFINEMENTS: usize = 1;
 struct Calibration {
     wanted: usize,
     frames: Vec<Vec<[f64; 2]>>,
+    /// Each gathered frame's raw eye turns (yaw, pitch) per eye, where its iris was seen.
+    turns: [Vec<(f64, f64)>; 2],
 }
 
 /// A frame being processed: its pyramid, and its equalised copy once a detector needs it.
@@ -220,6 +224,7 @@ impl<'a> Tracker<'a> {
             calibration: (settings.calibrate_frames > 0).then(|| Calibration {
                 wanted: settings.calibrate_frames,
                 frames: Vec::new(),
+                turns: [Vec::new(), Vec::new()],
             }),
             filter: OneEuroFilter::new(settings.smoothing),
             gaze_smoother: GazeSmoother::default(),
@@ -255,6 +260,7 @@ impl<'a> Tracker<'a> {
         self.calibration = (frames > 0).then(|| Calibration {
             wanted: frames,
             frames: Vec::new(),
+            turns: [Vec::new(), Vec::new()],
         });
     }
 
@@ -265,8 +271,11 @@ impl<'a> Tracker<'a> {
             .map(|c| (c.frames.len(), c.wanted))
     }
 
-    /// Adds a tracked frame to the calibration under way, solving it when complete.
-    fn gather_calibration(&mut self, points: &[[f64; 2]]) {
+    /// Adds a tracked frame (its reported points and gaze) to the calibration under
+    /// way, solving it when complete: the SUs from the points, and the resting gaze — the
+    /// median turn of each eye over the frames that saw its iris, taken as straight
+    /// ahead (the person looks at the screen while calibrating).
+    fn gather_calibration(&mut self, points: &[[f64; 2]], gaze: Option<&Gaze>) {
         let Some(c) = &mut self.calibration else {
             return;
         };
@@ -276,6 +285,11 @@ impl<'a> Tracker<'a> {
             return;
         }
         c.frames.push(points.to_vec());
+        for (e, eye) in gaze.map_or([None, None], |g| g.eyes).iter().enumerate() {
+            if let Some(g) = eye.filter(|g| g.iris.confidence >= TRUSTED_IRIS) {
+                c.turns[e].push(raw_turn(&g, &self.gaze_rest, e));
+            }
+        }
         if c.frames.len() < c.wanted {
             return;
         }
@@ -283,6 +297,18 @@ impl<'a> Tracker<'a> {
         if let Ok(su) = self.fitter.calibrate(&c.frames, &all) {
             self.su = su;
             self.calibrated = true;
+        }
+        for (e, turns) in c.turns.iter().enumerate() {
+            if turns.len() * 2 >= c.wanted {
+                let median = |mut v: Vec<f64>| {
+                    v.sort_by(f64::total_cmp);
+                    v[v.len() / 2]
+                };
+                self.gaze_rest.yaw[e] = median(turns.iter().map(|t| t.0).collect());
+                self.gaze_rest.pitch[e] = median(turns.iter().map(|t| t.1).collect());
+                // Its past turns were measured from the old rest.
+                self.gaze_smoother.reset();
+            }
         }
         self.calibration = None;
     }
@@ -462,6 +488,9 @@ impl<'a> Tracker<'a> {
             let mut gaze = measure_gaze(gray, points, &result.params.pose, &self.gaze_rest);
             self.gaze_smoother
                 .apply(&mut gaze, &result.params.pose, dt, self.settings.smooth);
+            set_gaze_units(&mut result.params.au, &self.fitter.gaze_units, &gaze);
+            set_gaze_units(&mut self.held.au, &self.fitter.gaze_units, &gaze);
+            self.gather_calibration(&result.points, Some(&gaze));
             result.gaze = Some(gaze);
             result.ms.gaze = t.elapsed().as_secs_f64() * 1e3;
             result.ms.total = start.elapsed().as_secs_f64() * 1e3;
@@ -478,14 +507,18 @@ impl<'a> Tracker<'a> {
         timestamp: f64,
     ) -> TrackResult {
         let state = self.state;
-        self.follow(
+        let result = self.follow(
             found,
             state,
             frame,
             timestamp,
             Instant::now(),
             StageTimes::default(),
-        )
+        );
+        if result.success {
+            self.gather_calibration(&result.points, None);
+        }
+        result
     }
 
     /// The second half of a frame: the landmarks smoothed, the fit, the state.
@@ -532,7 +565,6 @@ impl<'a> Tracker<'a> {
                         self.state = TrackState::Track;
                         self.lost_frames = 0;
                         self.held = res.params.clone();
-                        self.gather_calibration(&points);
                         Reported {
                             success: true,
                             confidence: fit.confidence,
