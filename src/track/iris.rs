@@ -37,6 +37,9 @@ pub const SAMPLES_ACROSS: usize = 24;
 const HALF_ALONG: f64 = 0.6;
 const HALF_ACROSS: f64 = 0.4;
 
+/// How far past the lids gradients are read, as a scale of the opening about its centre.
+const GROW: f64 = 1.15;
+
 /// The eye aspect ratio (mean lid gap / corner distance) below which an eye is closed
 /// (no confidence) and above which it is open (full confidence), and the same for the
 /// eye's width in frame pixels: a smaller eye has too few pixels for an iris.
@@ -105,8 +108,8 @@ pub fn find_iris(gray: &GrayImage, eye: &[[f64; 2]; 6]) -> Option<Iris> {
         .iter()
         .map(|q| {
             [
-                centroid[0] + 1.15 * (q[0] - centroid[0]),
-                centroid[1] + 1.15 * (q[1] - centroid[1]),
+                centroid[0] + GROW * (q[0] - centroid[0]),
+                centroid[1] + GROW * (q[1] - centroid[1]),
             ]
         })
         .collect();
