@@ -48,7 +48,7 @@ fn blue_in(rgb: &RgbImage, b: [u32; 4]) -> (usize, [f64; 2]) {
 #[test]
 fn a_wink_hides_its_own_iris_and_a_look_moves_both_irises_on_the_render() {
     let data = common::data();
-    let mut scene = HeadScene::load(&data, None, None)
+    let scene = HeadScene::load(&data, None, None)
         .expect("the head loads")
         .subdivided(MAX_SUBDIVISION);
     let lm = FaceLandmarker::new(None).unwrap();
