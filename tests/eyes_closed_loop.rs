@@ -1,10 +1,11 @@
 //! The eyes end to end on the real adapter: the smooth head with its painted eyes is
 //! rendered winking with one eye or looking aside, up or down. What the render shows is
 //! asserted — a wink hides that eye's iris and leaves the other's, a look moves both
-//! irises the way it says — and what the tracker reads off the renders (the fit's eye
-//! closure per side, the irises' turns) is reported (docs/gaze.md): on these renders the
-//! landmark model closes both eyes' points alike for a wink and the iris finder is
-//! misled by the painted eye's lash line, so neither is asserted yet.
+//! irises the way it says — and so is the tracker's reading of a look aside (each eye's
+//! yaw, through the detector, the landmarks, the fit and the iris finder). The rest it
+//! reads off the renders is reported (docs/gaze.md): the landmark model closes both eyes'
+//! points alike for a rendered wink, and a look up or down moves the painted iris 3 px,
+//! which the finder reads only weakly.
 
 mod common;
 
@@ -180,6 +181,14 @@ fn a_wink_hides_its_own_iris_and_a_look_moves_both_irises_on_the_render() {
                 v[axis] * sign > 1.5,
                 "look {name}: iris {k} moved {v:.1?} px on the render"
             );
+            // A look aside is read back the way it went, by each eye.
+            if axis == 0 {
+                let t = seen_turn(k)[0];
+                assert!(
+                    t * sign > 0.15,
+                    "look {name}: eye {k} read a yaw of {t:+.2}"
+                );
+            }
         }
     }
 }

@@ -39,6 +39,10 @@ const HALF_ACROSS: f64 = 0.4;
 
 /// How far past the lids gradients are read, as a scale of the opening about its centre.
 const GROW: f64 = 1.15;
+/// Where centres are sought, as a scale of the opening about its centre along the eye
+/// and across it: a look aside takes the iris's centre near a corner, but the lids never
+/// leave it on the lash line.
+const SHRINK: [f64; 2] = [0.85, 0.6];
 
 /// The eye aspect ratio (mean lid gap / corner distance) below which an eye is closed
 /// (no confidence) and above which it is open (full confidence), and the same for the
@@ -113,6 +117,17 @@ pub fn find_iris(gray: &GrayImage, eye: &[[f64; 2]; 6]) -> Option<Iris> {
             ]
         })
         .collect();
+    // Centres are sought a little inside the lids: the lash line is dark and has strong
+    // gradients of its own.
+    let inner: Vec<[f64; 2]> = opening
+        .iter()
+        .map(|q| {
+            [
+                centroid[0] + SHRINK[0] * (q[0] - centroid[0]),
+                centroid[1] + SHRINK[1] * (q[1] - centroid[1]),
+            ]
+        })
+        .collect();
     let mut grads = Vec::new();
     for j in 1..rows - 1 {
         for i in 1..cols - 1 {
@@ -144,7 +159,7 @@ pub fn find_iris(gray: &GrayImage, eye: &[[f64; 2]; 6]) -> Option<Iris> {
     let mut best = (f32::NEG_INFINITY, 0usize, 0usize);
     for j in 0..rows {
         for i in 0..cols {
-            if !inside(&opening, [i as f64, j as f64]) {
+            if !inside(&inner, [i as f64, j as f64]) {
                 continue;
             }
             let (ci, cj) = (i as f32, j as f32);
