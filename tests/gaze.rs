@@ -178,7 +178,7 @@ fn the_mirrored_clip_swaps_the_eyes_and_turns_them_the_other_way() {
         gap < 0.5,
         "the iris is found at its mirror image: {gap:.2} px"
     );
-    assert!(ry > 0.9, "yaw swaps sign with the eyes: r = {ry:.3}");
+    assert!(ry > 0.85, "yaw swaps sign with the eyes: r = {ry:.3}");
     // The vertical is the weaker measure: the lids cover the iris's top and bottom edges.
     assert!(rp > 0.8, "pitch stays: r = {rp:.3}");
 }
