@@ -73,6 +73,17 @@ fn mediapipe() -> Vec<Option<MediaPipeEyes>> {
         .collect()
 }
 
+/// The mean pitch of both eyes on each frame with both.
+fn pitch_of(results: &[TrackResult]) -> Vec<f64> {
+    results
+        .iter()
+        .filter_map(|r| match r.gaze?.eyes {
+            [Some(a), Some(b)] => Some((a.pitch + b.pitch) / 2.0),
+            _ => None,
+        })
+        .collect()
+}
+
 fn pearson(a: &[f64], b: &[f64]) -> f64 {
     let n = a.len() as f64;
     let (ma, mb) = (a.iter().sum::<f64>() / n, b.iter().sum::<f64>() / n);
@@ -88,7 +99,8 @@ fn median(mut v: Vec<f64>) -> f64 {
 }
 
 #[test]
-fn irises_lie_where_mediapipe_finds_them_and_the_eyes_turn_as_its_irises_do() {
+fn irises_lie_where_mediapipe_finds_them_the_eyes_turn_as_its_irises_do_and_rest_where_calibrated()
+{
     let (ours, calibrated) = track(false);
     let reference = mediapipe();
     let (mut errors, mut yaw, mut offset, mut confident, mut found) =
@@ -115,6 +127,35 @@ fn irises_lie_where_mediapipe_finds_them_and_the_eyes_turn_as_its_irises_do() {
     }
     let error = median(errors);
     let r = pearson(&yaw, &offset);
+    // Calibration took the person's look at the lens as straight ahead, and their
+    // resting eyes as open: after it, the median turn is about 0 and both eyes' closure
+    // reads alike (before it, the right eye read 0.04 more closed than the left).
+    let model = common::model();
+    let at = |n: &str| model.au_index(n).unwrap();
+    let after = &ours[calibrated..];
+    let unit = |n: &str| {
+        median(
+            after
+                .iter()
+                .filter(|r| r.success)
+                .map(|r| r.params.au[at(n)] as f64)
+                .collect(),
+        )
+    };
+    let (rest_yaw, rest_pitch) = (median(yaw.clone()), median(pitch_of(after)));
+    let (left, right) = (unit("Eyes closed left"), unit("Eyes closed right"));
+    eprintln!(
+        "after calibration: median yaw {rest_yaw:+.3}, pitch {rest_pitch:+.3} rad; Eyes closed \
+         left {left:+.3}, right {right:+.3}"
+    );
+    assert!(
+        rest_yaw.abs() < 0.05 && rest_pitch.abs() < 0.05,
+        "the rest is straight ahead"
+    );
+    assert!(
+        (left - right).abs() < 0.03 && left.abs() < 0.1,
+        "resting eyes read alike and open"
+    );
     eprintln!(
         "irises on {} frames: median error {error:.4} of the eye-corner distance, {confident} of \
          {found} eyes confident; eye yaw against MediaPipe's iris offset r = {r:.3}",

@@ -288,7 +288,7 @@ pub fn show(ui: &mut egui::Ui, state: &mut PanelState, view: &PanelView) -> Vec<
         });
         if let Some(r) = result {
             ui.label(if r.calibrated {
-                "SUs calibrated (held fixed)"
+                "calibrated: shape (SUs), resting gaze and eye opening held"
             } else {
                 "SUs not calibrated: fitted on every frame"
             });

@@ -104,6 +104,8 @@ pub struct CandideFitter {
     /// The gaze units (`candide::GAZE_UNITS`, in their order): never fitted (no landmark
     /// lies on an iris), held at 0 by the fit and set by the tracker from the gaze.
     pub gaze_units: [Option<usize>; 4],
+    /// "Eyes closed"'s (left, right) sides, where the model has them.
+    pub eyes_closed_sides: Option<(usize, usize)>,
 }
 
 /// The AU ranges: 0 … 1.2 for the jaw drop, −1 … 1 otherwise (a negative brow raiser is
@@ -213,6 +215,11 @@ impl CandideFitter {
                 .map(|p| (p.left, p.right))
                 .collect(),
             gaze_units: model.gaze_units(),
+            eyes_closed_sides: model
+                .side_pairs()
+                .iter()
+                .find(|p| model.aus[p.symmetric].name == "Eyes closed")
+                .map(|p| (p.left, p.right)),
         }
     }
 

@@ -107,6 +107,10 @@ impl TrackerSettings {
     }
 }
 
+/// The largest resting eye closure calibration takes (either way): beyond it the
+/// neutral frames were not neutral.
+const MAX_EYE_REST: f32 = 0.3;
+
 /// A face a search found: the box it was found in (image pixels) and the points.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FoundFace {
@@ -164,6 +168,9 @@ pub struct Tracker<'a> {
     pub calibrated: bool,
     /// The person's straight-ahead gaze (from calibration; a typical one until then).
     pub gaze_rest: GazeRest,
+    /// Each eye's "Eyes closed" side (person's left, right) on the calibration's neutral
+    /// frames: the reported closure is measured from it (0 until calibrated).
+    pub eye_rest: [f32; 2],
     calibration: Option<Calibration>,
     state: TrackState,
     /// The last search's points (unsmoothed): where the next search starts from.
@@ -221,6 +228,7 @@ impl<'a> Tracker<'a> {
             su: neutral.su.clone(),
             calibrated: false,
             gaze_rest: GazeRest::default(),
+            eye_rest: [0.0; 2],
             calibration: (settings.calibrate_frames > 0).then(|| Calibration {
                 wanted: settings.calibrate_frames,
                 frames: Vec::new(),
@@ -271,6 +279,19 @@ impl<'a> Tracker<'a> {
             .map(|c| (c.frames.len(), c.wanted))
     }
 
+    /// Measures each eye's closure from the person's resting one: `(v − rest) / (1 − rest)`,
+    /// so their neutral eye reads 0 and a closed one still 1.
+    fn open_from_rest(&self, au: &mut [f32]) {
+        let Some((l, r)) = self.fitter.eyes_closed_sides else {
+            return;
+        };
+        for (i, rest) in [(l, self.eye_rest[0]), (r, self.eye_rest[1])] {
+            if let Some(v) = au.get_mut(i) {
+                *v = (*v - rest) / (1.0 - rest);
+            }
+        }
+    }
+
     /// Adds a tracked frame (its reported points and gaze) to the calibration under
     /// way, solving it when complete: the SUs from the points, and the resting gaze — the
     /// median turn of each eye over the frames that saw its iris, taken as straight
@@ -295,6 +316,23 @@ impl<'a> Tracker<'a> {
         }
         let all: Vec<usize> = (0..self.su.len()).collect();
         if let Ok(su) = self.fitter.calibrate(&c.frames, &all) {
+            // Each eye's resting closure with the person's shape held, as tracking will
+            // fit it.
+            if let Some((l, r)) = self.fitter.eyes_closed_sides {
+                let mut rest = [Vec::new(), Vec::new()];
+                for f in &c.frames {
+                    if let Ok(fit) = self.fitter.fit_units(f, &su, &[], History::NONE) {
+                        rest[0].push(fit.params.au[l]);
+                        rest[1].push(fit.params.au[r]);
+                    }
+                }
+                for (k, v) in rest.iter_mut().enumerate() {
+                    if !v.is_empty() {
+                        v.sort_by(f32::total_cmp);
+                        self.eye_rest[k] = v[v.len() / 2].clamp(-MAX_EYE_REST, MAX_EYE_REST);
+                    }
+                }
+            }
             self.su = su;
             self.calibrated = true;
         }
@@ -564,13 +602,15 @@ impl<'a> Tracker<'a> {
                         self.face_box = Some(*r);
                         self.state = TrackState::Track;
                         self.lost_frames = 0;
-                        self.held = res.params.clone();
+                        let mut params = res.params;
+                        self.open_from_rest(&mut params.au);
+                        self.held = params.clone();
                         Reported {
                             success: true,
                             confidence: fit.confidence,
                             points,
                             face_box: Some(*r),
-                            params: res.params,
+                            params,
                         }
                     }
                     Err(_) => self.lose(fit.confidence),
