@@ -25,7 +25,9 @@ the same weights file on the same machine and library versions.
 Variants measured (docs/landmarks.md): `--extra N` more 3 x 3 layers at the last size,
 `--width F` every layer's channels times F, `--head heatmap` the cell head (a score and
 an offset per point and cell of the 7 x 7 feature map, network file version 2) in place
-of the linear layer.
+of the linear layer. `--init FILE` fine-tunes an exported network (its batch norms, folded
+on export, stay frozen); `--wink P` closes one eye by a warp on a share P of the crops
+(both on 0.3 P): the upper lid's skin drawn down over the eye, the lid points with it.
 """
 
 import argparse
@@ -279,9 +281,10 @@ class Augmenter:
     """Draws one training crop: the face's similarity perturbed as loose detector boxes
     and turned faces give it, mirrored half the time, then the light and the camera."""
 
-    def __init__(self, mean, seed):
+    def __init__(self, mean, seed, wink=0.0):
         self.mean = mean
         self.rng = np.random.default_rng(seed)
+        self.wink = wink
 
     def similarity(self, pts, kind):
         """`kind` 0: a detector box's start (roll anywhere within +-35 degrees half the time,
@@ -344,11 +347,89 @@ class Augmenter:
         sim = self.similarity(pts, 0 if u < 0.45 else 1 if u < 0.9 else 2)
         crop = sample_crop(levels, sim)
         target = to_crop(sim, pts)
+        u = self.rng.random()
+        if u < self.wink:  # one eye closed, as 300-W's faces seldom show
+            first = 36 if self.rng.random() < 0.5 else 42
+            crop, target = close_eye(crop, target, first, self.rng.uniform(0.4, 1.0))
+        elif u < 1.3 * self.wink:  # a blink
+            c = self.rng.uniform(0.4, 1.0)
+            for first in (36, 42):
+                crop, target = close_eye(crop, target, first, c)
         if self.rng.random() < 0.5:
             crop = crop[:, ::-1]
             target = target[MIRROR].copy()
             target[:, 0] = CROP - 1 - target[:, 0]
         return self.photometric(crop), target
+
+
+def bilinear(img, x, y):
+    h, w = img.shape
+    x = np.clip(x, 0, w - 1)
+    y = np.clip(y, 0, h - 1)
+    x0 = np.floor(x).astype(np.int64)
+    y0 = np.floor(y).astype(np.int64)
+    x1 = np.minimum(x0 + 1, w - 1)
+    y1 = np.minimum(y0 + 1, h - 1)
+    fx, fy = x - x0, y - y0
+    top = img[y0, x0] + (img[y0, x1] - img[y0, x0]) * fx
+    bot = img[y1, x0] + (img[y1, x1] - img[y1, x0]) * fx
+    return top + (bot - top) * fy
+
+
+def lid_curve(s_knots, t_knots, s):
+    """The lid through the corners (s 0 and 1, t 0) and its two points, at s."""
+    order = np.argsort(s_knots)
+    return np.interp(s, [0.0, *np.asarray(s_knots)[order], 1.0], [0.0, *np.asarray(t_knots)[order], 0.0])
+
+
+def close_eye(crop, target, first, c):
+    """Closes the eye of points first..first+5 by c (0 open, 1 shut) in the crop: the upper
+    lid's skin is drawn down over the eye and the lower lid up a little, the opening left
+    between them squashed; the lid points move with them. Works in the eye's own frame
+    (s along the corners, t across, + down), so a rolled crop closes its eye the same way."""
+    p = target[first:first + 6]
+    a, b = p[0], p[3]
+    axis = b - a
+    width = np.hypot(*axis)
+    if width < 2:
+        return crop, target
+    u = axis / width
+    n = np.array([-u[1], u[0]])
+    local = lambda q: (((q - a) @ u) / width, (q - a) @ n)
+    su, tu = zip(*[local(p[k]) for k in (1, 2)])
+    sl, tl = zip(*[local(p[k]) for k in (5, 4)])
+    gap = max(np.mean(tl) - np.mean(tu), 1.0)
+    lo = np.floor(np.minimum(a, b) - 2.5 * gap).astype(int)
+    hi = np.ceil(np.maximum(a, b) + 2.5 * gap).astype(int)
+    lo, hi = np.clip(lo, 0, CROP - 1), np.clip(hi, 0, CROP - 1)
+    ys, xs = np.mgrid[lo[1]:hi[1] + 1, lo[0]:hi[0] + 1].astype(np.float64)
+    d = np.stack([xs - a[0], ys - a[1]], -1)
+    s = (d @ u) / width
+    t = d @ n
+    up, low = lid_curve(su, tu, s), lid_curve(sl, tl, s)
+    g = np.maximum(low - up, 0.0)
+    up2, low2 = up + 0.8 * c * g, low - 0.2 * c * g
+    h_up, h_low = gap * 1.2, gap * 0.6
+    t_in = t.copy()
+    inside = (s > 0) & (s < 1)
+    a_reg = inside & (t >= up - h_up) & (t < up2)
+    t_in[a_reg] = (up - h_up)[a_reg] + (t - (up - h_up))[a_reg] * h_up / (up2 - up + h_up)[a_reg]
+    b_reg = inside & (t >= up2) & (t < low2)
+    span = np.maximum(low2 - up2, 1e-6)
+    t_in[b_reg] = up[b_reg] + (t - up2)[b_reg] * (low - up)[b_reg] / span[b_reg]
+    c_reg = inside & (t >= low2) & (t < low + h_low)
+    t_in[c_reg] = low[c_reg] + (t - low2)[c_reg] * h_low / (low + h_low - low2)[c_reg]
+    src = a + (s * width)[..., None] * u + t_in[..., None] * n
+    out = crop.copy()
+    out[lo[1]:hi[1] + 1, lo[0]:hi[0] + 1] = bilinear(crop, src[..., 0], src[..., 1])
+    moved = target.copy()
+    for k in (1, 2, 4, 5):
+        sk, tk = local(p[k])
+        uk, lk = lid_curve(su, tu, sk), lid_curve(sl, tl, sk)
+        gk = max(lk - uk, 0.0)
+        tk2 = tk + 0.8 * c * gk if k in (1, 2) else tk - 0.2 * c * gk
+        moved[first + k] = a + sk * width * u + tk2 * n
+    return out, moved
 
 
 def eval_crops(faces, mean, seed):
@@ -433,6 +514,55 @@ def export(net, mean, path):
     net.train()
 
 
+def load_exported(path):
+    """A network file (`export`'s) as a Net whose batch norms are identities (their stats
+    frozen: call `freeze_norms` after `train()`), and its mean shape: for fine-tuning."""
+    raw = open(path, "rb").read()
+    body, (check,) = raw[:-8], struct.unpack("<Q", raw[-8:])
+    assert body[:8] == MAGIC and fnv1a64(body) == check, f"{path}: not a network file"
+    version, crop, n = struct.unpack("<III", body[8:20])
+    assert crop == CROP
+    at = 24
+    mean = np.frombuffer(body[at:at + 68 * 8], "<f4").reshape(68, 2).astype(np.float64)
+    at += 68 * 8
+    blobs = []
+    for _ in range(n):
+        kind, cin, cout, stride = struct.unpack("<IIII", body[at:at + 16])
+        at += 16
+        size = cout * cin * (9 if kind == 0 else 1 if kind == 2 else 1)
+        if kind == 1:
+            size = cout * cin
+        w = np.frombuffer(body[at:at + 4 * size], "<f4").copy()
+        at += 4 * size
+        b = np.frombuffer(body[at:at + 4 * cout], "<f4").copy()
+        at += 4 * cout
+        blobs.append((kind, cin, cout, stride, w, b))
+    convs = [x for x in blobs if x[0] == 0]
+    width = convs[0][2] / LAYERS[0][0]
+    head = "heatmap" if blobs[-1][0] == 2 else "regress"
+    net = Net(head, len(convs) - len(LAYERS), width)
+    mods = list(net.features)
+    with torch.no_grad():
+        for k, (_, cin, cout, _, w, b) in enumerate(convs):
+            conv, bn = mods[3 * k], mods[3 * k + 1]
+            conv.weight.copy_(torch.from_numpy(w.reshape(cout, cin, 3, 3)))
+            bn.weight.fill_(1.0)
+            bn.bias.copy_(torch.from_numpy(b))
+            bn.running_mean.zero_()
+            bn.running_var.fill_(1.0 - bn.eps)
+        _, cin, cout, _, w, b = blobs[-1]
+        net.head.weight.copy_(torch.from_numpy(w).reshape(net.head.weight.shape))
+        net.head.bias.copy_(torch.from_numpy(b))
+    return net, mean
+
+
+def freeze_norms(net):
+    """Batch norms in inference mode: a loaded net's folded statistics stay as they are."""
+    for m in net.modules():
+        if isinstance(m, nn.BatchNorm2d):
+            m.eval()
+
+
 def write_reference(net, mean, face, path):
     """What PyTorch finds on one val photo, for the Rust inference test (tests/cnn.rs)."""
     import json
@@ -470,6 +600,9 @@ def main():
     ap.add_argument("--extra", type=int, default=0, help="more 3 x 3 layers at the last size")
     ap.add_argument("--width", type=float, default=1.0, help="every layer's channels times this")
     ap.add_argument("--limit", type=int, default=0, help="first N training faces (a quick run)")
+    ap.add_argument("--init", help="fine-tune this network file (its layout and mean shape)")
+    ap.add_argument("--wink", type=float, default=0.0,
+                    help="share of crops with one eye closed by a warp (and 0.3 of it both)")
     args = ap.parse_args()
     torch.manual_seed(args.seed)
     torch.set_num_threads(args.threads)
@@ -488,13 +621,18 @@ def main():
     print(f"{len(train)} training faces, {len(val)} faces68/val, {len(aval)} aflw2000 val",
           flush=True)
 
-    mean = mean_shape([p for _, p, n in train if not n.startswith("aflw")] or
-                      [p for _, p, _ in train])
+    if args.init:
+        net, mean = load_exported(args.init)
+    else:
+        net = None
+        mean = mean_shape([p for _, p, n in train if not n.startswith("aflw")] or
+                          [p for _, p, _ in train])
     base = (mean * K + (CROP - 1) / 2.0).astype(np.float32)
     vx, vt, vn = eval_crops(val, mean, 7)
     ax, at, an = eval_crops(aval, mean, 8)
 
-    net = Net(args.head, args.extra, args.width)
+    if net is None:
+        net = Net(args.head, args.extra, args.width)
     net = net.to(memory_format=torch.channels_last)
     opt = torch.optim.AdamW(net.parameters(), lr=args.lr, weight_decay=1e-4)
     # Turned faces are few (446 of the AFLW2000-3D faces past 30 degrees of yaw against
@@ -508,11 +646,18 @@ def main():
     total = steps_per_epoch * args.epochs
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, args.lr, total_steps=total,
                                                 pct_start=0.05)
-    aug = Augmenter(mean, args.seed)
+    aug = Augmenter(mean, args.seed, args.wink)
     order_rng = np.random.default_rng(args.seed + 1)
     base_t = torch.from_numpy(base.reshape(-1))
     started = time.time()
+    if args.init:
+        v, _ = evaluate(net, vx, vt, vn, base)
+        print(f"loaded {args.init}: faces68/val NME mean {v.mean():.4f} median {np.median(v):.4f}",
+              flush=True)
     for epoch in range(args.epochs):
+        net.train()
+        if args.init:
+            freeze_norms(net)
         order = [epoch_faces[i] for i in order_rng.permutation(len(epoch_faces))]
         losses = []
         bar = tqdm(range(steps_per_epoch), desc=f"epoch {epoch + 1}/{args.epochs}",
