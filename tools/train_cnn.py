@@ -27,7 +27,8 @@ Variants measured (docs/landmarks.md): `--extra N` more 3 x 3 layers at the last
 an offset per point and cell of the 7 x 7 feature map, network file version 2) in place
 of the linear layer. `--init FILE` fine-tunes an exported network (its batch norms, folded
 on export, stay frozen); `--wink P` closes one eye by a warp on a share P of the crops
-(both on 0.3 P): the upper lid's skin drawn down over the eye, the lid points with it.
+(both on 0.3 P): the lid painted shut in the skin's shade with a lash line where the lids
+meet, the lid points moved with it; `--eye-weight W` weighs the eyes' points W times.
 """
 
 import argparse
@@ -409,19 +410,34 @@ def close_eye(crop, target, first, c):
     up, low = lid_curve(su, tu, s), lid_curve(sl, tl, s)
     g = np.maximum(low - up, 0.0)
     up2, low2 = up + 0.8 * c * g, low - 0.2 * c * g
+    # The closed lid is skin: between the skin above the old upper lid (t_u − H) and
+    # the skin below the lower lid (t_l + H/2), the lid's shade runs smoothly; the eye's
+    # own content shows only in the opening left (squashed into it), and where the lids
+    # meet, a lash line as dark as the eye's darkest.
     h_up, h_low = gap * 1.2, gap * 0.6
-    t_in = t.copy()
     inside = (s > 0) & (s < 1)
-    a_reg = inside & (t >= up - h_up) & (t < up2)
-    t_in[a_reg] = (up - h_up)[a_reg] + (t - (up - h_up))[a_reg] * h_up / (up2 - up + h_up)[a_reg]
-    b_reg = inside & (t >= up2) & (t < low2)
-    span = np.maximum(low2 - up2, 1e-6)
-    t_in[b_reg] = up[b_reg] + (t - up2)[b_reg] * (low - up)[b_reg] / span[b_reg]
-    c_reg = inside & (t >= low2) & (t < low + h_low)
-    t_in[c_reg] = low[c_reg] + (t - low2)[c_reg] * h_low / (low + h_low - low2)[c_reg]
-    src = a + (s * width)[..., None] * u + t_in[..., None] * n
+    pos = lambda tt: a + (s * width)[..., None] * u + tt[..., None] * n
+    above = bilinear(crop, *np.moveaxis(pos(up - h_up), -1, 0))
+    below = bilinear(crop, *np.moveaxis(pos(low + h_low), -1, 0))
+    eye_dark = np.percentile(crop[lo[1]:hi[1] + 1, lo[0]:hi[0] + 1], 10)
+    span = np.maximum(low + h_low - (up - h_up), 1e-6)
+    w = np.clip((t - (up - h_up)) / span, 0, 1)
+    lid = above + (below - above) * w
+    t_in = up + (t - up2) * (low - up) / np.maximum(low2 - up2, 1e-6)
+    opening = bilinear(crop, *np.moveaxis(pos(t_in), -1, 0))
+    region = inside & (t > up - h_up) & (t < low + h_low)
+    in_open = (t >= up2) & (t < low2)
+    out_vals = crop[lo[1]:hi[1] + 1, lo[0]:hi[0] + 1].copy()
+    # Blend the painted lid in over the old eye (and fade it out at the region's edge).
+    fade = np.clip(np.minimum(t - (up - h_up), low + h_low - t) / max(0.3 * gap, 1e-6), 0, 1)
+    fade *= np.clip(np.minimum(s, 1 - s) * 6, 0, 1)
+    painted = np.where(in_open, opening, lid)
+    line = np.exp(-0.5 * ((t - 0.5 * (up2 + low2)) / 0.6) ** 2) * np.clip(g * c / max(gap, 1e-6), 0, 1)
+    painted = painted + (eye_dark - painted) * 0.8 * line
+    blend = np.where(region, fade * np.clip(c * 1.5, 0, 1), 0.0)
+    out_vals = out_vals + (painted - out_vals) * blend
     out = crop.copy()
-    out[lo[1]:hi[1] + 1, lo[0]:hi[0] + 1] = bilinear(crop, src[..., 0], src[..., 1])
+    out[lo[1]:hi[1] + 1, lo[0]:hi[0] + 1] = out_vals
     moved = target.copy()
     for k in (1, 2, 4, 5):
         sk, tk = local(p[k])
@@ -601,6 +617,8 @@ def main():
     ap.add_argument("--width", type=float, default=1.0, help="every layer's channels times this")
     ap.add_argument("--limit", type=int, default=0, help="first N training faces (a quick run)")
     ap.add_argument("--init", help="fine-tune this network file (its layout and mean shape)")
+    ap.add_argument("--eye-weight", type=float, default=1.0,
+                    help="the eye points' weight in the loss, against 1 for the others")
     ap.add_argument("--wink", type=float, default=0.0,
                     help="share of crops with one eye closed by a warp (and 0.3 of it both)")
     args = ap.parse_args()
@@ -649,6 +667,12 @@ def main():
     aug = Augmenter(mean, args.seed, args.wink)
     order_rng = np.random.default_rng(args.seed + 1)
     base_t = torch.from_numpy(base.reshape(-1))
+    # The eyes' points weigh `--eye-weight` times the others (a wink moves only four of
+    # the 136 coordinates: at weight 1 it is a sliver of the loss); normalised so the
+    # mean weight is 1.
+    point_weights = torch.ones(68, 2)
+    point_weights[36:48] = args.eye_weight
+    point_weights = (point_weights / point_weights.mean()).reshape(-1)
     started = time.time()
     if args.init:
         v, _ = evaluate(net, vx, vt, vn, base)
@@ -670,7 +694,7 @@ def main():
             if net.kind == "heatmap":
                 loss = heat_loss(net(x), t)
             else:
-                loss = wing(net(x) - (t.reshape(len(batch), -1) - base_t)).mean()
+                loss = (wing(net(x) - (t.reshape(len(batch), -1) - base_t)) * point_weights).mean()
             opt.zero_grad()
             loss.backward()
             opt.step()
