@@ -82,6 +82,7 @@ pub struct WindowRates {
 
 const LANDMARK: Color32 = Color32::from_rgb(80, 230, 120);
 const MESH: Color32 = Color32::from_rgba_premultiplied(70, 150, 240, 170);
+const IRIS: Color32 = Color32::from_rgb(250, 90, 200);
 
 /// Maps frame pixels to a rectangle of the panel, mirrored or not.
 struct FrameToRect {
@@ -155,6 +156,11 @@ fn camera_view(
     if state.show_landmarks {
         for &p in &r.result.points {
             painter.circle_filled(to.map(p), 2.0, colour(LANDMARK));
+        }
+        // Each iris found, a ring as bright as the eye is open (its confidence).
+        for e in r.result.gaze.iter().flat_map(|g| g.eyes.iter().flatten()) {
+            let c = colour(IRIS).gamma_multiply(0.3 + 0.7 * e.iris.confidence as f32);
+            painter.circle_stroke(to.map(e.iris.centre), 3.5, Stroke::new(1.5, c));
         }
     }
 }
