@@ -2,7 +2,8 @@
 //! excluded): the track state (a fresh search from the last shape's similarity + fit),
 //! the same with an upright re-detection around the face, and the acquire state (one
 //! whole-frame scan, upright or turned, + a search from the box refined once + cold fit),
-//! and the track state handing each result to a VMC sender.
+//! the track state handing each result to a VMC sender, and the gaze alone (both irises
+//! found and turned into directions).
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use facemirror::candide::CandideModel;
@@ -98,6 +99,15 @@ fn benches(c: &mut Criterion) {
             rosc::encoder::encode_into(&encoder.bundle(&frame), &mut buf).expect("encodes")
         })
     });
+    // The gaze's own share of a tracked frame: both irises between the frame's points,
+    // their directions with its pose.
+    let rest = facemirror::track::GazeRest::default();
+    assert!(last
+        .gaze
+        .is_some_and(|g| g.eyes.iter().all(Option::is_some)));
+    group.bench_function("gaze alone (both irises and directions)", |b| {
+        b.iter(|| facemirror::track::measure_gaze(&gray, &last.points, &last.params.pose, &rest))
+    });
     group.bench_function("track frame, SUs free (before calibration)", |b| {
         b.iter(|| {
             i += 1;
@@ -150,10 +160,11 @@ fn benches(c: &mut Criterion) {
             f(&rows[rows.len() / 2])
         };
         eprintln!(
-            "{name}: median ms detect {:.3}, landmarks {:.3}, fit {:.3}, total {:.3}",
+            "{name}: median ms detect {:.3}, landmarks {:.3}, fit {:.3}, gaze {:.3}, total {:.3}",
             median(|t| t.detect, &mut rows),
             median(|t| t.landmarks, &mut rows),
             median(|t| t.fit, &mut rows),
+            median(|t| t.gaze, &mut rows),
             median(|t| t.total, &mut rows)
         );
     };
