@@ -84,15 +84,6 @@ fn pitch_of(results: &[TrackResult]) -> Vec<f64> {
         .collect()
 }
 
-fn pearson(a: &[f64], b: &[f64]) -> f64 {
-    let n = a.len() as f64;
-    let (ma, mb) = (a.iter().sum::<f64>() / n, b.iter().sum::<f64>() / n);
-    let cov: f64 = a.iter().zip(b).map(|(x, y)| (x - ma) * (y - mb)).sum();
-    let va: f64 = a.iter().map(|x| (x - ma).powi(2)).sum();
-    let vb: f64 = b.iter().map(|y| (y - mb).powi(2)).sum();
-    cov / (va * vb).sqrt()
-}
-
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
     v[v.len() / 2]
@@ -126,7 +117,7 @@ fn irises_lie_where_mediapipe_finds_them_the_eyes_turn_as_its_irises_do_and_rest
         }
     }
     let error = median(errors);
-    let r = pearson(&yaw, &offset);
+    let r = common::correlation(&yaw, &offset);
     // Calibration took the person's look at the lens as straight ahead, and their
     // resting eyes as open: after it, the median turn is about 0 and both eyes' closure
     // reads alike (before it, the right eye read 0.04 more closed than the left).
@@ -206,8 +197,8 @@ fn the_mirrored_clip_swaps_the_eyes_and_turns_them_the_other_way() {
     }
     let gap = median(iris_gap);
     let (ry, rp) = (
-        pearson(&yaw, &yaw_mirrored),
-        pearson(&pitch, &pitch_mirrored),
+        common::correlation(&yaw, &yaw_mirrored),
+        common::correlation(&pitch, &pitch_mirrored),
     );
     eprintln!(
         "{} eyes: mirrored iris {gap:.2} px from the plain one's mirror image; yaw r {ry:.3} \

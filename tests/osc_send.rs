@@ -137,15 +137,6 @@ fn bundles(messages: Vec<Dumped>) -> Vec<Vec<Dumped>> {
     out
 }
 
-fn correlation(a: &[f64], b: &[f64]) -> f64 {
-    let n = a.len() as f64;
-    let (ma, mb) = (a.iter().sum::<f64>() / n, b.iter().sum::<f64>() / n);
-    let cov: f64 = a.iter().zip(b).map(|(x, y)| (x - ma) * (y - mb)).sum();
-    let va: f64 = a.iter().map(|x| (x - ma).powi(2)).sum();
-    let vb: f64 = b.iter().map(|y| (y - mb).powi(2)).sum();
-    cov / (va * vb).sqrt()
-}
-
 /// The rows of a `track` CSV as column → values.
 fn read_csv(path: &Path) -> HashMap<String, Vec<f64>> {
     let text = std::fs::read_to_string(path).unwrap();
@@ -290,7 +281,7 @@ fn vmc_and_faceosc_from_a_tracked_clip_reach_a_real_receiver() {
         let out = (2.0 * left.max(0.0)).min(1.0);
         look_gap = look_gap.max((blend(b, "eyeLookOutLeft") - out).abs());
     }
-    let r_eye = correlation(&eye_yaw, &avatar_eye_yaw);
+    let r_eye = common::correlation(&eye_yaw, &avatar_eye_yaw);
     println!("r(left eye yaw, LeftEye bone yaw) = {r_eye:.3}, eyeLookOutLeft off by {look_gap:.4}");
     assert!(
         r_eye <= -0.99,
@@ -305,7 +296,10 @@ fn vmc_and_faceosc_from_a_tracked_clip_reach_a_real_receiver() {
         "{} tracked bundles of {n}",
         jaw.len()
     );
-    let (r_jaw, r_a) = (correlation(&jaw, &jaw_open), correlation(&jaw, &a));
+    let (r_jaw, r_a) = (
+        common::correlation(&jaw, &jaw_open),
+        common::correlation(&jaw, &a),
+    );
     println!("r(jaw drop, jawOpen) = {r_jaw:.3}, r(jaw drop, A) = {r_a:.3}");
     assert!(
         r_jaw >= 0.95 && r_a >= 0.95,
@@ -313,7 +307,7 @@ fn vmc_and_faceosc_from_a_tracked_clip_reach_a_real_receiver() {
     );
     // Turning to one's own left (yaw > 0: toward the image's right) turns the avatar to
     // its left: toward Unity's −x.
-    let r_yaw = correlation(&yaw, &avatar_yaw);
+    let r_yaw = common::correlation(&yaw, &avatar_yaw);
     println!("r(yaw, avatar yaw) = {r_yaw:.3}");
     assert!(
         r_yaw <= -0.95,

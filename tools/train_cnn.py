@@ -128,18 +128,7 @@ def sample_crop(levels, sim):
     f = 1.0 / (1 << level)
     x = (a * GRID_U - b * GRID_V + tx + 0.5) * f - 0.5
     y = (b * GRID_U + a * GRID_V + ty + 0.5) * f - 0.5
-    h, w = img.shape
-    x = np.clip(x, 0, w - 1)
-    y = np.clip(y, 0, h - 1)
-    x0 = np.floor(x).astype(np.int64)
-    y0 = np.floor(y).astype(np.int64)
-    x1 = np.minimum(x0 + 1, w - 1)
-    y1 = np.minimum(y0 + 1, h - 1)
-    fx = (x - x0).astype(np.float32)
-    fy = (y - y0).astype(np.float32)
-    top = img[y0, x0] + (img[y0, x1] - img[y0, x0]) * fx
-    bot = img[y1, x0] + (img[y1, x1] - img[y1, x0]) * fx
-    return top + (bot - top) * fy
+    return bilinear(img, x, y)
 
 
 def to_crop(sim, pts):
@@ -371,7 +360,8 @@ def bilinear(img, x, y):
     y0 = np.floor(y).astype(np.int64)
     x1 = np.minimum(x0 + 1, w - 1)
     y1 = np.minimum(y0 + 1, h - 1)
-    fx, fy = x - x0, y - y0
+    fx = (x - x0).astype(np.float32)
+    fy = (y - y0).astype(np.float32)
     top = img[y0, x0] + (img[y0, x1] - img[y0, x0]) * fx
     bot = img[y1, x0] + (img[y1, x1] - img[y1, x0]) * fx
     return top + (bot - top) * fy

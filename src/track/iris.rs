@@ -107,27 +107,22 @@ pub fn find_iris(gray: &GrayImage, eye: &[[f64; 2]; 6]) -> Option<Iris> {
     let centroid = opening
         .iter()
         .fold([0.0; 2], |s, q| [s[0] + q[0] / 6.0, s[1] + q[1] / 6.0]);
+    let scaled = |k: [f64; 2]| -> Vec<[f64; 2]> {
+        opening
+            .iter()
+            .map(|q| {
+                [
+                    centroid[0] + k[0] * (q[0] - centroid[0]),
+                    centroid[1] + k[1] * (q[1] - centroid[1]),
+                ]
+            })
+            .collect()
+    };
     // Gradients are read a little past the lids: the iris edge meets them.
-    let grown: Vec<[f64; 2]> = opening
-        .iter()
-        .map(|q| {
-            [
-                centroid[0] + GROW * (q[0] - centroid[0]),
-                centroid[1] + GROW * (q[1] - centroid[1]),
-            ]
-        })
-        .collect();
+    let grown = scaled([GROW; 2]);
     // Centres are sought a little inside the lids: the lash line is dark and has strong
     // gradients of its own.
-    let inner: Vec<[f64; 2]> = opening
-        .iter()
-        .map(|q| {
-            [
-                centroid[0] + SHRINK[0] * (q[0] - centroid[0]),
-                centroid[1] + SHRINK[1] * (q[1] - centroid[1]),
-            ]
-        })
-        .collect();
+    let inner = scaled(SHRINK);
     let mut grads = Vec::new();
     for j in 1..rows - 1 {
         for i in 1..cols - 1 {

@@ -279,6 +279,12 @@ impl<'a> Tracker<'a> {
             .map(|c| (c.frames.len(), c.wanted))
     }
 
+    /// Seconds since the last frame (a 30 fps frame's before the first).
+    fn since_last(&self, timestamp: f64) -> f64 {
+        self.last_time
+            .map_or(1.0 / 30.0, |t| (timestamp - t).max(1e-3))
+    }
+
     /// Measures each eye's closure from the person's resting one: `(v − rest) / (1 − rest)`,
     /// so their neutral eye reads 0 and a closed one still 1.
     fn open_from_rest(&self, au: &mut [f32]) {
@@ -514,9 +520,7 @@ impl<'a> Tracker<'a> {
             }
             _ => self.scan(&mut images, &mut ms),
         };
-        let dt = self
-            .last_time
-            .map_or(1.0 / 30.0, |t| (timestamp - t).max(1e-3));
+        let dt = self.since_last(timestamp);
         let mut result = self.follow(found, state, frame, timestamp, start, ms);
         if result.success {
             let t = Instant::now();
@@ -572,9 +576,7 @@ impl<'a> Tracker<'a> {
         let good = found
             .as_ref()
             .filter(|f| f.fit.confidence >= self.settings.lost_below);
-        let dt = self
-            .last_time
-            .map_or(1.0 / 30.0, |t| (timestamp - t).max(1e-3));
+        let dt = self.since_last(timestamp);
         self.last_time = Some(timestamp);
         let reported = match good {
             Some(FoundFace { face_box: r, fit }) => {
