@@ -1,7 +1,7 @@
 //! Criterion benchmarks of the landmark search with the committed model, on one core: the
 //! network from a detector box (two passes), from the previous frame's similarity (the
-//! tracker's call: one pass), the ridge stages alone (the model before the network) and
-//! the image pyramid all need.
+//! tracker's call: one pass), one network pass on its crop, the ridge stages alone (the
+//! model before the network) and the image pyramid all need.
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use facemirror::asm::{read_pts, ImagePyramid};
@@ -45,6 +45,11 @@ fn benches(c: &mut Criterion) {
         "search from the previous shape's similarity (tracking)",
         |b| b.iter(|| lm.model.track_search(&pyr, &tracked_start, 0)),
     );
+    let cnn = lm.model.cnn.as_ref().expect("the committed network");
+    let crop = cnn.crop_at(&pyr, &cnn.placing(&truth));
+    group.bench_function("network pass alone", |b| {
+        b.iter(|| cnn.forward(crop.clone()))
+    });
     let mut ridge = lm.model.clone();
     ridge.cnn = None;
     group.bench_function("ridge stages alone from box", |b| {

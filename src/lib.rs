@@ -7,6 +7,7 @@ pub mod app;
 pub mod asm;
 pub mod candide;
 pub mod capture;
+pub mod cpu;
 pub mod data;
 pub mod detect;
 pub mod draw;

@@ -14,7 +14,8 @@
 //!
 //! Each convolution is an im2col product: with `X` the `9·cᵢₙ × hw` matrix of each output
 //! pixel's 3 × 3 input neighbourhoods, the output is `W·X + b` (`W` the `cₒᵤₜ × 9·cᵢₙ`
-//! kernel matrix), then `max(0, ·)`. The trainer is `tools/train_cnn.py`.
+//! kernel matrix), then `max(0, ·)`; `X` is written straight into the panels the product
+//! reads and `W` packed once at load ([`super::gemm`]). The trainer is `tools/train_cnn.py`.
 //!
 //! File: `b"FMCNN68\0"`, `u32` version, crop side, layer count, `f32` span, the mean
 //! shape (`68 × 2 f32`), then per layer `u32` kind (0: 3 × 3 convolution, 1: linear,
@@ -26,6 +27,7 @@ use std::path::{Path, PathBuf};
 
 use super::descriptor::ImagePyramid;
 use super::file::{asset_paths, sealed_body, ModelFileError, Reader};
+use super::gemm::{multiply, multiply_vector, PackedWeights, Panels, NR};
 use super::landmarks::N_POINTS;
 use super::procrustes::{align, Similarity};
 
@@ -59,6 +61,8 @@ pub struct Layer {
     pub outputs: usize,
     pub weights: Vec<f32>,
     pub bias: Vec<f32>,
+    /// The weights in the order the product reads them (convolutions and the cell head).
+    packed: Option<PackedWeights>,
 }
 
 /// The trained network and the crop it reads.
@@ -195,12 +199,15 @@ impl LandmarkCnn {
                 LayerKind::PointCells => 2 * N_POINTS,
                 _ => outputs,
             };
+            let packed = (kind != LayerKind::Linear)
+                .then(|| PackedWeights::new(&weights, &bias, outputs, inputs * taps));
             layers.push(Layer {
                 kind,
                 inputs,
                 outputs,
                 weights,
                 bias,
+                packed,
             });
         }
         if !flat || channels != 2 * N_POINTS {
@@ -284,28 +291,34 @@ impl LandmarkCnn {
     pub fn forward(&self, crop: Vec<f32>) -> Vec<f32> {
         let mut x = crop;
         let mut side = self.crop;
-        let mut cols = Vec::new();
+        let mut cols = Panels::new();
+        let mut y = Vec::new();
         for layer in &self.layers {
-            match layer.kind {
-                LayerKind::Conv3x3 { stride } => {
+            match (layer.kind, &layer.packed) {
+                (LayerKind::Conv3x3 { stride }, Some(w)) => {
                     let out_side = (side - 1) / stride + 1;
                     im2col(&x, layer.inputs, side, stride, out_side, &mut cols);
-                    x = product(layer, &cols, out_side * out_side);
-                    x.iter_mut().for_each(|v| *v = v.max(0.0));
+                    multiply(w, &cols, true, &mut y);
+                    std::mem::swap(&mut x, &mut y);
                     side = out_side;
                 }
-                LayerKind::Linear => x = product(layer, &x, 1),
-                LayerKind::PointCells => {
-                    let cells = product(layer, &x, side * side);
+                (LayerKind::PointCells, Some(w)) => {
+                    multiply(
+                        w,
+                        &Panels::from_rows(&x, layer.inputs, side * side),
+                        false,
+                        &mut y,
+                    );
                     let cell = self.crop as f64 / side as f64;
                     let (k, c) = (self.k(), (self.crop as f64 - 1.0) / 2.0);
-                    x = decode_cells(&cells, side, cell)
+                    x = decode_cells(&y, side, cell)
                         .iter()
                         .zip(&self.mean)
                         .flat_map(|(p, m)| [p[0] - (m[0] * k + c), p[1] - (m[1] * k + c)])
                         .map(|v| v as f32)
                         .collect();
                 }
+                _ => x = multiply_vector(&layer.weights, &layer.bias, &x),
             }
         }
         x
@@ -360,86 +373,58 @@ fn standardise(x: &mut [f32]) {
 /// Writes the `9·channels × out_side²` matrix whose column `j` holds the 3 × 3
 /// neighbourhood (zero outside the image) that output pixel `j` reads, row
 /// `c·9 + ky·3 + kx` for input channel `c` and tap `(kx, ky)`, into `cols` (every value
-/// written, so a buffer kept from the last layer needs no clearing).
+/// of every panel written, so panels kept from the last layer need no clearing).
 ///
-/// Output column `ox` of tap `kx` reads input column `ox·stride + kx − 1`, which lies
-/// inside the row for `ox` in `[lo, hi)`: `lo` is 1 for `kx = 0` (it would read column
-/// −1), and `hi` the first `ox` past the row's end. The span between is a copy (stride 1)
-/// or a gather of every second value (stride 2), with no test per value.
-fn im2col(x: &[f32], channels: usize, side: usize, stride: usize, out: usize, cols: &mut Vec<f32>) {
+/// The input is first copied into planes with a zero border, `side + 2` wide, so that
+/// output pixel `(ox, oy)` reads tap `(kx, ky)` at padded `(ox·stride + kx,
+/// oy·stride + ky)` with no test. A panel's pixels within one output row then read
+/// consecutive values (stride 1) or every second one (stride 2); a panel across rows
+/// reads each pixel's own.
+fn im2col(x: &[f32], channels: usize, side: usize, stride: usize, out: usize, cols: &mut Panels) {
+    let w = side + 2;
+    let mut padded = vec![0f32; channels * w * w];
+    for (dst, src) in padded
+        .chunks_exact_mut(w * w)
+        .zip(x.chunks_exact(side * side))
+    {
+        for (d, s) in dst[w + 1..].chunks_mut(w).zip(src.chunks_exact(side)) {
+            d[..side].copy_from_slice(s);
+        }
+    }
     let n = out * out;
-    cols.resize(channels * 9 * n, 0.0);
-    let cols = &mut cols[..channels * 9 * n];
-    for c in 0..channels {
-        let plane = &x[c * side * side..(c + 1) * side * side];
-        for ky in 0..3 {
-            for kx in 0..3 {
-                let row = &mut cols[((c * 9) + ky * 3 + kx) * n..][..n];
-                let lo = usize::from(kx == 0);
-                // One past the largest ox with ox·stride + kx − 1 ≤ side − 1.
-                let hi = (side + 1 - kx).div_ceil(stride).min(out);
-                for (oy, dst) in row.chunks_exact_mut(out).enumerate() {
-                    let iy = oy * stride + ky;
-                    if iy == 0 || iy > side {
-                        dst.fill(0.0);
-                        continue;
+    cols.reset(channels * 9, n);
+    for q in 0..n.div_ceil(NR) {
+        let mut offs = [0usize; NR];
+        for (l, o) in offs.iter_mut().enumerate() {
+            // Lanes past the last pixel read the last pixel's (never read back).
+            let j = (q * NR + l).min(n - 1);
+            *o = (j / out) * stride * w + (j % out) * stride;
+        }
+        let in_row = offs[NR - 1] == offs[0] + stride * (NR - 1);
+        let panel = cols.panel_mut(q);
+        for (plane, rows) in padded
+            .chunks_exact(w * w)
+            .zip(panel.chunks_exact_mut(9 * NR))
+        {
+            for (t, dst) in rows.chunks_exact_mut(NR).enumerate() {
+                let at = offs[0] + (t / 3) * w + t % 3;
+                match (in_row, stride) {
+                    (true, 1) => dst.copy_from_slice(&plane[at..at + NR]),
+                    (true, _) => {
+                        let src = &plane[at..=at + 2 * (NR - 1)];
+                        for (l, d) in dst.iter_mut().enumerate() {
+                            *d = src[2 * l];
+                        }
                     }
-                    let src = &plane[(iy - 1) * side..][..side];
-                    dst[..lo].fill(0.0);
-                    dst[hi..].fill(0.0);
-                    let first = lo * stride + kx - 1;
-                    let span = &mut dst[lo..hi];
-                    if stride == 1 {
-                        span.copy_from_slice(&src[first..first + span.len()]);
-                    } else {
-                        let len = span.len();
-                        if len > 0 {
-                            let s = &src[first..=first + stride * (len - 1)];
-                            for (i, d) in span.iter_mut().enumerate() {
-                                *d = s[stride * i];
-                            }
+                    _ => {
+                        for (d, &o) in dst.iter_mut().zip(&offs) {
+                            *d = plane[o + at - offs[0]];
                         }
                     }
                 }
             }
         }
     }
-}
-
-/// `W·X + b` for a layer's `outputs × k` weights and a `k × n` matrix `X`.
-fn product(layer: &Layer, x: &[f32], n: usize) -> Vec<f32> {
-    let (m, k) = (layer.outputs, layer.weights.len() / layer.outputs);
-    assert_eq!(
-        x.len(),
-        k * n,
-        "the layer's input has the size its file gave"
-    );
-    let mut out: Vec<f32> = layer
-        .bias
-        .iter()
-        .flat_map(|&b| std::iter::repeat_n(b, n))
-        .collect();
-    // SAFETY: the slices hold m·k, k·n and m·n values, row-major with these strides,
-    // as asserted above and built here.
-    unsafe {
-        matrixmultiply::sgemm(
-            m,
-            k,
-            n,
-            1.0,
-            layer.weights.as_ptr(),
-            k as isize,
-            1,
-            x.as_ptr(),
-            n as isize,
-            1,
-            1.0,
-            out.as_mut_ptr(),
-            n as isize,
-            1,
-        );
-    }
-    out
 }
 
 #[cfg(test)]

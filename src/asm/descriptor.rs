@@ -90,6 +90,30 @@ impl ImagePyramid {
 /// (`DESCRIPTOR_LEN` values). `axis` is the face's x axis in image pixels per sample
 /// step (its y axis is `axis` turned by +90°).
 pub fn describe(pyr: &ImagePyramid, p: [f64; 2], axis: [f64; 2], out: &mut [f32]) {
+    #[cfg(target_arch = "x86_64")]
+    if crate::cpu::has_avx2_fma() {
+        // SAFETY: the processor has AVX2 and FMA.
+        return unsafe { describe_avx2(pyr, p, axis, out) };
+    }
+    describe_body::<false>(pyr, p, axis, out)
+}
+
+/// [`describe`] compiled for AVX2 (see [`crate::cpu`]).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn describe_avx2(pyr: &ImagePyramid, p: [f64; 2], axis: [f64; 2], out: &mut [f32]) {
+    describe_body::<true>(pyr, p, axis, out)
+}
+
+/// The descriptor; `AVX2` (only where the processor has it) gathers the samples eight at
+/// a time, with the same values.
+#[inline(always)]
+fn describe_body<const AVX2: bool>(
+    pyr: &ImagePyramid,
+    p: [f64; 2],
+    axis: [f64; 2],
+    out: &mut [f32],
+) {
     debug_assert_eq!(out.len(), DESCRIPTOR_LEN);
     let step = axis[0].hypot(axis[1]).max(1e-9);
     let level = (step.log2().floor().max(0.0) as usize).min(pyr.levels.len() - 1);
@@ -100,7 +124,7 @@ pub fn describe(pyr: &ImagePyramid, p: [f64; 2], axis: [f64; 2], out: &mut [f32]
     let (ax, ay) = (axis[0] * f, axis[1] * f);
     const N: usize = GRID + 2;
     let mut g = [0f32; N * N];
-    sample_grid(img, [px, py], [ax, ay], &mut g);
+    sample_grid::<AVX2>(img, [px, py], [ax, ay], &mut g);
     out.fill(0.0);
     // The Gaussian weight is separable: w(u, v) = g(u)·g(v), σ = half the grid.
     let c = GRID as f32 / 2.0 - 0.5;
@@ -143,7 +167,8 @@ pub fn describe(pyr: &ImagePyramid, p: [f64; 2], axis: [f64; 2], out: &mut [f32]
 /// Samples the `N × N` grid (`N = GRID + 2`) centred on `p` with x axis `a` and y axis
 /// `a` turned by +90° into `g`, row by row. The grid is affine, so positions advance by
 /// constant steps; a grid wholly inside the image skips the border clamps.
-fn sample_grid(img: &FloatImage, p: [f64; 2], a: [f64; 2], g: &mut [f32]) {
+#[inline(always)]
+fn sample_grid<const AVX2: bool>(img: &FloatImage, p: [f64; 2], a: [f64; 2], g: &mut [f32]) {
     const N: usize = GRID + 2;
     let half = (N as f64 - 1.0) / 2.0;
     // Grid point (u, v) = p + (u − half)·a + (v − half)·(−a_y, a_x).
@@ -157,10 +182,16 @@ fn sample_grid(img: &FloatImage, p: [f64; 2], a: [f64; 2], g: &mut [f32]) {
         at(0.0, half * 2.0),
         at(half * 2.0, half * 2.0),
     ];
-    let (maxx, maxy) = ((img.width - 1) as f64, (img.height - 1) as f64);
+    // A margin for the f32 positions below (their rounding is under 10⁻³ pixel on any
+    // image that fits in memory), so that every read is inside.
+    const MARGIN: f64 = 0.01;
+    let (maxx, maxy) = (
+        (img.width - 1) as f64 - MARGIN,
+        (img.height - 1) as f64 - MARGIN,
+    );
     let inside = corners
         .iter()
-        .all(|c| c[0] >= 0.0 && c[1] >= 0.0 && c[0] < maxx && c[1] < maxy);
+        .all(|c| c[0] >= MARGIN && c[1] >= MARGIN && c[0] < maxx && c[1] < maxy);
     if !inside {
         for v in 0..N {
             for u in 0..N {
@@ -170,25 +201,85 @@ fn sample_grid(img: &FloatImage, p: [f64; 2], a: [f64; 2], g: &mut [f32]) {
         }
         return;
     }
-    let w = img.width;
-    let data = &img.data[..];
-    for v in 0..N {
+    let (ax, ay) = (a[0] as f32, a[1] as f32);
+    for (v, dst) in g.chunks_exact_mut(N).enumerate() {
         let row = at(0.0, v as f64);
-        for u in 0..N {
+        let (rx, ry) = (row[0] as f32, row[1] as f32);
+        let mut done = 0;
+        #[cfg(target_arch = "x86_64")]
+        if AVX2 {
+            // SAFETY: AVX2 is on (the caller's promise); every position of the row is
+            // inside the image by MARGIN, so every gathered index is in `img.data`.
+            unsafe {
+                sample8(img, [rx, ry], [ax, ay], 0, &mut dst[..8]);
+                sample8(img, [rx, ry], [ax, ay], 8, &mut dst[8..16]);
+            }
+            done = 16;
+        }
+        for (u, d) in dst.iter_mut().enumerate().skip(done) {
             // Positions from the row start, not accumulated, so rounding cannot walk out.
-            let x = row[0] + u as f64 * a[0];
-            let y = row[1] + u as f64 * a[1];
-            // Inside the image, so truncation is the floor and x0 + 1, y0 + 1 exist
-            // (x < width − 1).
-            let (x0, y0) = (x as usize, y as usize);
-            let (fx, fy) = ((x - x0 as f64) as f32, (y - y0 as f64) as f32);
-            let i = y0 * w + x0;
-            let (p00, p01, p10, p11) = (data[i], data[i + 1], data[i + w], data[i + w + 1]);
-            let top = p00 + (p01 - p00) * fx;
-            let bottom = p10 + (p11 - p10) * fx;
-            g[v * N + u] = top + (bottom - top) * fy;
+            let uf = u as f32;
+            *d = bilinear_inside(img, rx + uf * ax, ry + uf * ay);
         }
     }
+}
+
+/// Bilinear sample at `(x, y)`, both at least 0 and under the last column and row, so
+/// that truncation is the floor and the pixel right and below exist.
+#[inline(always)]
+fn bilinear_inside(img: &FloatImage, x: f32, y: f32) -> f32 {
+    let (x0, y0) = (x as usize, y as usize);
+    let (fx, fy) = (x - x0 as f32, y - y0 as f32);
+    let (w, i) = (img.width, y0 * img.width + x0);
+    let (p00, p01, p10, p11) = (
+        img.data[i],
+        img.data[i + 1],
+        img.data[i + w],
+        img.data[i + w + 1],
+    );
+    let top = p00 + (p01 - p00) * fx;
+    let bottom = p10 + (p11 - p10) * fx;
+    top + (bottom - top) * fy
+}
+
+/// [`bilinear_inside`] at the eight positions `row + (u₀ + l)·a`, `l < 8`, by gathers: the
+/// same operations in the same order, so the same values.
+///
+/// # Safety
+/// AVX2 must be available, and every position inside the image as for
+/// [`bilinear_inside`].
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+unsafe fn sample8(img: &FloatImage, row: [f32; 2], a: [f32; 2], u0: usize, dst: &mut [f32]) {
+    use std::arch::x86_64::*;
+    assert!(dst.len() >= 8);
+    let u = _mm256_add_ps(
+        _mm256_set1_ps(u0 as f32),
+        _mm256_setr_ps(0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0),
+    );
+    let x = _mm256_add_ps(
+        _mm256_set1_ps(row[0]),
+        _mm256_mul_ps(u, _mm256_set1_ps(a[0])),
+    );
+    let y = _mm256_add_ps(
+        _mm256_set1_ps(row[1]),
+        _mm256_mul_ps(u, _mm256_set1_ps(a[1])),
+    );
+    let (x0, y0) = (_mm256_cvttps_epi32(x), _mm256_cvttps_epi32(y));
+    let fx = _mm256_sub_ps(x, _mm256_cvtepi32_ps(x0));
+    let fy = _mm256_sub_ps(y, _mm256_cvtepi32_ps(y0));
+    let w = img.width;
+    let i = _mm256_add_epi32(_mm256_mullo_epi32(y0, _mm256_set1_epi32(w as i32)), x0);
+    let base = img.data.as_ptr();
+    let p00 = _mm256_i32gather_ps::<4>(base, i);
+    let p01 = _mm256_i32gather_ps::<4>(base.add(1), i);
+    let p10 = _mm256_i32gather_ps::<4>(base.add(w), i);
+    let p11 = _mm256_i32gather_ps::<4>(base.add(w + 1), i);
+    let top = _mm256_add_ps(p00, _mm256_mul_ps(_mm256_sub_ps(p01, p00), fx));
+    let bottom = _mm256_add_ps(p10, _mm256_mul_ps(_mm256_sub_ps(p11, p10), fx));
+    let out = _mm256_add_ps(top, _mm256_mul_ps(_mm256_sub_ps(bottom, top), fy));
+    _mm256_storeu_ps(dst.as_mut_ptr(), out);
 }
 
 /// `atan2(y, x)` within 0.0015 rad (a bin is 0.785 rad wide), by a cubic on the octant.
@@ -210,6 +301,7 @@ fn fast_atan2(y: f32, x: f32) -> f32 {
     }
 }
 
+#[inline(always)]
 fn normalise_clipped(v: &mut [f32]) {
     for pass in 0..2 {
         let n = v.iter().map(|x| x * x).sum::<f32>().sqrt();
@@ -271,6 +363,30 @@ mod tests {
             let d = (fast_atan2(y, x) - y.atan2(x)).abs();
             let d = d.min((d - std::f32::consts::TAU).abs());
             assert!(d < 0.0015, "{a}: {d}");
+        }
+    }
+
+    #[test]
+    fn the_gathered_samples_give_the_plain_descriptor_exactly() {
+        if !crate::cpu::has_avx2_fma() {
+            return;
+        }
+        // Texture with detail at every scale, read at many points, scales and turns,
+        // some grids near the border (where both take the clamped path).
+        let img = ramp(120, 90, |x, y| ((x * 7 + y * 13) ^ (x * y / 5)) as u8);
+        let pyr = ImagePyramid::new(&img);
+        for i in 0..200 {
+            let f = i as f64;
+            let p = [5.0 + (f * 7.31) % 110.0, 4.0 + (f * 3.77) % 82.0];
+            let angle = f * 0.37;
+            let step = 0.6 + (f * 0.13) % 3.0;
+            let axis = [step * angle.cos(), step * angle.sin()];
+            let (mut plain, mut gathered) =
+                (vec![0f32; DESCRIPTOR_LEN], vec![0f32; DESCRIPTOR_LEN]);
+            describe_body::<false>(&pyr, p, axis, &mut plain);
+            // SAFETY: checked at the top.
+            unsafe { describe_avx2(&pyr, p, axis, &mut gathered) };
+            assert_eq!(plain, gathered, "at {p:?}, axis {axis:?}");
         }
     }
 

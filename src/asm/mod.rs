@@ -5,6 +5,7 @@ mod cnn;
 mod descriptor;
 mod draws;
 mod file;
+pub mod gemm;
 mod landmarks;
 mod model;
 mod pca;

@@ -86,6 +86,23 @@ impl Ridge {
 
     /// `ŷ` for one feature row.
     pub fn predict(&self, x: &[f32], out: &mut [f32]) {
+        #[cfg(target_arch = "x86_64")]
+        if crate::cpu::has_avx2_fma() {
+            // SAFETY: the processor has AVX2 and FMA.
+            return unsafe { self.predict_avx2(x, out) };
+        }
+        self.predict_body(x, out)
+    }
+
+    /// [`Self::predict`] compiled for AVX2 (see [`crate::cpu`]).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn predict_avx2(&self, x: &[f32], out: &mut [f32]) {
+        self.predict_body(x, out)
+    }
+
+    #[inline(always)]
+    fn predict_body(&self, x: &[f32], out: &mut [f32]) {
         out.copy_from_slice(&self.y_mean);
         for (r, (&xi, &m)) in x.iter().zip(&self.x_mean).enumerate() {
             let d = xi - m;
