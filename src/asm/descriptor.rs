@@ -135,6 +135,7 @@ fn describe_body<const AVX2: bool>(
         *g = (-(d * d) / sigma2).exp();
     }
     let bin_scale = BINS as f32 / std::f32::consts::TAU;
+    const HALF_TURN: f32 = BINS as f32 / 2.0;
     for v in 0..GRID {
         // First the row's magnitudes and bin positions (branch-free, so it vectorises),
         // then the votes.
@@ -150,15 +151,29 @@ fn describe_body<const AVX2: bool>(
             let a = fast_atan2(gy, gx) * bin_scale;
             pos[u] = if a < 0.0 { a + BINS as f32 } else { a };
         }
+        // Each sample votes into all the bins of its cell at once, bin b with weight
+        // max(0, 1 − |t|) for t the circular distance from its position to b: the two
+        // nearest bins get the linear split, the rest nothing, in one 8-lane step.
         let row_cell = (v * CELLS / GRID) * CELLS;
-        for u in 0..GRID {
-            let m = mag[u];
-            let b0 = (pos[u] as usize).min(BINS - 1);
-            let w1 = pos[u] - b0 as f32;
-            let b1 = (b0 + 1) % BINS;
-            let cell = row_cell + u * CELLS / GRID;
-            out[cell * BINS + b0] += m * (1.0 - w1);
-            out[cell * BINS + b1] += m * w1;
+        let per_cell = GRID / CELLS;
+        for (c, (mc, pc)) in mag
+            .chunks_exact(per_cell)
+            .zip(pos.chunks_exact(per_cell))
+            .enumerate()
+        {
+            let mut acc = [0f32; BINS];
+            for (&m, &p) in mc.iter().zip(pc) {
+                for (b, a) in acc.iter_mut().enumerate() {
+                    let t = p - b as f32;
+                    let t = if t > HALF_TURN { t - BINS as f32 } else { t };
+                    let t = if t <= -HALF_TURN { t + BINS as f32 } else { t };
+                    *a += m * (1.0 - t.abs()).max(0.0);
+                }
+            }
+            let hist = &mut out[(row_cell + c) * BINS..][..BINS];
+            for (h, a) in hist.iter_mut().zip(acc) {
+                *h += a;
+            }
         }
     }
     normalise_clipped(out);
