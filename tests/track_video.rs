@@ -239,6 +239,48 @@ fn a_still_face_stays_where_a_fresh_search_puts_it() {
 }
 
 #[test]
+fn a_check_that_finds_the_tracked_face_leaves_its_points_where_they_are() {
+    // The same frame over and over, unsmoothed: the tracked points settle, and the
+    // checks (every 10th frame, the detector around the face) must not move them.
+    let model = common::model();
+    let lm = FaceLandmarker::new(None).unwrap();
+    let fitter = CandideFitter::new(&model, FitSettings::new(&model));
+    let (_, gray, _) = val_photo(3);
+    let mut t = Tracker::new(
+        &lm,
+        &fitter,
+        model.neutral_params(),
+        TrackerSettings::new(false, 0),
+    );
+    let runs: Vec<_> = (0..45)
+        .map(|i| t.process(&gray, i, i as f64 / 30.0))
+        .collect();
+    let checks: Vec<u64> = runs
+        .iter()
+        .filter(|r| r.ms.detect > 0.0)
+        .map(|r| r.frame)
+        .collect();
+    assert!(checks.len() >= 4, "the detector ran on frames {checks:?}");
+    let step = |i: usize| {
+        runs[i]
+            .points
+            .iter()
+            .zip(&runs[i - 1].points)
+            .map(|(p, q)| (p[0] - q[0]).hypot(p[1] - q[1]))
+            .fold(0.0, f64::max)
+    };
+    // Settled by frame 8 (steps of 10⁻⁵ pixel, rounding); a search from a check's box
+    // lands a hundredth of a pixel and more away.
+    for i in 8..runs.len() {
+        assert!(
+            step(i) < 1e-3,
+            "frame {i} moved {:.5} px (checks on frames {checks:?})",
+            step(i)
+        );
+    }
+}
+
+#[test]
 fn faces_rolled_up_to_35_degrees_are_acquired() {
     let model = common::model();
     let lm = FaceLandmarker::new(None).unwrap();

@@ -1,7 +1,8 @@
 //! The per-frame tracker: acquire (whole-frame scans, upright and turned for rolled
 //! faces), track (a fresh landmark search every frame from the last face's position,
 //! size and roll; an upright re-detection around it when confidence falls and every
-//! few frames as a check), lost (hold the last good pose, ease toward neutral, scan
+//! few frames as a check, which a box on the tracked face passes without searching
+//! again), lost (hold the last good pose, ease toward neutral, scan
 //! again with back-off).
 //!
 //! **No drift by construction**: a tracked frame's search starts from the mean shape
@@ -23,7 +24,7 @@ use super::gaze::{
 };
 use super::landmarker::FaceLandmarker;
 use super::one_euro::{OneEuroFilter, OneEuroSettings};
-use crate::asm::{align, bounding_box, shape_roll, AsmFit, ImagePyramid};
+use crate::asm::{align, bounding_box, shape_roll, AsmFit, ImagePyramid, Similarity};
 use crate::candide::Params;
 use crate::detect::{detect, equalize_hist, DetectParams, Rect, UprightView};
 use crate::fit::{CandideFitter, History};
@@ -192,6 +193,22 @@ pub struct Tracker<'a> {
 /// Searches from the found shape's similarity after an acquisition: the fixed point a
 /// still face settles on within a few frames, reached on its first.
 const ACQUIRE_REFINEMENTS: usize = 1;
+/// A due check's detector box confirms the tracked face when the model it starts lies
+/// within this many face widths of the tracked shape…
+const CONFIRM_SHIFT: f64 = 0.2;
+/// …and its size within this factor.
+const CONFIRM_SCALE: f64 = 1.3;
+
+/// Whether the model placed by `a` lies where `b` places it: centres within
+/// [`CONFIRM_SHIFT`] of `b`'s face width (`face_width` model units), sizes within
+/// [`CONFIRM_SCALE`] of each other. A detector box's start errs by about a tenth of the
+/// face in both; a shape that has slid off its face is further out.
+fn same_place(a: &Similarity, b: &Similarity, face_width: f64) -> bool {
+    let width = b.scale() * face_width;
+    let ratio = a.scale() / b.scale();
+    (a.t[0] - b.t[0]).hypot(a.t[1] - b.t[1]) < CONFIRM_SHIFT * width
+        && (1.0 / CONFIRM_SCALE..CONFIRM_SCALE).contains(&ratio)
+}
 
 /// Frames gathered for an SU calibration.
 struct Calibration {
@@ -466,13 +483,14 @@ impl<'a> Tracker<'a> {
         best
     }
 
-    /// Re-detection around `shape` in a region turned upright by its roll.
-    fn detect_near(
+    /// The upright detector's boxes (view coordinates) around `shape`, in a region
+    /// turned upright by its roll.
+    fn boxes_near(
         &self,
         frame: &mut FrameImages,
         shape: &[[f64; 2]],
         ms: &mut StageTimes,
-    ) -> Option<FoundFace> {
+    ) -> (UprightView, Vec<Rect>) {
         let model = &self.landmarker.model;
         let t = Instant::now();
         let sim = align(&model.reference, shape);
@@ -489,7 +507,18 @@ impl<'a> Tracker<'a> {
         };
         let faces = detect(&chain.cascades[0].1, &view.image, &params);
         ms.detect += t.elapsed().as_secs_f64() * 1e3;
-        self.search_boxes(frame, Some(&view), &faces, 0, ms)
+        (view, faces)
+    }
+
+    /// Whether the detector's box `r` (in `view`) starts the model where `shape` is.
+    fn box_confirms(&self, view: &UprightView, r: Rect, shape: &[[f64; 2]]) -> bool {
+        let model = &self.landmarker.model;
+        let (start, _) = self.landmarker.start_from_box(Some(view), r, 0);
+        same_place(
+            &align(&model.reference, &start),
+            &align(&model.reference, shape),
+            model.settings.face_width,
+        )
     }
 
     /// Processes one grayscale frame taken at `timestamp` seconds.
@@ -659,9 +688,19 @@ impl<'a> Tracker<'a> {
             || self.since_verify >= self.settings.verify_every.max(1)
         {
             self.since_verify = 0;
-            if let Some(again) = self.detect_near(frame, prev, ms) {
-                if again.fit.confidence > best.fit.confidence {
-                    best = again;
+            let (view, boxes) = self.boxes_near(frame, prev, ms);
+            // A check that finds the confident tracked face where the search put it
+            // passes as it is: a search from the box would find that same face, at the
+            // cost of a tracked frame's searches three times over.
+            let confirmed = best.fit.confidence >= self.settings.redetect_below
+                && boxes
+                    .iter()
+                    .any(|&r| self.box_confirms(&view, r, &best.fit.points));
+            if !confirmed {
+                if let Some(again) = self.search_boxes(frame, Some(&view), &boxes, 0, ms) {
+                    if again.fit.confidence > best.fit.confidence {
+                        best = again;
+                    }
                 }
             }
         }
@@ -724,5 +763,46 @@ impl<'a> Tracker<'a> {
         let scale = vec![d; x.len()];
         let y = self.filter.filter(&x, dt, &scale);
         y.chunks_exact(2).map(|c| [c[0], c[1]]).collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_start_near_the_tracked_face_confirms_it_and_one_off_it_does_not() {
+        // Tracked: scale 2, no roll, at (100, 80); a 50-unit face is 100 pixels wide.
+        let at = |scale: f64, t: [f64; 2]| Similarity {
+            a: scale,
+            b: 0.0,
+            t,
+        };
+        let tracked = at(2.0, [100.0, 80.0]);
+        assert!(same_place(&at(2.0, [100.0, 80.0]), &tracked, 50.0));
+        assert!(same_place(&at(2.2, [112.0, 86.0]), &tracked, 50.0));
+        assert!(
+            !same_place(&at(2.0, [125.0, 80.0]), &tracked, 50.0),
+            "a quarter face aside"
+        );
+        assert!(
+            !same_place(&at(2.0, [100.0, 55.0]), &tracked, 50.0),
+            "a quarter face up"
+        );
+        assert!(
+            !same_place(&at(2.8, [100.0, 80.0]), &tracked, 50.0),
+            "1.4 times the size"
+        );
+        assert!(
+            !same_place(&at(1.4, [100.0, 80.0]), &tracked, 50.0),
+            "0.7 times the size"
+        );
+        // Roll alone does not matter: the same scale turned.
+        let turned = Similarity {
+            a: 2.0 * 0.3f64.cos(),
+            b: 2.0 * 0.3f64.sin(),
+            t: [100.0, 80.0],
+        };
+        assert!(same_place(&turned, &tracked, 50.0));
     }
 }
