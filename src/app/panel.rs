@@ -312,7 +312,7 @@ pub fn show(ui: &mut egui::Ui, state: &mut PanelState, view: &PanelView) -> Vec<
         })
         .response
         .on_hover_text(
-            "low: MSAA off, panel 10×/s · medium: 4× MSAA, panel 10×/s · high: 4× MSAA, panel every frame",
+            "low: MSAA off, panel 4×/s · medium: 4× MSAA, panel 10×/s · high: 4× MSAA, panel every frame",
         );
         ui.label(egui::RichText::new(quality_text).small());
         ui.horizontal(|ui| {

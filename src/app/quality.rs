@@ -3,7 +3,7 @@
 //!
 //! On a CPU adapter (lavapipe, llvmpipe, SwiftShader) 4× MSAA triples the head's cost
 //! (`facemirror bench`: 18 ms against 5 ms at 1280×720) and egui's panel costs more
-//! than the head, so `auto` starts low there: MSAA off, the panel repainted 10 times a
+//! than the head, so `auto` starts low there: MSAA off, the panel repainted 4 times a
 //! second. It raises MSAA (the medium level) when the frames leave three quarters of
 //! the frame interval free, and lowers it again, for good, when they stop leaving 40 %.
 //! Repainting the panel every frame (high) is never chosen on a CPU adapter. A GPU
@@ -29,7 +29,7 @@ pub enum Quality {
     /// Low on a CPU adapter, raised while the frame budget allows; high on a GPU.
     #[default]
     Auto,
-    /// MSAA off, the panel repainted 10×/s.
+    /// MSAA off, the panel repainted 4×/s.
     Low,
     /// 4× MSAA, the panel repainted every frame.
     High,
@@ -48,7 +48,7 @@ impl Quality {
 /// The levels the window draws at.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Level {
-    /// MSAA off, the panel repainted 10×/s.
+    /// MSAA off, the panel repainted 4×/s.
     Low,
     /// 4× MSAA, the panel repainted 10×/s.
     Medium,
@@ -66,7 +66,10 @@ impl Level {
 
     pub fn panel_interval(self) -> Duration {
         match self {
-            Level::Low | Level::Medium => Duration::from_millis(100),
+            // On lavapipe a repaint costs about a frame; 4 a second instead of 10 took the
+            // window's latency p50 from 49–53 to 41–45 ms and its drops from 11 to 5 %.
+            Level::Low => Duration::from_millis(250),
+            Level::Medium => Duration::from_millis(100),
             Level::High => Duration::ZERO,
         }
     }
@@ -121,7 +124,7 @@ impl QualityChoice {
             (Quality::Auto, true) => (
                 Level::Low,
                 format!(
-                    "CPU adapter ({name}): MSAA off, panel 10×/s while the frames leave no room"
+                    "CPU adapter ({name}): MSAA off, panel 4×/s while the frames leave no room"
                 ),
                 true,
             ),

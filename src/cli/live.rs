@@ -62,7 +62,7 @@ pub struct LiveArgs {
 pub enum QualityArg {
     /// Low on a CPU adapter, raised while the frame budget allows; high on a GPU.
     Auto,
-    /// MSAA off, the panel repainted 10×/s.
+    /// MSAA off, the panel repainted 4×/s.
     Low,
     /// 4× MSAA, the panel repainted every frame.
     High,
