@@ -16,8 +16,15 @@ const FRAMES: u64 = 600;
 /// The clip's results, and the first frame after the calibration (the SUs and the resting
 /// gaze learnt) ended.
 fn track(flip: bool) -> (Vec<TrackResult>, usize) {
+    track_with(flip, false, FRAMES)
+}
+
+/// [`track`] over the first `frames` frames, the landmarks searched both ways if
+/// `symmetric`.
+fn track_with(flip: bool, symmetric: bool, frames: u64) -> (Vec<TrackResult>, usize) {
     let model = common::model();
-    let lm = FaceLandmarker::new(None).unwrap();
+    let mut lm = FaceLandmarker::new(None).unwrap();
+    lm.model.symmetric = symmetric;
     let fitter = CandideFitter::new(&model, FitSettings::new(&model));
     let video = common::data().find("video/talking_cap12.mp4", "").unwrap();
     let mut source = open_input(&video, 30.0).unwrap();
@@ -31,7 +38,7 @@ fn track(flip: bool) -> (Vec<TrackResult>, usize) {
     let mut calibrated = None;
     while let Some(frame) = source.next_frame() {
         let frame = frame.unwrap();
-        if frame.index >= FRAMES {
+        if frame.index >= frames {
             break;
         }
         let mut image = frame.image;
@@ -213,4 +220,66 @@ fn the_mirrored_clip_swaps_the_eyes_and_turns_them_the_other_way() {
     assert!(ry > 0.85, "yaw swaps sign with the eyes: r = {ry:.3}");
     // The vertical is the weaker measure: the lids cover the iris's top and bottom edges.
     assert!(rp > 0.8, "pitch stays: r = {rp:.3}");
+}
+
+#[test]
+fn searched_both_ways_the_mirrored_clip_swaps_every_side() {
+    // The landmarks searched on the frame and its mirror image: the mirrored clip's
+    // results are the mirror image of the plain one's, unit by unit and eye by eye
+    // (searched one way only, this test fails: the brow lowerer's left side r = 0.78).
+    const SHORT: u64 = 400;
+    let ((plain, a), (mirrored, b)) = std::thread::scope(|s| {
+        let a = s.spawn(|| track_with(false, true, SHORT));
+        let b = s.spawn(|| track_with(true, true, SHORT));
+        (a.join().unwrap(), b.join().unwrap())
+    });
+    let model = common::model();
+    let from = a.max(b);
+    for unit in [
+        "Eyes closed",
+        "Outer brow raiser",
+        "Brow lowerer",
+        "Lip corner depressor",
+        "Lip stretcher",
+        "Upper lip raiser",
+    ] {
+        for (mine, other) in [("left", "right"), ("right", "left")] {
+            let (i, j) = (
+                model.au_index(&format!("{unit} {mine}")).unwrap(),
+                model.au_index(&format!("{unit} {other}")).unwrap(),
+            );
+            let x: Vec<f64> = plain[from..]
+                .iter()
+                .map(|r| r.params.au[i] as f64)
+                .collect();
+            let y: Vec<f64> = mirrored[from..]
+                .iter()
+                .map(|r| r.params.au[j] as f64)
+                .collect();
+            let r = common::correlation(&x, &y);
+            eprintln!("{unit} {mine} against the mirror's {other}: r = {r:.3}");
+            assert!(
+                r >= 0.95,
+                "{unit} {mine} against the mirror's {other}: r = {r:.3}"
+            );
+        }
+    }
+    let (mut yaw, mut yaw_mirrored) = (vec![], vec![]);
+    for (p, m) in plain.iter().zip(&mirrored).skip(from) {
+        if let (Some(gp), Some(gm)) = (&p.gaze, &m.gaze) {
+            for k in 0..2 {
+                if let (Some(e), Some(f)) = (gp.eyes[k], gm.eyes[1 - k]) {
+                    yaw.push(e.yaw);
+                    yaw_mirrored.push(-f.yaw);
+                }
+            }
+        }
+    }
+    let r = common::correlation(&yaw, &yaw_mirrored);
+    eprintln!(
+        "{} eyes: yaw against the mirrored eye's negated yaw r = {r:.3}",
+        yaw.len()
+    );
+    assert!(yaw.len() as u64 > SHORT, "eyes found in both clips");
+    assert!(r >= 0.95, "yaw swaps with the eyes: r = {r:.3}");
 }

@@ -84,6 +84,24 @@ impl ImagePyramid {
         }
         ImagePyramid { levels }
     }
+
+    /// The pyramid of the left-right mirror image: each level's rows reversed. It is the
+    /// pyramid [`Self::new`] builds from the mirrored image where every level but the
+    /// last has an even width (a halving of an odd width drops the other edge's column).
+    pub fn mirrored(&self) -> ImagePyramid {
+        let levels = self
+            .levels
+            .iter()
+            .map(|l| {
+                let mut m = l.clone();
+                m.data
+                    .chunks_exact_mut(l.width)
+                    .for_each(|row| row.reverse());
+                m
+            })
+            .collect();
+        ImagePyramid { levels }
+    }
 }
 
 /// Writes the descriptor of the landmark at image point `p` into `out`

@@ -399,6 +399,7 @@ impl AsmModel {
             trained_boxes,
             cnn: None,
             blend_ridge: false,
+            symmetric: false,
         })
     }
 

@@ -16,6 +16,7 @@ use nalgebra::{DMatrix, DVector};
 
 use super::cnn::{LandmarkCnn, CNN_PASSES, TRACK_CNN_PASSES};
 use super::descriptor::{describe, ImagePyramid, DESCRIPTOR_LEN};
+use super::landmarks::{mirror_shape, MIRROR};
 use super::pca::{to_points, to_vector, ShapeModel};
 use super::procrustes::{align, align_weighted, move_in_frame, Similarity};
 use super::ridge::Ridge;
@@ -135,6 +136,10 @@ pub struct AsmModel {
     /// With a network: also run the ridge stages from the network's points and give the
     /// mean of the two.
     pub blend_ridge: bool,
+    /// Also search the mirror image of the frame from the mirror image of the start and
+    /// give the mean of the two (points re-indexed): the points of a mirrored frame are
+    /// then the mirror image of these, at twice the cost. A run-time choice, not saved.
+    pub symmetric: bool,
 }
 
 /// Result of a search.
@@ -316,7 +321,9 @@ impl AsmModel {
     /// its final move, a fraction of a pixel, of the result), which saves a descriptor
     /// pass per search.
     pub fn search(&self, pyr: &ImagePyramid, start: &[[f64; 2]], first: usize) -> AsmFit {
-        self.search_passes(pyr, start, first, CNN_PASSES, true)
+        self.both_ways(pyr, start, |pyr, start| {
+            self.search_passes(pyr, start, first, CNN_PASSES, true)
+        })
     }
 
     /// [`Self::search`] as the tracker runs it every frame: from the last frame's face,
@@ -325,7 +332,42 @@ impl AsmModel {
     /// pass at the blended points (a sixth of the frame's descriptors; on the clips and
     /// moving sequences of `eval-track` the same figures to ±0.0002).
     pub fn track_search(&self, pyr: &ImagePyramid, start: &[[f64; 2]], first: usize) -> AsmFit {
-        self.search_passes(pyr, start, first, TRACK_CNN_PASSES, false)
+        self.both_ways(pyr, start, |pyr, start| {
+            self.search_passes(pyr, start, first, TRACK_CNN_PASSES, false)
+        })
+    }
+
+    /// `search(pyr, start)`, and where [`Self::symmetric`] is set its mean with the same
+    /// search on the mirrored pyramid from the mirrored start, mirrored back: for the
+    /// mirror image `M` of a frame, `½(f(I) + M f(M I))` is exactly the mirror image of
+    /// what `M I` gives, as long as the pyramid mirrors exactly (every level's width even,
+    /// [`ImagePyramid::mirrored`]).
+    fn both_ways(
+        &self,
+        pyr: &ImagePyramid,
+        start: &[[f64; 2]],
+        search: impl Fn(&ImagePyramid, &[[f64; 2]]) -> AsmFit,
+    ) -> AsmFit {
+        let fit = search(pyr, start);
+        if !self.symmetric {
+            return fit;
+        }
+        let w = pyr.levels[0].width as f64;
+        let other = search(&pyr.mirrored(), &mirror_shape(start, w));
+        let back = mirror_shape(&other.points, w);
+        AsmFit {
+            points: fit
+                .points
+                .iter()
+                .zip(&back)
+                .map(|(p, q)| [0.5 * (p[0] + q[0]), 0.5 * (p[1] + q[1])])
+                .collect(),
+            quality: (0..fit.quality.len())
+                .map(|i| 0.5 * (fit.quality[i] + other.quality[MIRROR[i]]))
+                .collect(),
+            confidence: 0.5 * (fit.confidence + other.confidence),
+            stages: fit.stages,
+        }
     }
 
     fn search_passes(

@@ -122,6 +122,7 @@ impl AsmModel {
             trained_boxes: maps.iter().map(|m| m.faces).sum(),
             cnn: None,
             blend_ridge: false,
+            symmetric: false,
         };
         for &step in &settings.steps {
             // Features and targets of every start, in a fixed order.

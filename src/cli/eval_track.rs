@@ -45,6 +45,11 @@ pub struct EvalTrackArgs {
     /// (default: assets/cnn68.bin in front of assets/asm68.bin).
     #[arg(long, value_name = "FILE")]
     pub model: Option<PathBuf>,
+    /// Search the landmarks on the frame and on its mirror image and give the mean, so a
+    /// mirrored face gives exactly the mirrored result (left and right units swap
+    /// exactly); the landmarks cost twice as much.
+    #[arg(long)]
+    pub symmetric: bool,
 }
 
 /// Why `eval-track` failed.
@@ -67,7 +72,8 @@ pub enum EvalTrackError {
 /// `facemirror eval-track`.
 pub fn run(args: &EvalTrackArgs, data: &DataDirs) -> Result<(), EvalTrackError> {
     let model = CandideModel::load(&data.candide()?)?;
-    let landmarker = FaceLandmarker::new(args.model.as_deref())?;
+    let mut landmarker = FaceLandmarker::new(args.model.as_deref())?;
+    landmarker.model.symmetric = args.symmetric;
     let fitter = CandideFitter::new(&model, FitSettings::new(&model));
     let settings = TrackerSettings::new(!args.no_smoothing, args.calibrate);
     let clips: Vec<(PathBuf, PathBuf)> = match (&args.input, &args.reference) {

@@ -28,6 +28,11 @@ pub struct LiveArgs {
     /// (default: assets/cnn68.bin in front of assets/asm68.bin).
     #[arg(long, value_name = "FILE")]
     pub model: Option<PathBuf>,
+    /// Search the landmarks on the frame and on its mirror image and give the mean, so a
+    /// mirrored face gives exactly the mirrored result (left and right units swap
+    /// exactly); the landmarks cost twice as much.
+    #[arg(long)]
+    pub symmetric: bool,
     /// Calibrate the SUs on the first N tracked frames (0: only with the button).
     #[arg(long, default_value_t = 20)]
     pub calibrate: usize,
@@ -77,6 +82,7 @@ impl LiveArgs {
             input: self.input.clone(),
             fps: self.fps,
             model: self.model.clone(),
+            symmetric: self.symmetric,
             calibrate: self.calibrate,
             mirror: !self.no_mirror,
             look: self.look.look(),

@@ -62,6 +62,11 @@ pub struct TrackArgs {
     /// (default: assets/cnn68.bin in front of assets/asm68.bin).
     #[arg(long, value_name = "FILE")]
     pub model: Option<PathBuf>,
+    /// Search the landmarks on the frame and on its mirror image and give the mean, so a
+    /// mirrored face gives exactly the mirrored result (left and right units swap
+    /// exactly); the landmarks cost twice as much.
+    #[arg(long)]
+    pub symmetric: bool,
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
@@ -141,7 +146,8 @@ pub fn run(args: &TrackArgs, data: &DataDirs) -> Result<(), TrackCmdError> {
         scene = scene.subdivided(args.subdivision.levels());
     }
     let model = &scene.model;
-    let landmarker = FaceLandmarker::new(args.model.as_deref())?;
+    let mut landmarker = FaceLandmarker::new(args.model.as_deref())?;
+    landmarker.model.symmetric = args.symmetric;
     let fitter = CandideFitter::new(model, FitSettings::new(model));
     let settings = TrackerSettings::new(!args.no_smoothing, args.calibrate);
     let mut tracker = Tracker::new(&landmarker, &fitter, model.neutral_params(), settings);

@@ -46,6 +46,9 @@ pub struct LiveOptions {
     /// Landmark model: a network file (in front of the default ASM) or an ASM file alone
     /// (default: assets/cnn68.bin in front of assets/asm68.bin).
     pub model: Option<PathBuf>,
+    /// Landmarks searched on the frame and its mirror image, averaged
+    /// ([`crate::asm::AsmModel::symmetric`]).
+    pub symmetric: bool,
     /// Calibrate the SUs on the first N tracked frames (0: only with the button).
     pub calibrate: usize,
     /// Show the camera image and the head mirrored, as a mirror does.
@@ -135,7 +138,8 @@ pub fn run_live(data: &DataDirs, args: &LiveOptions) -> Result<(), LiveError> {
     }
     let _outputs = plan.check()?;
     let scene = args.look.load(data)?;
-    let landmarker = FaceLandmarker::new(args.model.as_deref())?;
+    let mut landmarker = FaceLandmarker::new(args.model.as_deref())?;
+    landmarker.model.symmetric = args.symmetric;
     if let Some(path) = &args.input {
         // A file that cannot be read will not become readable: say so now rather than
         // open a window that waits for it (a camera, unplugged, is retried instead).
