@@ -24,6 +24,10 @@ pub struct LandmarksArgs {
     /// (default: assets/cnn68.bin in front of assets/asm68.bin).
     #[arg(long, value_name = "FILE")]
     pub model: Option<PathBuf>,
+    /// Search the landmarks on the image and on its mirror image and give the mean
+    /// (exactly mirror-symmetric; the landmarks cost twice as much).
+    #[arg(long)]
+    pub symmetric: bool,
     /// Accepted for compatibility: the output is always JSON lines.
     #[arg(long)]
     pub json: bool,
@@ -41,6 +45,10 @@ pub struct EvalArgs {
     /// (default: assets/cnn68.bin in front of assets/asm68.bin).
     #[arg(long, value_name = "FILE")]
     pub model: Option<PathBuf>,
+    /// Search the landmarks on the image and on its mirror image and give the mean
+    /// (exactly mirror-symmetric; the landmarks cost twice as much).
+    #[arg(long)]
+    pub symmetric: bool,
     /// Print the results as one JSON object instead of a table.
     #[arg(long)]
     pub json: bool,
@@ -149,7 +157,8 @@ fn make_dir(d: &Option<PathBuf>, inputs: &[PathBuf]) -> Result<(), LandmarksCmdE
 
 /// `facemirror landmarks`.
 pub fn run_landmarks(args: &LandmarksArgs) -> Result<(), LandmarksCmdError> {
-    let lm = FaceLandmarker::new(args.model.as_deref())?;
+    let mut lm = FaceLandmarker::new(args.model.as_deref())?;
+    lm.model.symmetric = args.symmetric;
     let files = expand_inputs(&args.inputs)?;
     make_dir(&args.draw, &args.inputs)?;
     let names = DrawnNames::new(&files);
@@ -199,7 +208,8 @@ pub fn run_eval(
     args: &EvalArgs,
     data: &facemirror::data::DataDirs,
 ) -> Result<(), LandmarksCmdError> {
-    let lm = FaceLandmarker::new(args.model.as_deref())?;
+    let mut lm = FaceLandmarker::new(args.model.as_deref())?;
+    lm.model.symmetric = args.symmetric;
     let dir = match &args.data {
         Some(d) => d.clone(),
         None => faces68_dir(data, "val")?,
