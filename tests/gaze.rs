@@ -235,14 +235,7 @@ fn searched_both_ways_the_mirrored_clip_swaps_every_side() {
     });
     let model = common::model();
     let from = a.max(b);
-    for unit in [
-        "Eyes closed",
-        "Outer brow raiser",
-        "Brow lowerer",
-        "Lip corner depressor",
-        "Lip stretcher",
-        "Upper lip raiser",
-    ] {
+    for unit in facemirror::candide::SIDED_AUS {
         for (mine, other) in [("left", "right"), ("right", "left")] {
             let (i, j) = (
                 model.au_index(&format!("{unit} {mine}")).unwrap(),

@@ -318,7 +318,8 @@ impl LandmarkCnn {
                         .map(|v| v as f32)
                         .collect();
                 }
-                _ => x = multiply_vector(&layer.weights, &layer.bias, &x),
+                (LayerKind::Linear, _) => x = multiply_vector(&layer.weights, &layer.bias, &x),
+                (_, None) => unreachable!("every convolution is packed when the file loads"),
             }
         }
         x

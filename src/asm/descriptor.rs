@@ -56,6 +56,8 @@ impl FloatImage {
 #[derive(Debug, Clone)]
 pub struct ImagePyramid {
     pub levels: Vec<FloatImage>,
+    /// [`Self::mirrored`], made on first asking: a frame's searches share it.
+    mirror: std::sync::OnceLock<Box<ImagePyramid>>,
 }
 
 impl ImagePyramid {
@@ -82,25 +84,34 @@ impl ImagePyramid {
                 data,
             });
         }
-        ImagePyramid { levels }
+        ImagePyramid {
+            levels,
+            mirror: Default::default(),
+        }
     }
 
     /// The pyramid of the left-right mirror image: each level's rows reversed. It is the
     /// pyramid [`Self::new`] builds from the mirrored image where every level but the
     /// last has an even width (a halving of an odd width drops the other edge's column).
-    pub fn mirrored(&self) -> ImagePyramid {
-        let levels = self
-            .levels
-            .iter()
-            .map(|l| {
-                let mut m = l.clone();
-                m.data
-                    .chunks_exact_mut(l.width)
-                    .for_each(|row| row.reverse());
-                m
+    /// Made once per pyramid, on the first call.
+    pub fn mirrored(&self) -> &ImagePyramid {
+        self.mirror.get_or_init(|| {
+            let levels = self
+                .levels
+                .iter()
+                .map(|l| {
+                    let mut m = l.clone();
+                    m.data
+                        .chunks_exact_mut(l.width)
+                        .for_each(|row| row.reverse());
+                    m
+                })
+                .collect();
+            Box::new(ImagePyramid {
+                levels,
+                mirror: Default::default(),
             })
-            .collect();
-        ImagePyramid { levels }
+        })
     }
 }
 

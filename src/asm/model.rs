@@ -353,7 +353,7 @@ impl AsmModel {
             return fit;
         }
         let w = pyr.levels[0].width as f64;
-        let other = search(&pyr.mirrored(), &mirror_shape(start, w));
+        let other = search(pyr.mirrored(), &mirror_shape(start, w));
         let back = mirror_shape(&other.points, w);
         AsmFit {
             points: fit

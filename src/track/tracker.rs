@@ -510,13 +510,14 @@ impl<'a> Tracker<'a> {
         (view, faces)
     }
 
-    /// Whether the detector's box `r` (in `view`) starts the model where `shape` is.
-    fn box_confirms(&self, view: &UprightView, r: Rect, shape: &[[f64; 2]]) -> bool {
+    /// Whether the detector's box `r` (in `view`) starts the model where `tracked` (the
+    /// tracked shape's similarity) places it.
+    fn box_confirms(&self, view: &UprightView, r: Rect, tracked: &Similarity) -> bool {
         let model = &self.landmarker.model;
         let (start, _) = self.landmarker.start_from_box(Some(view), r, 0);
         same_place(
             &align(&model.reference, &start),
-            &align(&model.reference, shape),
+            tracked,
             model.settings.face_width,
         )
     }
@@ -692,10 +693,9 @@ impl<'a> Tracker<'a> {
             // A check that finds the confident tracked face where the search put it
             // passes as it is: a search from the box would find that same face, at the
             // cost of a tracked frame's searches three times over.
+            let tracked = align(&self.landmarker.model.reference, &best.fit.points);
             let confirmed = best.fit.confidence >= self.settings.redetect_below
-                && boxes
-                    .iter()
-                    .any(|&r| self.box_confirms(&view, r, &best.fit.points));
+                && boxes.iter().any(|&r| self.box_confirms(&view, r, &tracked));
             if !confirmed {
                 if let Some(again) = self.search_boxes(frame, Some(&view), &boxes, 0, ms) {
                     if again.fit.confidence > best.fit.confidence {
@@ -779,24 +779,21 @@ mod tests {
             t,
         };
         let tracked = at(2.0, [100.0, 80.0]);
-        assert!(same_place(&at(2.0, [100.0, 80.0]), &tracked, 50.0));
-        assert!(same_place(&at(2.2, [112.0, 86.0]), &tracked, 50.0));
-        assert!(
-            !same_place(&at(2.0, [125.0, 80.0]), &tracked, 50.0),
-            "a quarter face aside"
-        );
-        assert!(
-            !same_place(&at(2.0, [100.0, 55.0]), &tracked, 50.0),
-            "a quarter face up"
-        );
-        assert!(
-            !same_place(&at(2.8, [100.0, 80.0]), &tracked, 50.0),
-            "1.4 times the size"
-        );
-        assert!(
-            !same_place(&at(1.4, [100.0, 80.0]), &tracked, 50.0),
-            "0.7 times the size"
-        );
+        for (scale, t, same, what) in [
+            (2.0, [100.0, 80.0], true, "the same place"),
+            (
+                2.2,
+                [112.0, 86.0],
+                true,
+                "a detector's error aside, down and larger",
+            ),
+            (2.0, [125.0, 80.0], false, "a quarter face aside"),
+            (2.0, [100.0, 55.0], false, "a quarter face up"),
+            (2.8, [100.0, 80.0], false, "1.4 times the size"),
+            (1.4, [100.0, 80.0], false, "0.7 times the size"),
+        ] {
+            assert_eq!(same_place(&at(scale, t), &tracked, 50.0), same, "{what}");
+        }
         // Roll alone does not matter: the same scale turned.
         let turned = Similarity {
             a: 2.0 * 0.3f64.cos(),
