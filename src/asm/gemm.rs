@@ -95,7 +95,11 @@ impl Panels {
         let mut p = Panels::new();
         p.reset(k, n);
         for (i, row) in rows.chunks_exact(n).enumerate().take(k) {
-            p.put(i, 0, row);
+            // Row i's columns q·NR.. are in panel q, at row i.
+            for (q, part) in row.chunks(NR).enumerate() {
+                let at = (q * k + i) * NR;
+                p.data[at..at + part.len()].copy_from_slice(part);
+            }
         }
         p
     }
@@ -104,20 +108,6 @@ impl Panels {
     #[inline]
     pub fn panel_mut(&mut self, q: usize) -> &mut [f32] {
         &mut self.data[q * self.k * NR..][..self.k * NR]
-    }
-
-    /// Writes `values` as row `p`, columns `j0..j0 + values.len()`.
-    #[inline]
-    pub fn put(&mut self, p: usize, j0: usize, values: &[f32]) {
-        let (k, mut j, mut rest) = (self.k, j0, values);
-        while !rest.is_empty() {
-            let (q, l) = (j / NR, j % NR);
-            let take = (NR - l).min(rest.len());
-            let at = (q * k + p) * NR + l;
-            self.data[at..at + take].copy_from_slice(&rest[..take]);
-            rest = &rest[take..];
-            j += take;
-        }
     }
 }
 
