@@ -16,15 +16,23 @@ const FRAMES: u64 = 600;
 /// The clip's results, and the first frame after the calibration (the SUs and the resting
 /// gaze learnt) ended.
 fn track(flip: bool) -> (Vec<TrackResult>, usize) {
-    track_with(flip, false, FRAMES)
+    track_with(flip, Search::Alternating, FRAMES)
 }
 
-/// [`track`] over the first `frames` frames, the landmarks searched both ways if
-/// `symmetric`.
-fn track_with(flip: bool, symmetric: bool, frames: u64) -> (Vec<TrackResult>, usize) {
+/// How the tracker searches the landmarks on each frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Search {
+    /// On the frame and on its mirror image, in turn (the default).
+    Alternating,
+    /// On both, every frame (`--symmetric`).
+    BothWays,
+}
+
+/// [`track`] over the first `frames` frames, the landmarks searched as `search` says.
+fn track_with(flip: bool, search: Search, frames: u64) -> (Vec<TrackResult>, usize) {
     let model = common::model();
     let mut lm = FaceLandmarker::new(None).unwrap();
-    lm.model.symmetric = symmetric;
+    lm.model.symmetric = search == Search::BothWays;
     let fitter = CandideFitter::new(&model, FitSettings::new(&model));
     let video = common::data().find("video/talking_cap12.mp4", "").unwrap();
     let mut source = open_input(&video, 30.0).unwrap();
@@ -217,24 +225,21 @@ fn the_mirrored_clip_swaps_the_eyes_and_turns_them_the_other_way() {
         gap < 0.5,
         "the iris is found at its mirror image: {gap:.2} px"
     );
-    assert!(ry > 0.85, "yaw swaps sign with the eyes: r = {ry:.3}");
-    // The vertical is the weaker measure: the lids cover the iris's top and bottom edges.
-    assert!(rp > 0.8, "pitch stays: r = {rp:.3}");
+    // Searched on the frame alone (before the mirror alternation): gap 0.09 px, yaw r
+    // 0.91, pitch 0.89, the landmarks' eye points not mirror images of each other.
+    assert!(ry > 0.95, "yaw swaps sign with the eyes: r = {ry:.3}");
+    assert!(rp > 0.95, "pitch stays: r = {rp:.3}");
 }
 
-#[test]
-fn searched_both_ways_the_mirrored_clip_swaps_every_side() {
-    // The landmarks searched on the frame and its mirror image: the mirrored clip's
-    // results are the mirror image of the plain one's, unit by unit and eye by eye
-    // (searched one way only, this test fails: the brow lowerer's left side r = 0.78).
-    const SHORT: u64 = 400;
-    let ((plain, a), (mirrored, b)) = std::thread::scope(|s| {
-        let a = s.spawn(|| track_with(false, true, SHORT));
-        let b = s.spawn(|| track_with(true, true, SHORT));
-        (a.join().unwrap(), b.join().unwrap())
-    });
+/// Asserts that the mirrored clip's per-side units are the plain clip's other side's, and
+/// each eye's yaw the other eye's negated, from frame `from` on: r ≥ `bound` for each.
+fn assert_every_side_swaps(
+    plain: &[TrackResult],
+    mirrored: &[TrackResult],
+    from: usize,
+    bound: f64,
+) {
     let model = common::model();
-    let from = a.max(b);
     for unit in facemirror::candide::SIDED_AUS {
         for (mine, other) in [("left", "right"), ("right", "left")] {
             let (i, j) = (
@@ -252,13 +257,13 @@ fn searched_both_ways_the_mirrored_clip_swaps_every_side() {
             let r = common::correlation(&x, &y);
             eprintln!("{unit} {mine} against the mirror's {other}: r = {r:.3}");
             assert!(
-                r >= 0.95,
+                r >= bound,
                 "{unit} {mine} against the mirror's {other}: r = {r:.3}"
             );
         }
     }
     let (mut yaw, mut yaw_mirrored) = (vec![], vec![]);
-    for (p, m) in plain.iter().zip(&mirrored).skip(from) {
+    for (p, m) in plain.iter().zip(mirrored).skip(from) {
         if let (Some(gp), Some(gm)) = (&p.gaze, &m.gaze) {
             for k in 0..2 {
                 if let (Some(e), Some(f)) = (gp.eyes[k], gm.eyes[1 - k]) {
@@ -273,6 +278,33 @@ fn searched_both_ways_the_mirrored_clip_swaps_every_side() {
         "{} eyes: yaw against the mirrored eye's negated yaw r = {r:.3}",
         yaw.len()
     );
-    assert!(yaw.len() as u64 > SHORT, "eyes found in both clips");
-    assert!(r >= 0.95, "yaw swaps with the eyes: r = {r:.3}");
+    assert!(yaw.len() > plain.len() - from, "eyes found in both clips");
+    assert!(r >= bound, "yaw swaps with the eyes: r = {r:.3}");
+}
+
+#[test]
+fn tracked_as_by_default_the_mirrored_clip_swaps_every_side() {
+    // Every other frame searched on its mirror image, the last three searches mixed: the
+    // issue's bound, 0.95, for every per-side unit and the yaw. Searched on the frame
+    // alone, this fails: the brow lowerer's left side r = 0.53, the yaw 0.71.
+    let ((plain, a), (mirrored, b)) = std::thread::scope(|s| {
+        let a = s.spawn(|| track(false));
+        let b = s.spawn(|| track(true));
+        (a.join().unwrap(), b.join().unwrap())
+    });
+    assert_every_side_swaps(&plain, &mirrored, a.max(b), 0.95);
+}
+
+#[test]
+fn searched_both_ways_the_mirrored_clip_swaps_every_side_exactly() {
+    // The landmarks searched on the frame and its mirror image every frame: the mirrored
+    // clip's results are the mirror image of the plain one's (r 1.000; what is left is
+    // the frames the detector's scans found apart).
+    const SHORT: u64 = 400;
+    let ((plain, a), (mirrored, b)) = std::thread::scope(|s| {
+        let a = s.spawn(|| track_with(false, Search::BothWays, SHORT));
+        let b = s.spawn(|| track_with(true, Search::BothWays, SHORT));
+        (a.join().unwrap(), b.join().unwrap())
+    });
+    assert_every_side_swaps(&plain, &mirrored, a.max(b), 0.99);
 }

@@ -154,6 +154,35 @@ pub struct AsmFit {
     pub stages: usize,
 }
 
+impl AsmFit {
+    /// The mean of two fits of one face: points, per-point quality and confidence.
+    pub fn mean_with(&self, other: &AsmFit) -> AsmFit {
+        let half = |a: f64, b: f64| 0.5 * (a + b);
+        AsmFit {
+            points: (self.points.iter().zip(&other.points))
+                .map(|(p, q)| [half(p[0], q[0]), half(p[1], q[1])])
+                .collect(),
+            quality: (self.quality.iter().zip(&other.quality))
+                .map(|(&a, &b)| half(a, b))
+                .collect(),
+            confidence: half(self.confidence, other.confidence),
+            stages: self.stages,
+        }
+    }
+}
+
+/// A fit made on the mirror image of a frame `width` pixels wide, as it lies in the frame
+/// itself: points mirrored and both re-indexed, so point `i` is again the face's point `i`.
+fn mirrored_back(fit: AsmFit, width: f64) -> AsmFit {
+    AsmFit {
+        points: mirror_shape(&fit.points, width),
+        quality: (0..fit.quality.len())
+            .map(|i| fit.quality[MIRROR[i]])
+            .collect(),
+        ..fit
+    }
+}
+
 /// `a ∘ b`: first `b`, then `a`.
 pub(super) fn compose(a: &Similarity, b: &Similarity) -> Similarity {
     Similarity {
@@ -337,6 +366,31 @@ impl AsmModel {
         })
     }
 
+    /// [`Self::track_search`] on the mirror image of the frame from the mirror image of
+    /// `start`, mirrored back (points and per-point quality re-indexed). A mirrored
+    /// frame's result is exactly the mirror image of `track_search`'s on the frame itself,
+    /// so a tracker that alternates the two from frame to frame and gives the mean of the
+    /// last two sees both sides alike at the cost of one search a frame.
+    pub fn track_search_mirrored(
+        &self,
+        pyr: &ImagePyramid,
+        start: &[[f64; 2]],
+        first: usize,
+    ) -> AsmFit {
+        if self.symmetric {
+            return self.track_search(pyr, start, first);
+        }
+        let w = pyr.levels[0].width as f64;
+        let other = self.search_passes(
+            pyr.mirrored(),
+            &mirror_shape(start, w),
+            first,
+            TRACK_CNN_PASSES,
+            false,
+        );
+        mirrored_back(other, w)
+    }
+
     /// `search(pyr, start)`, and where [`Self::symmetric`] is set its mean with the same
     /// search on the mirrored pyramid from the mirrored start, mirrored back: for the
     /// mirror image `M` of a frame, `½(f(I) + M f(M I))` is exactly the mirror image of
@@ -353,21 +407,8 @@ impl AsmModel {
             return fit;
         }
         let w = pyr.levels[0].width as f64;
-        let other = search(pyr.mirrored(), &mirror_shape(start, w));
-        let back = mirror_shape(&other.points, w);
-        AsmFit {
-            points: fit
-                .points
-                .iter()
-                .zip(&back)
-                .map(|(p, q)| [0.5 * (p[0] + q[0]), 0.5 * (p[1] + q[1])])
-                .collect(),
-            quality: (0..fit.quality.len())
-                .map(|i| 0.5 * (fit.quality[i] + other.quality[MIRROR[i]]))
-                .collect(),
-            confidence: 0.5 * (fit.confidence + other.confidence),
-            stages: fit.stages,
-        }
+        let other = mirrored_back(search(pyr.mirrored(), &mirror_shape(start, w)), w);
+        fit.mean_with(&other)
     }
 
     fn search_passes(

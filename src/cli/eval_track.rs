@@ -50,6 +50,11 @@ pub struct EvalTrackArgs {
     /// exactly); the landmarks cost twice as much.
     #[arg(long)]
     pub symmetric: bool,
+    /// Search every tracked frame on the frame itself only: by default every other
+    /// frame is searched on its mirror image and each frame's points are the mix of the
+    /// last three searches, so that both sides of a face are read alike.
+    #[arg(long)]
+    pub no_mirror_alternation: bool,
 }
 
 /// Why `eval-track` failed.
@@ -75,7 +80,10 @@ pub fn run(args: &EvalTrackArgs, data: &DataDirs) -> Result<(), EvalTrackError> 
     let mut landmarker = FaceLandmarker::new(args.model.as_deref())?;
     landmarker.model.symmetric = args.symmetric;
     let fitter = CandideFitter::new(&model, FitSettings::new(&model));
-    let settings = TrackerSettings::new(!args.no_smoothing, args.calibrate);
+    let settings = TrackerSettings {
+        alternate_mirror: !args.no_mirror_alternation,
+        ..TrackerSettings::new(!args.no_smoothing, args.calibrate)
+    };
     let clips: Vec<(PathBuf, PathBuf)> = match (&args.input, &args.reference) {
         (Some(v), Some(r)) => vec![(v.clone(), r.clone())],
         _ => ["talking_cap12", "moving_capture5"]

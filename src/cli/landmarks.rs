@@ -253,6 +253,11 @@ pub fn run_eval(
                     "box_error_mean": b.mean,
                     "box_error_median": b.median,
                 })).collect::<Vec<_>>(),
+                "per_face": results.iter().map(|r| json!({
+                    "image": r.image.display().to_string(),
+                    "nme": r.nme,
+                    "box_error": r.box_error,
+                })).collect::<Vec<_>>(),
             })
         )?;
     } else {

@@ -67,6 +67,11 @@ pub struct TrackArgs {
     /// exactly); the landmarks cost twice as much.
     #[arg(long)]
     pub symmetric: bool,
+    /// Search every tracked frame on the frame itself only: by default every other
+    /// frame is searched on its mirror image and each frame's points are the mix of the
+    /// last three searches, so that both sides of a face are read alike.
+    #[arg(long)]
+    pub no_mirror_alternation: bool,
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
@@ -149,7 +154,10 @@ pub fn run(args: &TrackArgs, data: &DataDirs) -> Result<(), TrackCmdError> {
     let mut landmarker = FaceLandmarker::new(args.model.as_deref())?;
     landmarker.model.symmetric = args.symmetric;
     let fitter = CandideFitter::new(model, FitSettings::new(model));
-    let settings = TrackerSettings::new(!args.no_smoothing, args.calibrate);
+    let settings = TrackerSettings {
+        alternate_mirror: !args.no_mirror_alternation,
+        ..TrackerSettings::new(!args.no_smoothing, args.calibrate)
+    };
     let mut tracker = Tracker::new(&landmarker, &fitter, model.neutral_params(), settings);
     let mut outputs = Outputs::open(args, &scene)?;
     let bar = if args.quiet {

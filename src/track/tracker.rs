@@ -73,6 +73,11 @@ pub struct TrackerSettings {
     /// Calibrate the SUs on this many first tracked frames (0: no automatic calibration).
     /// Until calibrated, every frame fits its own SUs.
     pub calibrate_frames: usize,
+    /// Search every other tracked frame on the frame's mirror image and give the mean of
+    /// each frame's search and the last one's: neither landmark model is exactly
+    /// mirror-symmetric, and so the two sides of a face are read alike at one search a
+    /// frame (a mirrored video gives the mirrored units).
+    pub alternate_mirror: bool,
 }
 
 impl Default for TrackerSettings {
@@ -92,6 +97,7 @@ impl Default for TrackerSettings {
             smoothing: OneEuroSettings::landmarks(),
             smooth: true,
             calibrate_frames: 0,
+            alternate_mirror: true,
         }
     }
 }
@@ -106,6 +112,16 @@ impl TrackerSettings {
             ..TrackerSettings::default()
         }
     }
+}
+
+/// Whether two frames' points are too far apart to be one face moving: on average a third
+/// of the eye-corner distance or more.
+fn is_cut(points: &[[f64; 2]], last: &[[f64; 2]]) -> bool {
+    let moved = (points.iter().zip(last))
+        .map(|(p, q)| (p[0] - q[0]).hypot(p[1] - q[1]))
+        .sum::<f64>()
+        / points.len().max(1) as f64;
+    moved > crate::asm::eye_corner_distance(points) / 3.0
 }
 
 /// The largest resting eye closure calibration takes (either way): beyond it the
@@ -188,6 +204,11 @@ pub struct Tracker<'a> {
     /// Which whole-frame scan runs next.
     scan_slot: usize,
     since_verify: u32,
+    /// Whether the next tracked search runs on the mirrored frame.
+    mirror_next: bool,
+    /// The last two tracked frames' own searches (the last first), made on alternate sides
+    /// of the mirror.
+    recent: [Option<AsmFit>; 2],
 }
 
 /// Searches from the found shape's similarity after an acquisition: the fixed point a
@@ -264,6 +285,8 @@ impl<'a> Tracker<'a> {
             last_time: None,
             scan_slot: 0,
             since_verify: 0,
+            mirror_next: false,
+            recent: [None, None],
         }
     }
 
@@ -550,6 +573,9 @@ impl<'a> Tracker<'a> {
             }
             _ => self.scan(&mut images, &mut ms),
         };
+        if let (false, Some(f)) = (state == TrackState::Track, &found) {
+            self.restart_sides(&f.fit);
+        }
         let dt = self.since_last(timestamp);
         let mut result = self.follow(found, state, frame, timestamp, start, ms);
         if result.success {
@@ -678,7 +704,13 @@ impl<'a> Tracker<'a> {
         let t = Instant::now();
         let start = model.start_from_shape(prev);
         let first = self.settings.track_first_stage.min(model.stages.len());
-        let fit = model.track_search(&frame.pyr, &start, first);
+        let fit = if self.settings.alternate_mirror && self.mirror_next {
+            model.track_search_mirrored(&frame.pyr, &start, first)
+        } else {
+            model.track_search(&frame.pyr, &start, first)
+        };
+        self.mirror_next = !self.mirror_next;
+        let fit = self.with_other_side(fit);
         ms.landmarks += t.elapsed().as_secs_f64() * 1e3;
         let mut best = FoundFace {
             face_box: bounding_box(&fit.points),
@@ -700,6 +732,7 @@ impl<'a> Tracker<'a> {
                 if let Some(again) = self.search_boxes(frame, Some(&view), &boxes, 0, ms) {
                     if again.fit.confidence > best.fit.confidence {
                         best = again;
+                        self.restart_sides(&best.fit);
                     }
                 }
             }
@@ -708,6 +741,7 @@ impl<'a> Tracker<'a> {
             if let Some(again) = self.scan(frame, ms) {
                 if again.fit.confidence > best.fit.confidence {
                     best = again;
+                    self.restart_sides(&best.fit);
                     // A new face: its smoothing starts afresh.
                     self.filter.reset();
                     self.gaze_smoother.reset();
@@ -715,6 +749,48 @@ impl<'a> Tracker<'a> {
             }
         }
         Some(best)
+    }
+
+    /// This frame's search `r₀` with the last two, `r₁` and `r₂` (where alternating):
+    /// `¾ r₀ + ½ r₁ − ¼ r₂`. The two sides of the mirror weigh ½ each, so neither's own
+    /// asymmetry is left, and a face moving at a steady speed is where `r₀` puts it: a
+    /// plain mean of the last two lags half a frame behind a moving face. This frame's
+    /// own confidence, so that a face gone is seen at once. `r₀` alone after a cut, a new
+    /// face or a lost one.
+    fn with_other_side(&mut self, fit: AsmFit) -> AsmFit {
+        if !self.settings.alternate_mirror || self.landmarker.model.symmetric {
+            return fit;
+        }
+        let [r1, r2] = std::mem::take(&mut self.recent);
+        let r1 = r1.filter(|r1| !is_cut(&fit.points, &r1.points));
+        let r2 = r2.filter(|r2| r1.as_ref().is_some_and(|r1| !is_cut(&r1.points, &r2.points)));
+        let paired = match (&r1, &r2) {
+            (Some(r1), Some(r2)) => {
+                let mix = |a: f64, b: f64, c: f64| 0.75 * a + 0.5 * b - 0.25 * c;
+                AsmFit {
+                    points: (fit.points.iter().zip(&r1.points).zip(&r2.points))
+                        .map(|((p, q), r)| [mix(p[0], q[0], r[0]), mix(p[1], q[1], r[1])])
+                        .collect(),
+                    quality: fit.mean_with(r1).quality,
+                    ..fit.clone()
+                }
+            }
+            // Just after a face is found: no speed known yet.
+            (Some(r1), None) => AsmFit {
+                confidence: fit.confidence,
+                ..fit.mean_with(r1)
+            },
+            _ => fit.clone(),
+        };
+        self.recent = [Some(fit), r1];
+        paired
+    }
+
+    /// A face found afresh by a search from a detector's box (on the frame itself): the
+    /// next tracked search runs on the mirror image, to be paired with it.
+    fn restart_sides(&mut self, fit: &AsmFit) {
+        self.recent = [Some(fit.clone()), None];
+        self.mirror_next = true;
     }
 
     /// A frame without a face: hold the last pose, ease the AUs toward neutral.
@@ -726,6 +802,7 @@ impl<'a> Tracker<'a> {
             self.lost_frames += 1;
         }
         self.fitted = None;
+        self.recent = [None, None];
         self.filter.reset();
         self.gaze_smoother.reset();
         for a in self.held.au.iter_mut() {
@@ -746,18 +823,9 @@ impl<'a> Tracker<'a> {
             return points.to_vec();
         }
         let d = crate::asm::eye_corner_distance(points);
-        // A jump of a third of the eye-corner distance or more is a cut (or a new face):
-        // the output jumps with it rather than smearing across.
-        if let Some(last) = &self.reported {
-            let moved = points
-                .iter()
-                .zip(last)
-                .map(|(p, q)| (p[0] - q[0]).hypot(p[1] - q[1]))
-                .sum::<f64>()
-                / points.len() as f64;
-            if moved > d / 3.0 {
-                self.filter.reset();
-            }
+        // At a cut (or a new face) the output jumps rather than smearing across.
+        if self.reported.as_ref().is_some_and(|last| is_cut(points, last)) {
+            self.filter.reset();
         }
         let x: Vec<f64> = points.iter().flat_map(|p| [p[0], p[1]]).collect();
         let scale = vec![d; x.len()];
