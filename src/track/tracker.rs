@@ -763,7 +763,10 @@ impl<'a> Tracker<'a> {
         }
         let [r1, r2] = std::mem::take(&mut self.recent);
         let r1 = r1.filter(|r1| !is_cut(&fit.points, &r1.points));
-        let r2 = r2.filter(|r2| r1.as_ref().is_some_and(|r1| !is_cut(&r1.points, &r2.points)));
+        let r2 = r2.filter(|r2| {
+            r1.as_ref()
+                .is_some_and(|r1| !is_cut(&r1.points, &r2.points))
+        });
         let paired = match (&r1, &r2) {
             (Some(r1), Some(r2)) => {
                 let mix = |a: f64, b: f64, c: f64| 0.75 * a + 0.5 * b - 0.25 * c;
@@ -824,7 +827,11 @@ impl<'a> Tracker<'a> {
         }
         let d = crate::asm::eye_corner_distance(points);
         // At a cut (or a new face) the output jumps rather than smearing across.
-        if self.reported.as_ref().is_some_and(|last| is_cut(points, last)) {
+        if self
+            .reported
+            .as_ref()
+            .is_some_and(|last| is_cut(points, last))
+        {
             self.filter.reset();
         }
         let x: Vec<f64> = points.iter().flat_map(|p| [p[0], p[1]]).collect();
