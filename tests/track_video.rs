@@ -269,9 +269,10 @@ fn a_check_that_finds_the_tracked_face_leaves_its_points_where_they_are() {
             .map(|(p, q)| (p[0] - q[0]).hypot(p[1] - q[1]))
             .fold(0.0, f64::max)
     };
-    // Settled by frame 8 (steps of 10⁻⁵ pixel, rounding); a search from a check's box
+    // Settled by frame 10 (steps of 10⁻⁵ pixel, rounding; frame 8 with one search a
+    // frame, before the last three searches were mixed); a search from a check's box
     // lands a hundredth of a pixel and more away.
-    for i in 8..runs.len() {
+    for i in 10..runs.len() {
         assert!(
             step(i) < 1e-3,
             "frame {i} moved {:.5} px (checks on frames {checks:?})",
