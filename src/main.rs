@@ -72,6 +72,8 @@ enum Command {
     /// Train the landmark model (default: on faces68/train, into assets/asm68.bin).
     #[command(allow_negative_numbers = true)]
     TrainAsm(cli::landmarks::TrainArgs),
+    /// Train the eye-openness model that lets one eye close alone (default: on faces68/train, into assets/eyes68.bin).
+    TrainEyes(cli::train_eyes::TrainEyesArgs),
     /// Time one head frame (with and without MSAA) against an empty frame.
     #[command(allow_negative_numbers = true)]
     Bench(cli::bench::BenchArgs),
@@ -157,6 +159,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Track(args) => cli::track::run(&args, &data)?,
         Command::EvalTrack(args) => cli::eval_track::run(&args, &data)?,
         Command::TrainAsm(args) => cli::landmarks::run_train(&args, &data)?,
+        Command::TrainEyes(args) => cli::train_eyes::run(&args, &data)?,
     }
     Ok(())
 }

@@ -2,10 +2,10 @@
 //! rendered winking with one eye or looking aside, up or down. What the render shows is
 //! asserted — a wink hides that eye's iris and leaves the other's, a look moves both
 //! irises the way it says — and so is the tracker's reading of a look aside (each eye's
-//! yaw, through the detector, the landmarks, the fit and the iris finder). The rest it
-//! reads off the renders is reported (docs/gaze.md): the landmark model closes both eyes'
-//! points alike for a rendered wink, and a look up or down moves the painted iris 3 px,
-//! which the finder reads only weakly.
+//! yaw, through the detector, the landmarks, the fit and the iris finder), and of a wink
+//! (the winking side's "Eyes closed" rises, the other's stays, each eye's lids placed by
+//! the openness read from its own patch). A look up or down moves the painted iris 3 px,
+//! which the finder reads only weakly: reported, not asserted (docs/gaze.md).
 
 mod common;
 
@@ -132,7 +132,32 @@ fn a_wink_hides_its_own_iris_and_a_look_moves_both_irises_on_the_render() {
             s.closed[1] - neutral.closed[1],
             s.confidence
         );
+        // Read back: each eye's lids are placed by the openness its own patch shows, so
+        // the wink's side closes and the other stays open (the landmark model alone:
+        // +0.15 / +0.16 for a left wink).
+        let rise = [0, 1].map(|k| s.closed[k] - neutral.closed[k]);
+        let (own, other) = if shut == 1 {
+            (rise[0], rise[1])
+        } else {
+            (rise[1], rise[0])
+        };
+        assert!(
+            own > 0.3 && own - other > 0.2,
+            "{unit}: the fit's Eyes closed rose {own:+.3} on the wink's side, {other:+.3} on \
+             the other"
+        );
     }
+    // Both shut: both sides alike.
+    let both = seen(&[("Eyes closed", 1.0)], "both shut");
+    let rise = [0, 1].map(|k| both.closed[k] - neutral.closed[k]);
+    eprintln!(
+        "both shut: the fit's Eyes closed left {:+.3}, right {:+.3}",
+        rise[0], rise[1]
+    );
+    assert!(
+        rise.iter().all(|&r| r > 0.3) && (rise[0] - rise[1]).abs() < 0.1,
+        "both shut: the fit's Eyes closed rose {rise:+.3?}"
+    );
 
     // Looks: both eyes turned in the head by the gaze units.
     let look = |yaw: f32, pitch: f32, name: &str| {

@@ -55,6 +55,11 @@ pub struct EvalTrackArgs {
     /// last three searches, so that both sides of a face are read alike.
     #[arg(long)]
     pub no_mirror_alternation: bool,
+    /// Leave each eye's lids where the landmark model puts them: by default they are
+    /// placed by the eye's openness read from that eye's own patch, so one eye can close
+    /// alone.
+    #[arg(long)]
+    pub no_lid_reading: bool,
 }
 
 /// Why `eval-track` failed.
@@ -79,6 +84,9 @@ pub fn run(args: &EvalTrackArgs, data: &DataDirs) -> Result<(), EvalTrackError> 
     let model = CandideModel::load(&data.candide()?)?;
     let mut landmarker = FaceLandmarker::new(args.model.as_deref())?;
     landmarker.model.symmetric = args.symmetric;
+    if args.no_lid_reading {
+        landmarker.lids = None;
+    }
     let fitter = CandideFitter::new(&model, FitSettings::new(&model));
     let settings = TrackerSettings {
         alternate_mirror: !args.no_mirror_alternation,

@@ -49,6 +49,10 @@ pub struct EvalArgs {
     /// (exactly mirror-symmetric; the landmarks cost twice as much).
     #[arg(long)]
     pub symmetric: bool,
+    /// Leave each eye's lids where the landmark model puts them (by default they are
+    /// placed by the eye's openness read from that eye's own patch).
+    #[arg(long)]
+    pub no_lid_reading: bool,
     /// Print the results as one JSON object instead of a table.
     #[arg(long)]
     pub json: bool,
@@ -136,6 +140,8 @@ pub enum LandmarksCmdError {
     SomeFailed(#[from] facemirror::fileio::SomeFailed),
     #[error(transparent)]
     Outputs(#[from] facemirror::outputs::OutputError),
+    #[error(transparent)]
+    Write(#[from] facemirror::fileio::WriteError),
 }
 
 fn round3(v: f64) -> f64 {
@@ -210,6 +216,9 @@ pub fn run_eval(
 ) -> Result<(), LandmarksCmdError> {
     let mut lm = FaceLandmarker::new(args.model.as_deref())?;
     lm.model.symmetric = args.symmetric;
+    if args.no_lid_reading {
+        lm.lids = None;
+    }
     let dir = match &args.data {
         Some(d) => d.clone(),
         None => faces68_dir(data, "val")?,

@@ -12,6 +12,7 @@ pub mod live;
 pub mod render;
 pub mod track;
 pub mod track_out;
+pub mod train_eyes;
 pub mod view;
 
 use std::path::PathBuf;

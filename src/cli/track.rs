@@ -72,6 +72,11 @@ pub struct TrackArgs {
     /// last three searches, so that both sides of a face are read alike.
     #[arg(long)]
     pub no_mirror_alternation: bool,
+    /// Leave each eye's lids where the landmark model puts them: by default they are
+    /// placed by the eye's openness read from that eye's own patch, so one eye can close
+    /// alone.
+    #[arg(long)]
+    pub no_lid_reading: bool,
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
@@ -153,6 +158,9 @@ pub fn run(args: &TrackArgs, data: &DataDirs) -> Result<(), TrackCmdError> {
     let model = &scene.model;
     let mut landmarker = FaceLandmarker::new(args.model.as_deref())?;
     landmarker.model.symmetric = args.symmetric;
+    if args.no_lid_reading {
+        landmarker.lids = None;
+    }
     let fitter = CandideFitter::new(model, FitSettings::new(model));
     let settings = TrackerSettings {
         alternate_mirror: !args.no_mirror_alternation,

@@ -225,7 +225,7 @@ fn inside_image(gray: &GrayImage, p: [f64; 2]) -> bool {
 }
 
 /// The intensity at `p` (0-based pixel centres), bilinear, clamped at the border.
-fn bilinear(gray: &GrayImage, p: [f64; 2]) -> f32 {
+pub(super) fn bilinear(gray: &GrayImage, p: [f64; 2]) -> f32 {
     let (w, h) = (gray.width() as usize, gray.height() as usize);
     let x = p[0].clamp(0.0, w as f64 - 1.0);
     let y = p[1].clamp(0.0, h as f64 - 1.0);

@@ -6,6 +6,7 @@ use std::time::Instant;
 
 use image::{GrayImage, RgbImage};
 
+use super::lids::{EyeOpenness, READ_LIDS};
 use crate::asm::shape_roll;
 use crate::asm::{
     bounds, default_cnn_paths, default_model_paths, AsmFit, AsmModel, ImagePyramid, LandmarkCnn,
@@ -50,6 +51,10 @@ pub struct FaceLandmarker {
     /// finds some faces the Haar cascades miss (its boxes start from the first cascade's
     /// map; the search's confidence decides whether they are faces).
     pub fallback: Option<Cascade>,
+    /// Each eye's openness read from its own patch, which places its lids (see
+    /// [`EyeOpenness::place_lids`]): one eye can close alone. `None`: the landmark
+    /// model's lids as they are.
+    pub lids: Option<EyeOpenness>,
 }
 
 /// Loads the landmark model: with `path`, the model in that file — an ASM file alone (the
@@ -119,7 +124,16 @@ impl FaceLandmarker {
             chain,
             model,
             fallback,
+            lids: EyeOpenness::built_in(),
         })
+    }
+
+    /// `points` with each eye's lids placed by [`Self::lids`] (unchanged without it).
+    pub fn place_lids(&self, gray: &GrayImage, points: &[[f64; 2]]) -> Vec<[f64; 2]> {
+        match &self.lids {
+            Some(l) => l.place_lids(gray, points, READ_LIDS),
+            None => points.to_vec(),
+        }
     }
 
     /// Detects faces and places landmarks on each.
@@ -207,6 +221,11 @@ impl FaceLandmarker {
         if faces.is_empty() {
             faces.extend(weak);
         }
+        let t = Instant::now();
+        for f in faces.iter_mut() {
+            f.fit.points = self.place_lids(gray, &f.fit.points);
+        }
+        timed(1, t);
         ImageLandmarks {
             faces,
             detect_ms: times[0],

@@ -4,6 +4,7 @@
 mod gaze;
 mod iris;
 mod landmarker;
+mod lids;
 mod one_euro;
 mod tracker;
 mod wear;
@@ -17,6 +18,7 @@ pub use landmarker::{
     load_model, outline, rect_f64, FaceLandmarker, FaceLandmarks, ImageLandmarks, LandmarkerError,
     ACCEPT_CONFIDENCE, ROLLS, SETTLE_TURN_DEG,
 };
+pub use lids::{aspect_ratio, eye_features, with_aspect_ratio, EyeModelError, EyeOpenness};
 pub use one_euro::{OneEuroFilter, OneEuroSettings};
 pub use tracker::{FoundFace, StageTimes, TrackResult, TrackState, Tracker, TrackerSettings};
 pub use wear::{face_texture, fit_photo, texel_of};

@@ -576,6 +576,14 @@ impl<'a> Tracker<'a> {
         if let (false, Some(f)) = (state == TrackState::Track, &found) {
             self.restart_sides(&f.fit);
         }
+        // Each eye's lids as its own patch reads them (after the mix of searches, which
+        // holds the searches' own points).
+        let found = found.map(|mut f| {
+            let t = Instant::now();
+            f.fit.points = self.landmarker.place_lids(gray, &f.fit.points);
+            ms.landmarks += t.elapsed().as_secs_f64() * 1e3;
+            f
+        });
         let dt = self.since_last(timestamp);
         let mut result = self.follow(found, state, frame, timestamp, start, ms);
         if result.success {
