@@ -130,7 +130,9 @@ fn a_tilted_face_is_searched_again_turned_with_it_and_an_upright_one_once() {
     // The ridge stages alone: their descriptor grids turn with the box, so a face tilted
     // in an upright box needs the second, turned search.
     let asm = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/asm68.bin");
-    let ridge = FaceLandmarker::new(Some(&asm)).unwrap();
+    let mut ridge = FaceLandmarker::new(Some(&asm)).unwrap();
+    // The search's own points: the lids placed by the eyes' patches come after it.
+    ridge.lids = None;
     let (rgb, truth) = val_photo("helen_train_1063957157_1.jpg");
     // Upright: the search turns the shape less than the threshold, and its result stands.
     let found = ridge.run_rgb(&rgb);
@@ -236,12 +238,12 @@ fn confidence_ranks_bad_fits_below_good_ones_and_quality_bad_points_below_good_o
         files.len()
     );
 
-    // Fits under 0.04 against fits over 0.06: enough of each (109 and 26 with the
-    // committed model) that one face does not decide.
+    // Fits under 0.04 against fits over 0.06: enough of each (119 and 14 with the
+    // committed models) that one face does not decide.
     let good: Vec<f64> = found.iter().filter(|f| f.1 < 0.04).map(|f| f.0).collect();
     let bad: Vec<f64> = found.iter().filter(|f| f.1 > 0.06).map(|f| f.0).collect();
     assert!(
-        good.len() >= 80 && bad.len() >= 15,
+        good.len() >= 80 && bad.len() >= 12,
         "{} good, {} bad",
         good.len(),
         bad.len()
