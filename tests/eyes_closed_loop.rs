@@ -4,7 +4,8 @@
 //! irises the way it says — and so is the tracker's reading of a look aside (each eye's
 //! yaw, through the detector, the landmarks, the fit and the iris finder), and of a wink
 //! (the winking side's "Eyes closed" rises, the other's stays, each eye's lids placed by
-//! the openness read from its own patch). A look up or down moves the painted iris 3 px,
+//! the openness read from its own patch), and of one side's mouth corner or brow. A
+//! look up or down moves the painted iris 3 px,
 //! which the finder reads only weakly: reported, not asserted (docs/gaze.md).
 
 mod common;
@@ -24,6 +25,8 @@ use image::RgbImage;
 #[derive(Debug, Clone)]
 struct Seen {
     closed: [f32; 2],
+    /// Every fitted AU.
+    au: Vec<f32>,
     turn: [(f64, f64); 2],
     confidence: [f64; 2],
     blue: [(usize, [f64; 2]); 2],
@@ -106,6 +109,7 @@ fn a_wink_hides_its_own_iris_and_a_look_moves_both_irises_on_the_render() {
         let turn = |k: usize| gaze.eyes[k].map_or((f64::NAN, f64::NAN), |e| (e.yaw, e.pitch));
         let s = Seen {
             closed,
+            au: fit.au.clone(),
             turn: [turn(0), turn(1)],
             confidence: [0, 1].map(|k| gaze.eyes[k].map_or(0.0, |e| e.iris.confidence)),
             blue: boxes.map(|b| blue_in(&rgb, b)),
@@ -146,6 +150,32 @@ fn a_wink_hides_its_own_iris_and_a_look_moves_both_irises_on_the_render() {
             "{unit}: the fit's Eyes closed rose {own:+.3} on the wink's side, {other:+.3} on \
              the other"
         );
+    }
+    // One side's mouth corner and brow: read on that side (the per-side units the fit
+    // drives). Measured: Lip stretcher left +0.28 / +0.08 (that side / the other), right
+    // +0.22 / +0.06, Outer brow raiser left +0.45 / +0.05, right +0.51 / +0.10. Reported,
+    // not asserted: Brow lowerer left +0.15 / +0.21 and Upper lip raiser left +0.12 /
+    // +0.08, which the landmarks move on both sides alike.
+    for (unit, asserted) in [
+        ("Lip stretcher", true),
+        ("Outer brow raiser", true),
+        ("Brow lowerer", false),
+        ("Upper lip raiser", false),
+    ] {
+        for (side, other) in [("left", "right"), ("right", "left")] {
+            let name = format!("{unit} {side}");
+            let s = seen(&[(&name, 1.0)], &name);
+            let at = |n: String| model.au_index(&n).unwrap();
+            let rise = |n: String| s.au[at(n.clone())] - neutral.au[at(n)];
+            let (own, theirs) = (rise(name.clone()), rise(format!("{unit} {other}")));
+            eprintln!("{name}: the fit's {unit} {side} {own:+.3}, {other} {theirs:+.3}");
+            if asserted {
+                assert!(
+                    own > 0.15 && own - theirs > 0.1,
+                    "{name}: read {own:+.3} on its side, {theirs:+.3} on the other"
+                );
+            }
+        }
     }
     // Both shut: both sides alike.
     let both = seen(&[("Eyes closed", 1.0)], "both shut");
