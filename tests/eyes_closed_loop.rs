@@ -154,8 +154,9 @@ fn a_wink_hides_its_own_iris_and_a_look_moves_both_irises_on_the_render() {
     // One side's mouth corner and brow: read on that side (the per-side units the fit
     // drives). Measured: Lip stretcher left +0.28 / +0.08 (that side / the other), right
     // +0.22 / +0.06, Outer brow raiser left +0.45 / +0.05, right +0.51 / +0.10. Reported,
-    // not asserted: Brow lowerer left +0.15 / +0.21 and Upper lip raiser left +0.12 /
-    // +0.08, which the landmarks move on both sides alike.
+    // not asserted: Brow lowerer left +0.15 / +0.21 (the landmarks lower that brow twice
+    // as far, but the fit gives half of it to a negative outer brow raiser) and Upper lip
+    // raiser left +0.12 / +0.08.
     for (unit, asserted) in [
         ("Lip stretcher", true),
         ("Outer brow raiser", true),
