@@ -137,8 +137,8 @@ fn a_wink_hides_its_own_iris_and_a_look_moves_both_irises_on_the_render() {
             s.confidence
         );
         // Read back: each eye's lids are placed by the openness its own patch shows, so
-        // the wink's side closes and the other stays open (the landmark model alone:
-        // +0.15 / +0.16 for a left wink).
+        // the wink's side closes and the other stays open (+0.46 / +0.08; the landmark
+        // model alone: +0.15 / +0.16 for a left wink).
         let rise = [0, 1].map(|k| s.closed[k] - neutral.closed[k]);
         let (own, other) = if shut == 1 {
             (rise[0], rise[1])

@@ -137,7 +137,7 @@ fn the_talking_clip_with_held_sus_moves_brows_and_each_eye() {
         "brow raisers ~ brow height r = {:.2}",
         c.brows_r
     );
-    // The bound: each eye's lids placed by its own patch's reading give 0.74 /
+    // The bound: each eye's lids placed by its own patch's reading give 0.73 /
     // 0.74 (the landmark model's lids alone 0.69–0.70).
     for (side, r) in ["left", "right"].iter().zip(c.eye_sides_r) {
         assert!(

@@ -36,9 +36,10 @@ const PER_WIDTH: f64 = 24.0;
 pub const FEATURES: usize = 3 * ALONG * ACROSS;
 
 /// How much of each eye's aspect ratio is the patch's reading rather than the landmarks'
-/// (`tracks` and photos): on the talking clip each eye's ratio follows dlib's at r 0.70 /
-/// 0.73 from the landmarks, 0.78 / 0.76 from the patch, 0.79 / 0.77 from this mix.
-pub const READ_LIDS: f64 = 0.7;
+/// (tracking and photos): all of it. Mixed 0.3 / 0.7 with the landmarks', the tracked
+/// units followed dlib's eyes as well (talking clip 0.74 / 0.74 per side against 0.73 /
+/// 0.74) but a rendered wink closed its side less (+0.37 against +0.46).
+pub const READ_LIDS: f64 = 1.0;
 
 /// The file's first bytes.
 const MAGIC: &[u8; 8] = b"FMEYES01";
