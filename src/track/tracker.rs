@@ -73,10 +73,10 @@ pub struct TrackerSettings {
     /// Calibrate the SUs on this many first tracked frames (0: no automatic calibration).
     /// Until calibrated, every frame fits its own SUs.
     pub calibrate_frames: usize,
-    /// Search every other tracked frame on the frame's mirror image and give the mean of
-    /// each frame's search and the last one's: neither landmark model is exactly
-    /// mirror-symmetric, and so the two sides of a face are read alike at one search a
-    /// frame (a mirrored video gives the mirrored units).
+    /// Search every other tracked frame on the frame's mirror image and mix each frame's
+    /// search with the last two (`Tracker::with_other_side`): neither landmark model is
+    /// exactly mirror-symmetric, and so the two sides of a face are read alike at one
+    /// search a frame (a mirrored video gives the mirrored units).
     pub alternate_mirror: bool,
 }
 
