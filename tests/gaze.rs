@@ -7,7 +7,7 @@ mod common;
 use facemirror::capture::open_input;
 use facemirror::detect::to_gray;
 use facemirror::fit::{CandideFitter, FitSettings};
-use facemirror::track::{FaceLandmarker, TrackResult, Tracker, TrackerSettings};
+use facemirror::track::{EyeGaze, FaceLandmarker, TrackResult, Tracker, TrackerSettings};
 use serde_json::Value;
 
 /// Frames of the talking clip tracked here (the first 25 s; enough for both measures).
@@ -15,8 +15,42 @@ const FRAMES: u64 = 600;
 
 /// The clip's results, and the first frame after the calibration (the SUs and the resting
 /// gaze learnt) ended.
-fn track(flip: bool) -> (Vec<TrackResult>, usize) {
-    track_with(flip, Search::Alternating, FRAMES)
+type Tracked = (Vec<TrackResult>, usize);
+
+/// The clip and its mirror image tracked by default over the first [`FRAMES`] frames:
+/// once, for every test of this file that reads them.
+fn by_default() -> &'static [Tracked; 2] {
+    static BOTH: std::sync::OnceLock<[Tracked; 2]> = std::sync::OnceLock::new();
+    BOTH.get_or_init(|| track_both(Search::Alternating, FRAMES))
+}
+
+/// The clip and its mirror image tracked side by side as `search` says.
+fn track_both(search: Search, frames: u64) -> [Tracked; 2] {
+    std::thread::scope(|s| {
+        let a = s.spawn(|| track_with(false, search, frames));
+        let b = s.spawn(|| track_with(true, search, frames));
+        [a.join().unwrap(), b.join().unwrap()]
+    })
+}
+
+/// Each eye of the plain clip with its twin in the mirrored one (eye `k` with the
+/// mirror's eye `1 − k`), from frame `from` on, where both were found.
+fn mirrored_eye_pairs(
+    plain: &[TrackResult],
+    mirrored: &[TrackResult],
+    from: usize,
+) -> Vec<(EyeGaze, EyeGaze)> {
+    let mut pairs = Vec::new();
+    for (p, m) in plain.iter().zip(mirrored).skip(from) {
+        if let (Some(gp), Some(gm)) = (&p.gaze, &m.gaze) {
+            for k in 0..2 {
+                if let (Some(a), Some(b)) = (gp.eyes[k], gm.eyes[1 - k]) {
+                    pairs.push((a, b));
+                }
+            }
+        }
+    }
+    pairs
 }
 
 /// How the tracker searches the landmarks on each frame.
@@ -29,7 +63,7 @@ enum Search {
 }
 
 /// [`track`] over the first `frames` frames, the landmarks searched as `search` says.
-fn track_with(flip: bool, search: Search, frames: u64) -> (Vec<TrackResult>, usize) {
+fn track_with(flip: bool, search: Search, frames: u64) -> Tracked {
     let model = common::model();
     let mut lm = FaceLandmarker::new(None).unwrap();
     lm.model.symmetric = search == Search::BothWays;
@@ -107,7 +141,8 @@ fn median(mut v: Vec<f64>) -> f64 {
 #[test]
 fn irises_lie_where_mediapipe_finds_them_the_eyes_turn_as_its_irises_do_and_rest_where_calibrated()
 {
-    let (ours, calibrated) = track(false);
+    let (ours, calibrated) = &by_default()[0];
+    let calibrated = *calibrated;
     let reference = mediapipe();
     let (mut errors, mut yaw, mut offset, mut confident, mut found) =
         (vec![], vec![], vec![], 0, 0);
@@ -184,31 +219,18 @@ fn irises_lie_where_mediapipe_finds_them_the_eyes_turn_as_its_irises_do_and_rest
 
 #[test]
 fn the_mirrored_clip_swaps_the_eyes_and_turns_them_the_other_way() {
-    let ((plain, a), (mirrored, b)) = std::thread::scope(|s| {
-        let a = s.spawn(|| track(false));
-        let b = s.spawn(|| track(true));
-        (a.join().unwrap(), b.join().unwrap())
-    });
+    let [(plain, a), (mirrored, b)] = by_default();
     let width = 400.0;
     let (mut iris_gap, mut yaw, mut yaw_mirrored, mut pitch, mut pitch_mirrored) =
         (vec![], vec![], vec![], vec![], vec![]);
     // Once both runs have learnt their resting gaze (each its own: the step at
     // calibration is not a mirror image of the other's).
-    for (p, m) in plain.iter().zip(&mirrored).skip(a.max(b)) {
-        let (Some(gp), Some(gm)) = (&p.gaze, &m.gaze) else {
-            continue;
-        };
-        for k in 0..2 {
-            // Eye 0 of the plain clip is eye 1 of the mirrored one.
-            let (Some(a), Some(b)) = (gp.eyes[k], gm.eyes[1 - k]) else {
-                continue;
-            };
-            iris_gap.push((a.iris.centre[0] - (width - 1.0 - b.iris.centre[0])).abs());
-            yaw.push(a.yaw);
-            yaw_mirrored.push(-b.yaw);
-            pitch.push(a.pitch);
-            pitch_mirrored.push(b.pitch);
-        }
+    for (a, b) in mirrored_eye_pairs(plain, mirrored, *a.max(b)) {
+        iris_gap.push((a.iris.centre[0] - (width - 1.0 - b.iris.centre[0])).abs());
+        yaw.push(a.yaw);
+        yaw_mirrored.push(-b.yaw);
+        pitch.push(a.pitch);
+        pitch_mirrored.push(b.pitch);
     }
     let gap = median(iris_gap);
     let (ry, rp) = (
@@ -262,17 +284,10 @@ fn assert_every_side_swaps(
             );
         }
     }
-    let (mut yaw, mut yaw_mirrored) = (vec![], vec![]);
-    for (p, m) in plain.iter().zip(mirrored).skip(from) {
-        if let (Some(gp), Some(gm)) = (&p.gaze, &m.gaze) {
-            for k in 0..2 {
-                if let (Some(e), Some(f)) = (gp.eyes[k], gm.eyes[1 - k]) {
-                    yaw.push(e.yaw);
-                    yaw_mirrored.push(-f.yaw);
-                }
-            }
-        }
-    }
+    let (yaw, yaw_mirrored): (Vec<f64>, Vec<f64>) = mirrored_eye_pairs(plain, mirrored, from)
+        .iter()
+        .map(|(e, f)| (e.yaw, -f.yaw))
+        .unzip();
     let r = common::correlation(&yaw, &yaw_mirrored);
     eprintln!(
         "{} eyes: yaw against the mirrored eye's negated yaw r = {r:.3}",
@@ -286,13 +301,9 @@ fn assert_every_side_swaps(
 fn tracked_as_by_default_the_mirrored_clip_swaps_every_side() {
     // Every other frame searched on its mirror image, the last three searches mixed: the
     // issue's bound, 0.95, for every per-side unit and the yaw. Searched on the frame
-    // alone, this fails: the brow lowerer's left side r = 0.53, the yaw 0.71.
-    let ((plain, a), (mirrored, b)) = std::thread::scope(|s| {
-        let a = s.spawn(|| track(false));
-        let b = s.spawn(|| track(true));
-        (a.join().unwrap(), b.join().unwrap())
-    });
-    assert_every_side_swaps(&plain, &mirrored, a.max(b), 0.95);
+    // alone, this fails: the brow lowerer's left side r = 0.73 (0.53 re-encoded).
+    let [(plain, a), (mirrored, b)] = by_default();
+    assert_every_side_swaps(plain, mirrored, *a.max(b), 0.95);
 }
 
 #[test]
@@ -301,10 +312,6 @@ fn searched_both_ways_the_mirrored_clip_swaps_every_side_exactly() {
     // clip's results are the mirror image of the plain one's (r 1.000; what is left is
     // the frames the detector's scans found apart).
     const SHORT: u64 = 400;
-    let ((plain, a), (mirrored, b)) = std::thread::scope(|s| {
-        let a = s.spawn(|| track_with(false, Search::BothWays, SHORT));
-        let b = s.spawn(|| track_with(true, Search::BothWays, SHORT));
-        (a.join().unwrap(), b.join().unwrap())
-    });
+    let [(plain, a), (mirrored, b)] = track_both(Search::BothWays, SHORT);
     assert_every_side_swaps(&plain, &mirrored, a.max(b), 0.99);
 }

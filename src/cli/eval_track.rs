@@ -14,7 +14,6 @@ use facemirror::eval::{
     eval_clip, eval_sequence, val_photos, ClipReport, SequenceReport, TrialError,
 };
 use facemirror::fit::{CandideFitter, FitSettings};
-use facemirror::track::{FaceLandmarker, TrackerSettings};
 
 #[derive(Debug, Clone, clap::Args)]
 pub struct EvalTrackArgs {
@@ -41,25 +40,8 @@ pub struct EvalTrackArgs {
     /// as the window and `track` do (0: every frame fits its own SUs).
     #[arg(long, value_name = "N", default_value_t = 20)]
     pub calibrate: usize,
-    /// Landmark model: a network file (in front of the default ASM) or an ASM file alone
-    /// (default: assets/cnn68.bin in front of assets/asm68.bin).
-    #[arg(long, value_name = "FILE")]
-    pub model: Option<PathBuf>,
-    /// Search the landmarks on the frame and on its mirror image and give the mean, so a
-    /// mirrored face gives exactly the mirrored result (left and right units swap
-    /// exactly); the landmarks cost twice as much.
-    #[arg(long)]
-    pub symmetric: bool,
-    /// Search every tracked frame on the frame itself only: by default every other
-    /// frame is searched on its mirror image and each frame's points are the mix of the
-    /// last three searches, so that both sides of a face are read alike.
-    #[arg(long)]
-    pub no_mirror_alternation: bool,
-    /// Leave each eye's lids where the landmark model puts them: by default they are
-    /// placed by the eye's openness read from that eye's own patch, so one eye can close
-    /// alone.
-    #[arg(long)]
-    pub no_lid_reading: bool,
+    #[command(flatten)]
+    pub search: crate::cli::SearchArgs,
 }
 
 /// Why `eval-track` failed.
@@ -82,16 +64,9 @@ pub enum EvalTrackError {
 /// `facemirror eval-track`.
 pub fn run(args: &EvalTrackArgs, data: &DataDirs) -> Result<(), EvalTrackError> {
     let model = CandideModel::load(&data.candide()?)?;
-    let mut landmarker = FaceLandmarker::new(args.model.as_deref())?;
-    landmarker.model.symmetric = args.symmetric;
-    if args.no_lid_reading {
-        landmarker.lids = None;
-    }
+    let landmarker = args.search.landmarker()?;
     let fitter = CandideFitter::new(&model, FitSettings::new(&model));
-    let settings = TrackerSettings {
-        alternate_mirror: !args.no_mirror_alternation,
-        ..TrackerSettings::new(!args.no_smoothing, args.calibrate)
-    };
+    let settings = args.search.settings(!args.no_smoothing, args.calibrate);
     let clips: Vec<(PathBuf, PathBuf)> = match (&args.input, &args.reference) {
         (Some(v), Some(r)) => vec![(v.clone(), r.clone())],
         _ => ["talking_cap12", "moving_capture5"]

@@ -316,6 +316,24 @@ pub fn run_eval(
     Ok(())
 }
 
+/// A trainer's `--out`, checked before minutes of training: its folder is made, then the
+/// file must be writable (held until the model is written).
+pub fn check_model_output(
+    out: &std::path::Path,
+) -> Result<facemirror::outputs::CheckedOutputs, LandmarksCmdError> {
+    if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
+        facemirror::fileio::create_folder(parent)?;
+    }
+    Ok(facemirror::outputs::OutputPlan::default()
+        .file(
+            "--out",
+            out,
+            &[],
+            facemirror::outputs::Special::WriteThrough,
+        )
+        .check()?)
+}
+
 /// `facemirror train-asm`.
 pub fn run_train(
     args: &TrainArgs,
@@ -325,19 +343,7 @@ pub fn run_train(
         Some(d) => d.clone(),
         None => faces68_dir(data, "train")?,
     };
-    // Checked before minutes of training: the model's folder is made, then the file
-    // must be writable.
-    if let Some(parent) = args.out.parent().filter(|p| !p.as_os_str().is_empty()) {
-        facemirror::fileio::create_folder(parent)?;
-    }
-    let _outputs = facemirror::outputs::OutputPlan::default()
-        .file(
-            "--out",
-            &args.out,
-            &[],
-            facemirror::outputs::Special::WriteThrough,
-        )
-        .check()?;
+    let _outputs = check_model_output(&args.out)?;
     let mut files = annotated_images(&dir)?;
     if let Some(n) = args.limit {
         files.truncate(n);

@@ -191,6 +191,53 @@ pub struct LookArgs {
     pub subdivision: SubdivisionArgs,
 }
 
+/// How `track` and `eval-track` place the landmarks: the model, and how it searches.
+#[derive(Debug, Clone, Args)]
+pub struct SearchArgs {
+    /// Landmark model: a network file (in front of the default ASM) or an ASM file alone
+    /// (default: assets/cnn68.bin in front of assets/asm68.bin).
+    #[arg(long, value_name = "FILE")]
+    pub model: Option<PathBuf>,
+    /// Search the landmarks on the frame and on its mirror image and give the mean, so a
+    /// mirrored face gives exactly the mirrored result (left and right units swap
+    /// exactly); the landmarks cost twice as much.
+    #[arg(long)]
+    pub symmetric: bool,
+    /// Search every tracked frame on the frame itself only: by default every other
+    /// frame is searched on its mirror image and each frame's points are the mix of the
+    /// last three searches, so that both sides of a face are read alike.
+    #[arg(long)]
+    pub no_mirror_alternation: bool,
+    /// Leave each eye's lids where the landmark model puts them: by default they are
+    /// placed by the eye's openness read from that eye's own patch, so one eye can close
+    /// alone.
+    #[arg(long)]
+    pub no_lid_reading: bool,
+}
+
+impl SearchArgs {
+    /// The detector chain and landmark model, searching as asked.
+    pub fn landmarker(
+        &self,
+    ) -> Result<facemirror::track::FaceLandmarker, facemirror::track::LandmarkerError> {
+        let mut landmarker = facemirror::track::FaceLandmarker::new(self.model.as_deref())?;
+        landmarker.model.symmetric = self.symmetric;
+        if self.no_lid_reading {
+            landmarker.lids = None;
+        }
+        Ok(landmarker)
+    }
+
+    /// The tracker's settings for a run that smooths the points or not and calibrates on
+    /// `calibrate` frames.
+    pub fn settings(&self, smooth: bool, calibrate: usize) -> facemirror::track::TrackerSettings {
+        facemirror::track::TrackerSettings {
+            alternate_mirror: !self.no_mirror_alternation,
+            ..facemirror::track::TrackerSettings::new(smooth, calibrate)
+        }
+    }
+}
+
 /// How smooth the head is drawn or exported (`render`, `view`, `live`, the exports,
 /// `track`'s renders).
 #[derive(Debug, Clone, Copy, Args, Default)]

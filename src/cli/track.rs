@@ -14,7 +14,7 @@ use facemirror::detect::to_gray;
 use facemirror::fit::{CandideFitter, FitSettings};
 use facemirror::outputs::{OutputPlan, Special};
 use facemirror::scene::HeadScene;
-use facemirror::track::{FaceLandmarker, Tracker, TrackerSettings};
+use facemirror::track::Tracker;
 
 use super::track_out::{Finished, FrameDone, Outputs};
 
@@ -58,25 +58,8 @@ pub struct TrackArgs {
     pub gltf: Option<PathBuf>,
     #[command(flatten)]
     pub subdivision: crate::cli::SubdivisionArgs,
-    /// Landmark model: a network file (in front of the default ASM) or an ASM file alone
-    /// (default: assets/cnn68.bin in front of assets/asm68.bin).
-    #[arg(long, value_name = "FILE")]
-    pub model: Option<PathBuf>,
-    /// Search the landmarks on the frame and on its mirror image and give the mean, so a
-    /// mirrored face gives exactly the mirrored result (left and right units swap
-    /// exactly); the landmarks cost twice as much.
-    #[arg(long)]
-    pub symmetric: bool,
-    /// Search every tracked frame on the frame itself only: by default every other
-    /// frame is searched on its mirror image and each frame's points are the mix of the
-    /// last three searches, so that both sides of a face are read alike.
-    #[arg(long)]
-    pub no_mirror_alternation: bool,
-    /// Leave each eye's lids where the landmark model puts them: by default they are
-    /// placed by the eye's openness read from that eye's own patch, so one eye can close
-    /// alone.
-    #[arg(long)]
-    pub no_lid_reading: bool,
+    #[command(flatten)]
+    pub search: crate::cli::SearchArgs,
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
@@ -156,16 +139,9 @@ pub fn run(args: &TrackArgs, data: &DataDirs) -> Result<(), TrackCmdError> {
         scene = scene.subdivided(args.subdivision.levels());
     }
     let model = &scene.model;
-    let mut landmarker = FaceLandmarker::new(args.model.as_deref())?;
-    landmarker.model.symmetric = args.symmetric;
-    if args.no_lid_reading {
-        landmarker.lids = None;
-    }
+    let landmarker = args.search.landmarker()?;
     let fitter = CandideFitter::new(model, FitSettings::new(model));
-    let settings = TrackerSettings {
-        alternate_mirror: !args.no_mirror_alternation,
-        ..TrackerSettings::new(!args.no_smoothing, args.calibrate)
-    };
+    let settings = args.search.settings(!args.no_smoothing, args.calibrate);
     let mut tracker = Tracker::new(&landmarker, &fitter, model.neutral_params(), settings);
     let mut outputs = Outputs::open(args, &scene)?;
     let bar = if args.quiet {
@@ -327,7 +303,7 @@ fn check_outputs(args: &TrackArgs) -> Result<facemirror::outputs::CheckedOutputs
     }
     let mut plan = OutputPlan::default();
     plan.input(&args.input);
-    if let Some(m) = &args.model {
+    if let Some(m) = &args.search.model {
         plan.input(m);
     }
     if let Some(p) = &args.out {

@@ -7,12 +7,12 @@ use rayon::prelude::*;
 
 use facemirror::asm::read_pts;
 use facemirror::detect::to_gray;
-use facemirror::eval::{annotated_images, faces68_dir, LandmarkEvalError};
+use facemirror::eval::{annotated_images, faces68_dir, pearson, LandmarkEvalError};
 use facemirror::imageio::load_rgb;
 use facemirror::noise::Gaussian;
 use facemirror::track::{aspect_ratio, eye_features, EyeOpenness};
 
-use super::landmarks::LandmarksCmdError;
+use super::landmarks::{check_model_output, LandmarksCmdError};
 
 #[derive(clap::Args, Debug)]
 pub struct TrainEyesArgs {
@@ -80,15 +80,6 @@ fn all_examples(
     Ok(per_file.into_iter().flatten().collect())
 }
 
-fn correlation(a: &[f64], b: &[f64]) -> f64 {
-    let n = a.len().max(1) as f64;
-    let (ma, mb) = (a.iter().sum::<f64>() / n, b.iter().sum::<f64>() / n);
-    let cov: f64 = a.iter().zip(b).map(|(x, y)| (x - ma) * (y - mb)).sum();
-    let va: f64 = a.iter().map(|x| (x - ma).powi(2)).sum();
-    let vb: f64 = b.iter().map(|y| (y - mb).powi(2)).sum();
-    cov / (va * vb).sqrt().max(1e-12)
-}
-
 /// `facemirror train-eyes`.
 pub fn run(
     args: &TrainEyesArgs,
@@ -102,17 +93,7 @@ pub fn run(
         Some(d) => d.clone(),
         None => faces68_dir(data, "val")?,
     };
-    if let Some(parent) = args.out.parent().filter(|p| !p.as_os_str().is_empty()) {
-        facemirror::fileio::create_folder(parent)?;
-    }
-    let _outputs = facemirror::outputs::OutputPlan::default()
-        .file(
-            "--out",
-            &args.out,
-            &[],
-            facemirror::outputs::Special::WriteThrough,
-        )
-        .check()?;
+    let _outputs = check_model_output(&args.out)?;
     let train = all_examples(&annotated_images(&train_dir)?, true)?;
     let model = EyeOpenness::train(&train, args.alpha);
     let val = all_examples(&annotated_images(&val_dir)?, false)?;
@@ -142,7 +123,7 @@ pub fn run(
         train.len(),
         val.len(),
         val_dir.display(),
-        correlation(&read, &truth),
+        pearson(&read, &truth),
         rmse
     );
     Ok(())

@@ -143,7 +143,12 @@ impl EyeOpenness {
     /// The aspect ratio of eye `e` (0: iBUG 36–41, 1: 42–47) of the 68 `points`, read
     /// from the image; `None` where the eye has no width or its centre is off the image.
     pub fn openness(&self, gray: &GrayImage, points: &[[f64; 2]], e: usize) -> Option<f64> {
-        let f = eye_features(gray, &eye_points(points, e)?, e == 1)?;
+        self.read(gray, &eye_points(points, e)?, e)
+    }
+
+    /// The aspect ratio read for eye `e` whose six points are `eye`.
+    fn read(&self, gray: &GrayImage, eye: &[[f64; 2]; 6], e: usize) -> Option<f64> {
+        let f = eye_features(gray, eye, e == 1)?;
         let mut out = [0f32];
         self.ridge.predict(&f, &mut out);
         Some(out[0] as f64)
@@ -155,7 +160,8 @@ impl EyeOpenness {
     pub fn place_lids(&self, gray: &GrayImage, points: &[[f64; 2]], weight: f64) -> Vec<[f64; 2]> {
         let mut out = points.to_vec();
         for e in 0..2 {
-            let (Some(read), Some(eye)) = (self.openness(gray, points, e), eye_points(points, e))
+            let Some((eye, read)) =
+                eye_points(points, e).and_then(|eye| Some((eye, self.read(gray, &eye, e)?)))
             else {
                 continue;
             };
