@@ -33,17 +33,26 @@ fn rust_inference_gives_the_points_pytorch_gave() {
 }
 
 #[test]
-fn the_cell_head_network_gives_the_points_pytorch_gave() {
-    // The cell-head network measured at stop 35 (docs/landmarks.md), kept for `--model`:
-    // its decode (best cell and neighbours, sigmoid weights) is PyTorch's.
+fn the_committed_network_reads_its_points_from_cells() {
+    // The default since stop 40 (docs/landmarks.md): the cell head, each point decoded from
+    // the cells around its best one.
+    assert_eq!(
+        network().layers.last().unwrap().kind,
+        facemirror::asm::LayerKind::PointCells
+    );
+}
+
+#[test]
+fn the_linear_head_network_gives_the_points_pytorch_gave() {
+    // The default until stop 40, kept for `--model assets/cnn68_linear.bin`.
     let net =
-        LandmarkCnn::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/cnn68_cells.bin"))
+        LandmarkCnn::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/cnn68_linear.bin"))
             .unwrap();
     assert_eq!(
         net.layers.last().unwrap().kind,
-        facemirror::asm::LayerKind::PointCells
+        facemirror::asm::LayerKind::Linear
     );
-    pytorch_parity(&net, "tests/data/cnn_cells_reference.json");
+    pytorch_parity(&net, "tests/data/cnn_linear_reference.json");
 }
 
 fn pytorch_parity(net: &LandmarkCnn, reference: &str) {

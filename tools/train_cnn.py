@@ -5,14 +5,19 @@ Install once (not needed to build or run facemirror):
 
     pip install torch numpy pillow tqdm
 
-Run from the repository root:
+Run from the repository root (the committed network: 71 minutes on one thread):
 
-    python3 tools/train_cnn.py --out assets/cnn68.bin
+    python3 tools/train_cnn.py --threads 1 --out assets/cnn68.bin
 
 The network sees a 112 x 112 grey crop of the face, placed by a similarity from the
 mean shape (the face's position, size and roll, as a detector box or the last frame's
-points give it) and standardised to zero mean and unit variance; it regresses the 68
-points' offsets from the mean shape in the crop. Crops are sampled exactly as facemirror
+points give it) and standardised to zero mean and unit variance. By default its head
+gives each point a score and an (x, y) offset in every cell of the 7 x 7 feature map
+(`--head heatmap`, network file version 2), and the point is what the cells around the
+best one say (`heat_decode`); `--head regress` regresses the 68 points' offsets from the
+mean shape with one linear layer (version 1: `assets/cnn68_linear.bin`, made with
+`--head regress --extra 0 --epochs 85 --reference tests/data/cnn_linear_reference.json`).
+Crops are sampled exactly as facemirror
 samples them at run time (`src/asm/cnn.rs`): from a pyramid of 2 x 2 box halvings, at the
 level where one crop pixel is one to two level pixels, bilinear, clamped at the border.
 
@@ -23,10 +28,8 @@ faces68/val is kept for choosing. Everything is seeded: the same command gives
 the same weights file on the same machine and library versions.
 
 Variants measured (docs/landmarks.md): `--extra N` more 3 x 3 layers at the last size,
-`--width F` every layer's channels times F, `--head heatmap` the cell head (a score and
-an offset per point and cell of the 7 x 7 feature map, network file version 2) in place
-of the linear layer. `--init FILE` fine-tunes an exported network (its batch norms, folded
-on export, stay frozen); `--wink P` closes one eye by a warp on a share P of the crops
+`--width F` every layer's channels times F. `--init FILE` fine-tunes an exported
+network (its batch norms, folded on export, stay frozen); `--wink P` closes one eye by a warp on a share P of the crops
 (both on 0.3 P): the lid painted shut in the skin's shade with a lash line where the lids
 meet, the lid points moved with it; `--eye-weight W` weighs the eyes' points W times.
 """
@@ -166,6 +169,10 @@ def aflw_is_val(stem):
 GRID = 7  # the points head's cells a side (the last feature map)
 CELL = CROP / GRID  # crop pixels a cell
 CENTRES = (np.arange(GRID) + 0.5) * CELL - 0.5  # cell centres, crop pixel coordinates
+# A cell's say in the decoded point is its score less this: the cells that reach it lie
+# within about 1.5 cells of the point, so the window moving with the best cell changes
+# nothing (with the plain score, a still face's points jumped when it moved).
+FLOOR = 0.2
 HEAT_SIGMA = 0.8  # cells
 
 
@@ -240,8 +247,8 @@ def heat_loss(out, t):
 
 
 def heat_decode(out):
-    """(n, 204, G, G) -> (n, 68, 2) crop pixels: the cells' points around the best cell,
-    weighted by their scores."""
+    """(n, 204, G, G) -> (n, 68, 2) crop pixels: what the cells within two of the best one
+    say, each weighted by its score less FLOOR (src/asm/cnn.rs `decode_cells`)."""
     out = np.asarray(out).reshape(out.shape[0], 3, 68, GRID, GRID)
     n = out.shape[0]
     res = np.zeros((n, 68, 2))
@@ -251,13 +258,17 @@ def heat_decode(out):
             by, bx = np.unravel_index(np.argmax(s), s.shape)
             acc = np.zeros(2)
             wsum = 0.0
-            for y in range(max(by - 1, 0), min(by + 2, GRID)):
-                for x in range(max(bx - 1, 0), min(bx + 2, GRID)):
-                    w = 1.0 / (1.0 + math.exp(-float(s[y, x])))
+            for y in range(max(by - 2, 0), min(by + 3, GRID)):
+                for x in range(max(bx - 2, 0), min(bx + 3, GRID)):
+                    w = max(1.0 / (1.0 + math.exp(-float(s[y, x]))) - FLOOR, 0.0)
                     acc += w * np.array([CENTRES[x] + out[i, 1, p, y, x] * CELL,
                                          CENTRES[y] + out[i, 2, p, y, x] * CELL])
                     wsum += w
-            res[i, p] = acc / wsum
+            if wsum == 0.0:  # no cell is sure: the best one says where
+                res[i, p] = [CENTRES[bx] + out[i, 1, p, by, bx] * CELL,
+                             CENTRES[by] + out[i, 2, p, by, bx] * CELL]
+            else:
+                res[i, p] = acc / wsum
     return res
 
 
@@ -596,14 +607,14 @@ def main():
     ap.add_argument("--out", default="assets/cnn68.bin")
     ap.add_argument("--reference", default="tests/data/cnn_reference.json",
                     help="where PyTorch's points on one val photo go, for tests/cnn.rs")
-    ap.add_argument("--epochs", type=int, default=120)
+    ap.add_argument("--epochs", type=int, default=80)
     ap.add_argument("--batch", type=int, default=64)
     ap.add_argument("--lr", type=float, default=2e-3)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--no-aflw", action="store_true", help="train on faces68/train alone")
-    ap.add_argument("--head", choices=["regress", "heatmap"], default="regress")
-    ap.add_argument("--extra", type=int, default=0, help="more 3 x 3 layers at the last size")
+    ap.add_argument("--head", choices=["regress", "heatmap"], default="heatmap")
+    ap.add_argument("--extra", type=int, default=2, help="more 3 x 3 layers at the last size")
     ap.add_argument("--width", type=float, default=1.0, help="every layer's channels times this")
     ap.add_argument("--limit", type=int, default=0, help="first N training faces (a quick run)")
     ap.add_argument("--init", help="fine-tune this network file (its layout and mean shape)")

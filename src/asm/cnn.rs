@@ -330,9 +330,12 @@ impl LandmarkCnn {
 /// `cell` crop pixels each; rows: the 68 scores, the 68 x offsets, the 68 y offsets).
 ///
 /// Each cell `j` with centre `cⱼ` says the point is at `cⱼ + cell·oⱼ`; the point is the
-/// mean of what the best-scoring cell and its (up to) eight neighbours say, weighted by
-/// their scores `σ(sⱼ)`. The neighbours were trained to say the same as the best, so the
-/// point moves smoothly when the best cell changes.
+/// mean of what the cells within two of the best-scoring one say, weighted by
+/// `max(σ(sⱼ) − CELL_FLOOR, 0)` (the best cell alone where no cell clears the floor).
+/// The cells trained to say where the point is are its nearest and their neighbours,
+/// scored about 0.45 a cell away and 0.17 at 1.5, so the weights reach zero before the
+/// window's edge and the point moves continuously when the best cell changes; with the
+/// plain score over the best cell's 3 × 3, a still face's points jumped as it changed.
 pub fn decode_cells(cells: &[f32], g: usize, cell: f64) -> Vec<[f64; 2]> {
     let n = g * g;
     let centre = |i: usize| (i as f64 + 0.5) * cell - 0.5;
@@ -343,22 +346,37 @@ pub fn decode_cells(cells: &[f32], g: usize, cell: f64) -> Vec<[f64; 2]> {
                 &cells[(N_POINTS + p) * n..][..n],
                 &cells[(2 * N_POINTS + p) * n..][..n],
             );
+            let says = |j: usize| {
+                [
+                    centre(j % g) + dx[j] as f64 * cell,
+                    centre(j / g) + dy[j] as f64 * cell,
+                ]
+            };
             let best = (0..n).fold(0, |b, j| if score[j] > score[b] { j } else { b });
             let (by, bx) = (best / g, best % g);
             let (mut acc, mut total) = ([0.0f64; 2], 0.0f64);
-            for y in by.saturating_sub(1)..(by + 2).min(g) {
-                for x in bx.saturating_sub(1)..(bx + 2).min(g) {
+            for y in by.saturating_sub(2)..(by + 3).min(g) {
+                for x in bx.saturating_sub(2)..(bx + 3).min(g) {
                     let j = y * g + x;
-                    let w = 1.0 / (1.0 + (-(score[j] as f64)).exp());
-                    acc[0] += w * (centre(x) + dx[j] as f64 * cell);
-                    acc[1] += w * (centre(y) + dy[j] as f64 * cell);
+                    let w = (1.0 / (1.0 + (-(score[j] as f64)).exp()) - CELL_FLOOR).max(0.0);
+                    let [px, py] = says(j);
+                    acc[0] += w * px;
+                    acc[1] += w * py;
                     total += w;
                 }
             }
-            [acc[0] / total, acc[1] / total]
+            if total > 0.0 {
+                [acc[0] / total, acc[1] / total]
+            } else {
+                says(best)
+            }
         })
         .collect()
 }
+
+/// What a cell's score must pass to have a say in its point ([`decode_cells`]; the
+/// trainer's `FLOOR`).
+pub const CELL_FLOOR: f64 = 0.2;
 
 /// `(x − mean) / (std + 4)`, std with Bessel's correction: the trainer's normalisation,
 /// which leaves a flat crop's noise small instead of blowing it up.
@@ -466,5 +484,47 @@ mod tests {
         cells[2 * N_POINTS * n + far] = ((90.0 - centre(g - 1)) / cell) as f32;
         let p0 = decode_cells(&cells, g, cell)[0];
         assert!(p0[0] > 60.0 && p0[1] > 60.0, "the best cell leads: {p0:?}");
+    }
+
+    /// A point moving steadily across cell boundaries, scored as the head was trained to
+    /// score it (a Gaussian of each cell's distance, σ 0.8 cells) by cells that each say
+    /// it a little wrongly (up to ±2 px, as a trained head's cells disagree), moves
+    /// without a jump when the best cell changes.
+    #[test]
+    fn a_point_crossing_cells_moves_without_jumps() {
+        let (g, cell) = (7usize, 16.0f64);
+        let n = g * g;
+        let centre = |i: usize| (i as f64 + 0.5) * cell - 0.5;
+        let bias = |j: usize| 2.0 * ((j * 7919 % 13) as f64 / 6.0 - 1.0);
+        let decode_at = |t: [f64; 2]| {
+            let mut cells = vec![0f32; 3 * N_POINTS * n];
+            for j in 0..n {
+                let (y, x) = (j / g, j % g);
+                let d2 = ((centre(x) - t[0]).powi(2) + (centre(y) - t[1]).powi(2)) / (cell * cell);
+                let target = (-d2 / (2.0 * 0.64)).exp().clamp(1e-4, 1.0 - 1e-4);
+                cells[j] = (target / (1.0 - target)).ln() as f32;
+                cells[N_POINTS * n + j] = ((t[0] + bias(j) - centre(x)) / cell) as f32;
+                cells[2 * N_POINTS * n + j] = ((t[1] - bias(j + 3) - centre(y)) / cell) as f32;
+            }
+            decode_cells(&cells, g, cell)[0]
+        };
+        let path: Vec<[f64; 2]> = (0..=400)
+            .map(|i| decode_at([30.0 + 0.1 * i as f64, 52.0 + 0.02 * i as f64]))
+            .collect();
+        let steps: Vec<f64> = path
+            .windows(2)
+            .map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1]))
+            .collect();
+        let largest = steps.iter().cloned().fold(0.0, f64::max);
+        // The point itself moves 0.102 px a step; the cells' errors fade in and out.
+        assert!(
+            largest < 0.2,
+            "a jump of {largest:.3} px on a 0.102 px step"
+        );
+        let end = path[400];
+        assert!(
+            (end[0] - 70.0).abs() < 2.0 && (end[1] - 60.0).abs() < 2.0,
+            "{end:?}"
+        );
     }
 }
