@@ -56,18 +56,21 @@ fn clip_calibrated(
         &fitter,
         model,
         &TrackerSettings::new(true, calibrate),
-        |_, r| {
+        |t, r| {
             if r.success && r.frame % 10 == 0 {
-                let fresh = fitter
+                let mut fresh = fitter
                     .fit_units(
                         &r.points,
                         &r.params.su,
                         free,
                         facemirror::fit::History::NONE,
                     )
-                    .unwrap();
+                    .unwrap()
+                    .params;
+                // The eyes measured from the person's rest to shut, as the tracker does.
+                t.eye_closure.apply(&fitter, &mut fresh.au);
                 for &i in &checked {
-                    worst = worst.max((fresh.params.au[i] - r.params.au[i]).abs() as f64);
+                    worst = worst.max((fresh.au[i] - r.params.au[i]).abs() as f64);
                 }
             }
         },

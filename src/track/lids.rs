@@ -175,6 +175,18 @@ impl EyeOpenness {
     }
 }
 
+/// `points` with both eyes' lids placed at the aspect ratio `ratio` (see
+/// [`with_aspect_ratio`]).
+pub fn with_eyes_shut(points: &[[f64; 2]], ratio: f64) -> Vec<[f64; 2]> {
+    let mut out = points.to_vec();
+    for (e, start) in EYE_START.iter().enumerate() {
+        if let Some(eye) = eye_points(points, e) {
+            out[*start..*start + 6].copy_from_slice(&with_aspect_ratio(&eye, ratio));
+        }
+    }
+    out
+}
+
 /// The first iBUG index of each eye's six points.
 const EYE_START: [usize; 2] = [36, 42];
 

@@ -1,6 +1,7 @@
 //! The per-frame pipeline: faces, landmarks, the fit, gaze, the tracker's state and
 //! smoothing.
 
+mod eye_closure;
 mod gaze;
 mod iris;
 mod landmarker;
@@ -9,6 +10,7 @@ mod one_euro;
 mod tracker;
 mod wear;
 
+pub use eye_closure::{EyeClosure, SHUT_READING};
 pub use gaze::{
     eye_gaze, gaze_smoothing, head_direction, measure_gaze, raw_turn, EyeGaze, Gaze, GazeRest,
     GazeSmoother, DEFAULT_REST_PITCH, EYEBALL_DEPTH, EYEBALL_RADIUS, EYE_POINTS, TRUSTED_IRIS,
@@ -18,7 +20,9 @@ pub use landmarker::{
     load_model, outline, rect_f64, FaceLandmarker, FaceLandmarks, ImageLandmarks, LandmarkerError,
     ACCEPT_CONFIDENCE, ROLLS, SETTLE_TURN_DEG,
 };
-pub use lids::{aspect_ratio, eye_features, with_aspect_ratio, EyeModelError, EyeOpenness};
+pub use lids::{
+    aspect_ratio, eye_features, with_aspect_ratio, with_eyes_shut, EyeModelError, EyeOpenness,
+};
 pub use one_euro::{OneEuroFilter, OneEuroSettings};
 pub use tracker::{FoundFace, StageTimes, TrackResult, TrackState, Tracker, TrackerSettings};
 pub use wear::{face_texture, fit_photo, texel_of};

@@ -19,6 +19,7 @@ use std::time::Instant;
 
 use image::GrayImage;
 
+use super::eye_closure::EyeClosure;
 use super::gaze::{
     measure_gaze, raw_turn, set_gaze_units, Gaze, GazeRest, GazeSmoother, TRUSTED_IRIS,
 };
@@ -124,10 +125,6 @@ fn is_cut(points: &[[f64; 2]], last: &[[f64; 2]]) -> bool {
     moved > crate::asm::eye_corner_distance(points) / 3.0
 }
 
-/// The largest resting eye closure calibration takes (either way): beyond it the
-/// neutral frames were not neutral.
-const MAX_EYE_REST: f32 = 0.3;
-
 /// A face a search found: the box it was found in (image pixels) and the points.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FoundFace {
@@ -185,9 +182,9 @@ pub struct Tracker<'a> {
     pub calibrated: bool,
     /// The person's straight-ahead gaze (from calibration; a typical one until then).
     pub gaze_rest: GazeRest,
-    /// Each eye's "Eyes closed" side (person's left, right) on the calibration's neutral
-    /// frames: the reported closure is measured from it (0 until calibrated).
-    pub eye_rest: [f32; 2],
+    /// Each eye's resting and shut closure (from calibration): the reported closure is
+    /// measured from one to the other.
+    pub eye_closure: EyeClosure,
     calibration: Option<Calibration>,
     state: TrackState,
     /// The last search's points (unsmoothed): where the next search starts from.
@@ -266,7 +263,7 @@ impl<'a> Tracker<'a> {
             su: neutral.su.clone(),
             calibrated: false,
             gaze_rest: GazeRest::default(),
-            eye_rest: [0.0; 2],
+            eye_closure: EyeClosure::default(),
             calibration: (settings.calibrate_frames > 0).then(|| Calibration {
                 wanted: settings.calibrate_frames,
                 frames: Vec::new(),
@@ -325,19 +322,6 @@ impl<'a> Tracker<'a> {
             .map_or(1.0 / 30.0, |t| (timestamp - t).max(1e-3))
     }
 
-    /// Measures each eye's closure from the person's resting one: `(v − rest) / (1 − rest)`,
-    /// so their neutral eye reads 0 and a closed one still 1.
-    fn open_from_rest(&self, au: &mut [f32]) {
-        let Some((l, r)) = self.fitter.eyes_closed_sides else {
-            return;
-        };
-        for (i, rest) in [(l, self.eye_rest[0]), (r, self.eye_rest[1])] {
-            if let Some(v) = au.get_mut(i) {
-                *v = (*v - rest) / (1.0 - rest);
-            }
-        }
-    }
-
     /// Adds a tracked frame (its reported points and gaze) to the calibration under
     /// way, solving it when complete: the SUs from the points, and the resting gaze — the
     /// median turn of each eye over the frames that saw its iris, taken as straight
@@ -362,22 +346,8 @@ impl<'a> Tracker<'a> {
         }
         let all: Vec<usize> = (0..self.su.len()).collect();
         if let Ok(su) = self.fitter.calibrate(&c.frames, &all) {
-            // Each eye's resting closure with the person's shape held, as tracking will
-            // fit it.
-            if let Some((l, r)) = self.fitter.eyes_closed_sides {
-                let mut rest = [Vec::new(), Vec::new()];
-                for f in &c.frames {
-                    if let Ok(fit) = self.fitter.fit_units(f, &su, &[], History::NONE) {
-                        rest[0].push(fit.params.au[l]);
-                        rest[1].push(fit.params.au[r]);
-                    }
-                }
-                for (k, v) in rest.iter_mut().enumerate() {
-                    if !v.is_empty() {
-                        v.sort_by(f32::total_cmp);
-                        self.eye_rest[k] = v[v.len() / 2].clamp(-MAX_EYE_REST, MAX_EYE_REST);
-                    }
-                }
+            if let Some(e) = EyeClosure::learn(self.fitter, &c.frames, &su) {
+                self.eye_closure = e;
             }
             self.su = su;
             self.calibrated = true;
@@ -669,7 +639,7 @@ impl<'a> Tracker<'a> {
                         self.state = TrackState::Track;
                         self.lost_frames = 0;
                         let mut params = res.params;
-                        self.open_from_rest(&mut params.au);
+                        self.eye_closure.apply(self.fitter, &mut params.au);
                         self.held = params.clone();
                         Reported {
                             success: true,
