@@ -42,6 +42,60 @@ fn the_committed_network_reads_its_points_from_cells() {
     );
 }
 
+/// The cell head says where it sees no face: on every faces68/val photo it sees the face
+/// in the crop its true points place, and it sees none in most crops of the same size
+/// away from the face (as after a video's cut or a lost face), where the tracker must
+/// look again.
+#[test]
+fn the_network_sees_faces_where_they_are_and_none_elsewhere() {
+    use facemirror::asm::{align, read_pts};
+    let net = network();
+    let dir = facemirror::eval::faces68_dir(&common::data(), "val").unwrap();
+    let (mut faces, mut seen, mut away, mut unseen_away) = (0, 0, 0, 0);
+    for f in &facemirror::eval::annotated_images(&dir).unwrap() {
+        let truth = read_pts(&f.with_extension("pts")).unwrap();
+        let gray = facemirror::detect::to_gray(&facemirror::imageio::load_rgb(f).unwrap());
+        let pyr = ImagePyramid::new(&gray);
+        let t = align(&net.mean, &truth);
+        faces += 1;
+        seen += net.locate(&pyr, &t).is_some() as usize;
+        // Crops a sixth of the photo wide in its corners, clear of the face's points.
+        let (w, h) = (gray.width() as f64, gray.height() as f64);
+        let half = w.min(h) / 6.0;
+        let scale = half / 72.0;
+        for c in [
+            [half, half],
+            [w - half, half],
+            [half, h - half],
+            [w - half, h - half],
+        ] {
+            let clear = truth
+                .iter()
+                .all(|p| (p[0] - c[0]).abs() > half * 1.2 || (p[1] - c[1]).abs() > half * 1.2);
+            if clear {
+                away += 1;
+                let corner = Similarity {
+                    a: scale,
+                    b: 0.0,
+                    t: c,
+                };
+                unseen_away += net.locate(&pyr, &corner).is_none() as usize;
+            }
+        }
+    }
+    eprintln!(
+        "faces seen {seen} of {faces}; crops away from the face unseen {unseen_away} of {away}"
+    );
+    assert_eq!(seen, faces, "every val face seen where its points are");
+    assert!(away >= 10, "only {away} crops away from the faces");
+    // Measured: 105 of 156 (67 %); the rest have some texture the network takes for a
+    // face, and the ridge stages' confidence is left to refuse them.
+    assert!(
+        unseen_away * 10 >= away * 6,
+        "only {unseen_away} of {away} crops away from the face seen as no face"
+    );
+}
+
 #[test]
 fn the_linear_head_network_gives_the_points_pytorch_gave() {
     // The default until stop 40, kept for `--model assets/cnn68_linear.bin`.
@@ -67,7 +121,7 @@ fn pytorch_parity(net: &LandmarkCnn, reference: &str) {
         t: [s[2], s[3]],
     };
     let pyr = ImagePyramid::new(&val_gray(r["photo"].as_str().unwrap()));
-    let got = net.locate(&pyr, &t);
+    let got = net.locate(&pyr, &t).expect("the network sees the face");
     let worst = got
         .iter()
         .zip(&want)
@@ -83,7 +137,7 @@ fn pytorch_parity(net: &LandmarkCnn, reference: &str) {
         t: [s[2] + 10.0, s[3]],
         ..t
     };
-    let again = net.locate(&pyr, &moved);
+    let again = net.locate(&pyr, &moved).expect("the network sees the face");
     let mean_dx: f64 = again
         .iter()
         .zip(&got)

@@ -264,7 +264,7 @@ def heat_decode(out):
                     acc += w * np.array([CENTRES[x] + out[i, 1, p, y, x] * CELL,
                                          CENTRES[y] + out[i, 2, p, y, x] * CELL])
                     wsum += w
-            if wsum == 0.0:  # no cell is sure: the best one says where
+            if wsum == 0.0:  # no cell is sure (facemirror sees no face): the best one says
                 res[i, p] = [CENTRES[bx] + out[i, 1, p, by, bx] * CELL,
                              CENTRES[by] + out[i, 2, p, by, bx] * CELL]
             else:

@@ -264,30 +264,44 @@ impl LandmarkCnn {
         out
     }
 
-    /// The 68 points, image pixels, that the network reads in the crop placed by `t`.
-    pub fn locate(&self, pyr: &ImagePyramid, t: &Similarity) -> Vec<[f64; 2]> {
+    /// The 68 points, image pixels, that the network reads in the crop placed by `t`;
+    /// `None` where it is sure of no cell for some point (a cell head that sees no face
+    /// there: a crop off the face, a cut in a video).
+    pub fn locate(&self, pyr: &ImagePyramid, t: &Similarity) -> Option<Vec<[f64; 2]>> {
         let out = self.forward(self.crop_at(pyr, t));
+        if !out.iter().all(|v| v.is_finite()) {
+            return None;
+        }
         // An offset of d crop pixels is d/k mean-shape units.
         let k = self.k();
-        self.mean
-            .iter()
-            .zip(out.chunks_exact(2))
-            .map(|(m, d)| t.apply([m[0] + d[0] as f64 / k, m[1] + d[1] as f64 / k]))
-            .collect()
+        Some(
+            self.mean
+                .iter()
+                .zip(out.chunks_exact(2))
+                .map(|(m, d)| t.apply([m[0] + d[0] as f64 / k, m[1] + d[1] as f64 / k]))
+                .collect(),
+        )
     }
 
     /// The points from a start shape in `passes` passes, the first cropped by the
     /// start's similarity, each later one by the points the pass before found (a crop
-    /// centred, scaled and turned by the face itself).
-    pub fn search(&self, pyr: &ImagePyramid, start: &[[f64; 2]], passes: usize) -> Vec<[f64; 2]> {
+    /// centred, scaled and turned by the face itself); `None` where a pass saw no face
+    /// ([`Self::locate`]).
+    pub fn search(
+        &self,
+        pyr: &ImagePyramid,
+        start: &[[f64; 2]],
+        passes: usize,
+    ) -> Option<Vec<[f64; 2]>> {
         let mut shape = start.to_vec();
         for _ in 0..passes.max(1) {
-            shape = self.locate(pyr, &self.placing(&shape));
+            shape = self.locate(pyr, &self.placing(&shape))?;
         }
-        shape
+        Some(shape)
     }
 
-    /// Runs the layers on a standardised crop.
+    /// Runs the layers on a standardised crop: each point's offset from the mean shape,
+    /// crop pixels (NaN for a point whose cells are none of them sure: [`decode_cells`]).
     pub fn forward(&self, crop: Vec<f32>) -> Vec<f32> {
         let mut x = crop;
         let mut side = self.crop;
@@ -314,7 +328,10 @@ impl LandmarkCnn {
                     x = decode_cells(&y, side, cell)
                         .iter()
                         .zip(&self.mean)
-                        .flat_map(|(p, m)| [p[0] - (m[0] * k + c), p[1] - (m[1] * k + c)])
+                        .flat_map(|(p, m)| match p {
+                            Some(p) => [p[0] - (m[0] * k + c), p[1] - (m[1] * k + c)],
+                            None => [f64::NAN; 2],
+                        })
                         .map(|v| v as f32)
                         .collect();
                 }
@@ -331,12 +348,13 @@ impl LandmarkCnn {
 ///
 /// Each cell `j` with centre `cⱼ` says the point is at `cⱼ + cell·oⱼ`; the point is the
 /// mean of what the cells within two of the best-scoring one say, weighted by
-/// `max(σ(sⱼ) − CELL_FLOOR, 0)` (the best cell alone where no cell clears the floor).
+/// `max(σ(sⱼ) − CELL_FLOOR, 0)`, and `None` where no cell clears the floor (the network
+/// does not see that point: on faces the best cell scores about 0.9, off them below 0.2).
 /// The cells trained to say where the point is are its nearest and their neighbours,
 /// scored about 0.45 a cell away and 0.17 at 1.5, so the weights reach zero before the
 /// window's edge and the point moves continuously when the best cell changes; with the
 /// plain score over the best cell's 3 × 3, a still face's points jumped as it changed.
-pub fn decode_cells(cells: &[f32], g: usize, cell: f64) -> Vec<[f64; 2]> {
+pub fn decode_cells(cells: &[f32], g: usize, cell: f64) -> Vec<Option<[f64; 2]>> {
     let n = g * g;
     let centre = |i: usize| (i as f64 + 0.5) * cell - 0.5;
     (0..N_POINTS)
@@ -346,12 +364,6 @@ pub fn decode_cells(cells: &[f32], g: usize, cell: f64) -> Vec<[f64; 2]> {
                 &cells[(N_POINTS + p) * n..][..n],
                 &cells[(2 * N_POINTS + p) * n..][..n],
             );
-            let says = |j: usize| {
-                [
-                    centre(j % g) + dx[j] as f64 * cell,
-                    centre(j / g) + dy[j] as f64 * cell,
-                ]
-            };
             let best = (0..n).fold(0, |b, j| if score[j] > score[b] { j } else { b });
             let (by, bx) = (best / g, best % g);
             let (mut acc, mut total) = ([0.0f64; 2], 0.0f64);
@@ -359,17 +371,12 @@ pub fn decode_cells(cells: &[f32], g: usize, cell: f64) -> Vec<[f64; 2]> {
                 for x in bx.saturating_sub(2)..(bx + 3).min(g) {
                     let j = y * g + x;
                     let w = (1.0 / (1.0 + (-(score[j] as f64)).exp()) - CELL_FLOOR).max(0.0);
-                    let [px, py] = says(j);
-                    acc[0] += w * px;
-                    acc[1] += w * py;
+                    acc[0] += w * (centre(x) + dx[j] as f64 * cell);
+                    acc[1] += w * (centre(y) + dy[j] as f64 * cell);
                     total += w;
                 }
             }
-            if total > 0.0 {
-                [acc[0] / total, acc[1] / total]
-            } else {
-                says(best)
-            }
+            (total > 0.0).then(|| [acc[0] / total, acc[1] / total])
         })
         .collect()
 }
@@ -471,6 +478,7 @@ mod tests {
             }
         }
         for (got, want) in decode_cells(&cells, g, cell).iter().zip(&truth) {
+            let got = got.expect("every point has sure cells");
             assert!(
                 (got[0] - want[0]).abs() < 1e-3 && (got[1] - want[1]).abs() < 1e-3,
                 "{got:?} {want:?}"
@@ -482,8 +490,13 @@ mod tests {
         cells[far] = 50.0;
         cells[N_POINTS * n + far] = ((90.0 - centre(g - 1)) / cell) as f32;
         cells[2 * N_POINTS * n + far] = ((90.0 - centre(g - 1)) / cell) as f32;
-        let p0 = decode_cells(&cells, g, cell)[0];
+        let p0 = decode_cells(&cells, g, cell)[0].unwrap();
         assert!(p0[0] > 60.0 && p0[1] > 60.0, "the best cell leads: {p0:?}");
+        // Point 1 with no cell sure of it (every score below the floor) is not seen; the
+        // others still are.
+        cells[n..2 * n].iter_mut().for_each(|s| *s = -2.0);
+        let seen = decode_cells(&cells, g, cell);
+        assert!(seen[1].is_none() && seen[2].is_some(), "{:?}", &seen[..3]);
     }
 
     /// A point moving steadily across cell boundaries, scored as the head was trained to
@@ -506,7 +519,7 @@ mod tests {
                 cells[N_POINTS * n + j] = ((t[0] + bias(j) - centre(x)) / cell) as f32;
                 cells[2 * N_POINTS * n + j] = ((t[1] - bias(j + 3) - centre(y)) / cell) as f32;
             }
-            decode_cells(&cells, g, cell)[0]
+            decode_cells(&cells, g, cell)[0].unwrap()
         };
         let path: Vec<[f64; 2]> = (0..=400)
             .map(|i| decode_at([30.0 + 0.1 * i as f64, 52.0 + 0.02 * i as f64]))

@@ -420,6 +420,12 @@ impl AsmModel {
         confidence_at_blend: bool,
     ) -> AsmFit {
         let end = self.stages.len();
+        let unseen = || AsmFit {
+            quality: vec![0.0; start.len()],
+            points: start.to_vec(),
+            confidence: 0.0,
+            stages: 0,
+        };
         let (shape, last_feats) = match &self.cnn {
             Some(net) if self.blend_ridge => {
                 // The network's points and the ridge stages' from the network's similarity
@@ -427,7 +433,10 @@ impl AsmModel {
                 // A photo's confidence is read at the mean itself: from the descriptors the
                 // last ridge stage read, as the ridge stages alone do, 0.5 % more
                 // faces68/val faces fail (a false box's fit accepted).
-                let from_net = net.search(pyr, start, passes);
+                let Some(from_net) = net.search(pyr, start, passes) else {
+                    // The network saw no face there: as for a search lost to infinity.
+                    return unseen();
+                };
                 let (ridge, last) = self.run_ridge(pyr, &self.start_from_shape(&from_net), 0, end);
                 let blend = from_net
                     .iter()
@@ -436,7 +445,10 @@ impl AsmModel {
                     .collect();
                 (blend, last.filter(|_| !confidence_at_blend))
             }
-            Some(net) => (net.search(pyr, start, passes), None),
+            Some(net) => match net.search(pyr, start, passes) {
+                Some(shape) => (shape, None),
+                None => return unseen(),
+            },
             None => self.run_ridge(pyr, start, first, end),
         };
         let agreement = match last_feats {
@@ -446,12 +458,7 @@ impl AsmModel {
 
         if !shape.iter().flatten().all(|v| v.is_finite()) {
             // A search that ran off to infinity (absurd model numbers): no points to trust.
-            return AsmFit {
-                quality: vec![0.0; start.len()],
-                points: start.to_vec(),
-                confidence: 0.0,
-                stages: 0,
-            };
+            return unseen();
         }
         let span = (self.agreement_good - self.agreement_bad).max(1e-6);
         let quality: Vec<f64> = agreement
