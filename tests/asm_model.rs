@@ -243,15 +243,16 @@ fn the_committed_model_keeps_its_accuracy_on_val() {
     let dir = faces("val")[0].parent().unwrap().to_path_buf();
     let s = evaluate(&lm, &dir, None, 0.0).unwrap();
     assert_eq!(s.faces, 200);
-    // Measured with the network and the ridge stages blended: mean 0.0387, median 0.0375,
-    // 4.0 % failures, AUC 0.501, 6 faces not found (the README's table); the bounds sit
-    // just above, and below the ridge stages alone (0.0464, 0.0383, 4.5 %, 0.475).
+    // Measured with the cell network and the ridge stages blended: mean 0.0397, median
+    // 0.0356, 2.0 % failures, AUC 0.514, 3 faces not found (the README's figures); the
+    // bounds sit just above, and below the linear network's (0.0387, 0.0375, 4.0 %,
+    // 0.501, 6) but the mean, which the hard faces the cell network finds raise.
     assert!(s.mean <= MEAN_BOUND, "mean NME {:.4}", s.mean);
     assert!(s.median <= MEDIAN_BOUND, "median NME {:.4}", s.median);
     assert!(s.fail_008 <= FAIL_BOUND, "failure rate {:.3}", s.fail_008);
     assert!(s.auc_008 >= AUC_BOUND, "AUC {:.3}", s.auc_008);
     assert!(
-        s.detection_failures <= 7,
+        s.detection_failures <= 4,
         "{} faces not found",
         s.detection_failures
     );
@@ -270,9 +271,9 @@ fn the_ridge_stages_alone_stay_loadable_and_keep_their_accuracy() {
 }
 
 const MEAN_BOUND: f64 = 0.041;
-const MEDIAN_BOUND: f64 = 0.0385;
-const FAIL_BOUND: f64 = 0.05;
-const AUC_BOUND: f64 = 0.49;
+const MEDIAN_BOUND: f64 = 0.0365;
+const FAIL_BOUND: f64 = 0.03;
+const AUC_BOUND: f64 = 0.505;
 
 /// A model file of an earlier build that carries regression-tree levels (the `u32` flag
 /// before the checksum set) is refused by name, not misread; a flag of 0 loads.
