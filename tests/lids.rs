@@ -41,7 +41,7 @@ fn the_eye_model_reads_each_val_eyes_opening_from_its_patch() {
 #[test]
 fn calibration_measures_each_eye_from_its_rest_to_shut() {
     use facemirror::fit::{CandideFitter, FitSettings, History};
-    use facemirror::track::{with_aspect_ratio, with_eyes_shut, EyeClosure, SHUT_READING};
+    use facemirror::track::{with_eye_ratio, with_eyes_shut, EyeClosure, SHUT_READING};
 
     let model = common::model();
     let fitter = CandideFitter::new(&model, FitSettings::new(&model));
@@ -75,20 +75,13 @@ fn calibration_measures_each_eye_from_its_rest_to_shut() {
         e.apply(&fitter, &mut au);
         [au[l], au[r]]
     };
-    let with_eye = |e: usize, ratio: f64| {
-        let mut p = truth.clone();
-        let s = [36, 42][e];
-        let eye: [[f64; 2]; 6] = std::array::from_fn(|k| p[s + k]);
-        p[s..s + 6].copy_from_slice(&with_aspect_ratio(&eye, ratio));
-        p
-    };
     let rest = read(&truth);
     let shut = read(&with_eyes_shut(&truth, SHUT_READING));
     // The person's left eye is iBUG 42–47 (eye 1).
-    let left_wink = read(&with_eye(1, SHUT_READING));
+    let left_wink = read(&with_eye_ratio(&truth, 1, SHUT_READING));
     let half = {
         let open = aspect_ratio(&std::array::from_fn(|k| truth[42 + k]));
-        read(&with_eye(1, (open + SHUT_READING) / 2.0))
+        read(&with_eye_ratio(&truth, 1, (open + SHUT_READING) / 2.0))
     };
     eprintln!(
         "{e:?}: rest {rest:.2?}, shut {shut:.2?}, left wink {left_wink:.2?}, half {half:.2?}"

@@ -288,14 +288,7 @@ mod tests {
         let (cx, cy) = (100.0, 90.0);
         let (c, s) = (roll.cos(), roll.sin());
         let at = |a: f64, b: f64| [cx + width * (a * c - b * s), cy + width * (a * s + b * c)];
-        let pts = [
-            at(-0.5, 0.0),
-            at(-0.17, -gap / 2.0),
-            at(0.17, -gap / 2.0),
-            at(0.5, 0.0),
-            at(0.17, gap / 2.0),
-            at(-0.17, gap / 2.0),
-        ];
+        let pts = super::super::lids::test_eye([cx, cy], width, roll, gap);
         let centre = at(iris[0], iris[1]);
         let radius = 0.22 * width;
         let img = GrayImage::from_fn(200, 180, |x, y| {

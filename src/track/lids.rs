@@ -166,10 +166,7 @@ impl EyeOpenness {
                 continue;
             };
             let target = ((1.0 - weight) * aspect_ratio(&eye) + weight * read).max(0.0);
-            let placed = with_aspect_ratio(&eye, target);
-            for (k, p) in placed.iter().enumerate() {
-                out[EYE_START[e] + k] = *p;
-            }
+            set_eye_ratio(&mut out, e, target);
         }
         out
     }
@@ -179,12 +176,45 @@ impl EyeOpenness {
 /// [`with_aspect_ratio`]).
 pub fn with_eyes_shut(points: &[[f64; 2]], ratio: f64) -> Vec<[f64; 2]> {
     let mut out = points.to_vec();
-    for (e, start) in EYE_START.iter().enumerate() {
-        if let Some(eye) = eye_points(points, e) {
-            out[*start..*start + 6].copy_from_slice(&with_aspect_ratio(&eye, ratio));
-        }
+    for e in 0..2 {
+        set_eye_ratio(&mut out, e, ratio);
     }
     out
+}
+
+/// `points` with eye `e`'s lids (0: iBUG 36–41, 1: 42–47) placed at the aspect ratio
+/// `ratio` (see [`with_aspect_ratio`]).
+pub fn with_eye_ratio(points: &[[f64; 2]], e: usize, ratio: f64) -> Vec<[f64; 2]> {
+    let mut out = points.to_vec();
+    set_eye_ratio(&mut out, e, ratio);
+    out
+}
+
+fn set_eye_ratio(points: &mut [[f64; 2]], e: usize, ratio: f64) {
+    if let Some(eye) = eye_points(points, e) {
+        points[EYE_START[e]..][..6].copy_from_slice(&with_aspect_ratio(&eye, ratio));
+    }
+}
+
+/// An eye `width` px wide centred at `centre`, rolled by `roll`, lids `gap` widths apart
+/// (the tests' eye, here and in `iris`).
+#[cfg(test)]
+pub(super) fn test_eye(centre: [f64; 2], width: f64, roll: f64, gap: f64) -> [[f64; 2]; 6] {
+    let (c, s) = (roll.cos(), roll.sin());
+    let at = |a: f64, b: f64| {
+        [
+            centre[0] + width * (a * c - b * s),
+            centre[1] + width * (a * s + b * c),
+        ]
+    };
+    [
+        at(-0.5, 0.0),
+        at(-0.17, -gap / 2.0),
+        at(0.17, -gap / 2.0),
+        at(0.5, 0.0),
+        at(0.17, gap / 2.0),
+        at(-0.17, gap / 2.0),
+    ]
 }
 
 /// The first iBUG index of each eye's six points.
@@ -301,21 +331,7 @@ mod tests {
 
     /// An eye `width` px wide at (60, 50) rolled by `roll`, lids `gap` widths apart.
     fn eye(width: f64, roll: f64, gap: f64) -> [[f64; 2]; 6] {
-        let (c, s) = (roll.cos(), roll.sin());
-        let at = |a: f64, b: f64| {
-            [
-                60.0 + width * (a * c - b * s),
-                50.0 + width * (a * s + b * c),
-            ]
-        };
-        [
-            at(-0.5, 0.0),
-            at(-0.17, -gap / 2.0),
-            at(0.17, -gap / 2.0),
-            at(0.5, 0.0),
-            at(0.17, gap / 2.0),
-            at(-0.17, gap / 2.0),
-        ]
+        test_eye([60.0, 50.0], width, roll, gap)
     }
 
     #[test]

@@ -21,7 +21,8 @@ pub use landmarker::{
     ACCEPT_CONFIDENCE, ROLLS, SETTLE_TURN_DEG,
 };
 pub use lids::{
-    aspect_ratio, eye_features, with_aspect_ratio, with_eyes_shut, EyeModelError, EyeOpenness,
+    aspect_ratio, eye_features, with_aspect_ratio, with_eye_ratio, with_eyes_shut, EyeModelError,
+    EyeOpenness,
 };
 pub use one_euro::{OneEuroFilter, OneEuroSettings};
 pub use tracker::{FoundFace, StageTimes, TrackResult, TrackState, Tracker, TrackerSettings};
