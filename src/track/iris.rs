@@ -5,10 +5,14 @@
 //! `xᵢ` (`gᵢ` and `dᵢ = (xᵢ − c)/|xᵢ − c|` of unit length) the agreement is
 //!
 //! ```text
-//! S(c) = w(c) · (1/N) Σᵢ max(0, dᵢ · gᵢ)²,     w(c) = 255 − I*(c)
+//! S(c) = w(c) · (1/N) Σᵢ ρ(|xᵢ − c|) · max(0, dᵢ · gᵢ)²
+//! w(c) = (I*max − I*(c)) / (I*max − I*min),     ρ(r) = exp(−(r − R)² / 2σ²)
 //! ```
 //!
-//! (`I*` the twice-blurred intensity: a centre is dark), and the iris centre is
+//! (`I*` the twice-blurred intensity, its range taken over the centres sought: a centre is
+//! dark; `R` [`IRIS_RADIUS`] and `σ` [`RADIUS_SPREAD`]: an edge counts where an iris's
+//! edge would lie, so the lash line and a made-up lid, which agree with centres at every
+//! distance, weigh less), and the iris centre is
 //! `argmax S` over the eye's opening, refined to a fraction of a sample by a parabola
 //! through the peak and its neighbours. The eye is first resampled into its own frame —
 //! the corner-to-corner axis horizontal, [`SAMPLES_ACROSS`] samples from corner to corner
@@ -43,6 +47,13 @@ const GROW: f64 = 1.15;
 /// and across it: a look aside takes the iris's centre near a corner, but the lids never
 /// leave it on the lash line.
 const SHRINK: [f64; 2] = [0.85, 0.6];
+
+/// An iris's radius and the spread about it at which its edge is looked for, in eye
+/// widths (corner to corner): an iris 11.7 mm across in an eye about 27 mm wide. Measured
+/// against MediaPipe's irises on the faces68/val photos (docs/gaze.md): without the
+/// radius the median error was 0.022 of the eye-corner distance, with it 0.015.
+const IRIS_RADIUS: f64 = 0.22;
+const RADIUS_SPREAD: f64 = 0.083;
 
 /// The eye aspect ratio (mean lid gap / corner distance) below which an eye is closed
 /// (no confidence) and above which it is open (full confidence), and the same for the
@@ -150,30 +161,33 @@ pub fn find_iris(gray: &GrayImage, eye: &[[f64; 2]; 6]) -> Option<Iris> {
     if strong.is_empty() {
         return None;
     }
+    let sought: Vec<usize> = (0..rows * cols)
+        .filter(|&k| inside(&inner, [(k % cols) as f64, (k / cols) as f64]))
+        .collect();
+    let (lo, hi) = sought.iter().fold((f32::MAX, f32::MIN), |(lo, hi), &k| {
+        (lo.min(dark[k]), hi.max(dark[k]))
+    });
+    let radius = (IRIS_RADIUS * SAMPLES_ACROSS as f64) as f32;
+    let spread2 = 2.0 * ((RADIUS_SPREAD * SAMPLES_ACROSS as f64) as f32).powi(2);
     let mut score = vec![f32::NEG_INFINITY; cols * rows];
     let mut best = (f32::NEG_INFINITY, 0usize, 0usize);
-    for j in 0..rows {
-        for i in 0..cols {
-            if !inside(&inner, [i as f64, j as f64]) {
-                continue;
-            }
-            let (ci, cj) = (i as f32, j as f32);
-            let mut sum = 0.0f32;
-            for &(x, y, gx, gy) in &strong {
-                let (dx, dy) = (x - ci, y - cj);
-                let len2 = dx * dx + dy * dy;
-                if len2 > 0.0 {
-                    let dot = (dx * gx + dy * gy) / len2.sqrt();
-                    if dot > 0.0 {
-                        sum += dot * dot;
-                    }
+    for &k in &sought {
+        let (ci, cj) = ((k % cols) as f32, (k / cols) as f32);
+        let mut sum = 0.0f32;
+        for &(x, y, gx, gy) in &strong {
+            let (dx, dy) = (x - ci, y - cj);
+            let len = (dx * dx + dy * dy).sqrt();
+            if len > 0.0 {
+                let dot = (dx * gx + dy * gy) / len;
+                if dot > 0.0 {
+                    sum += (-(len - radius).powi(2) / spread2).exp() * dot * dot;
                 }
             }
-            let s = (255.0 - dark[j * cols + i]) * sum / strong.len() as f32;
-            score[j * cols + i] = s;
-            if s > best.0 {
-                best = (s, i, j);
-            }
+        }
+        let s = (hi - dark[k]) / (hi - lo).max(1.0) * sum / strong.len() as f32;
+        score[k] = s;
+        if s > best.0 {
+            best = (s, k % cols, k / cols);
         }
     }
     if !best.0.is_finite() {

@@ -1,0 +1,148 @@
+//! Irises where people look every way: the faces68/val photos, each tracked alone, against
+//! MediaPipe Face Mesh's irises on the same photos (`assets/reference/
+//! faces68_val.mediapipe.jsonl`, made by `tools/mediapipe_reference.py`). The clips of
+//! `tests/gaze.rs` show one man looking into the lens; these 200 faces look aside, up and
+//! down, so the irises must follow the eyes, not sit where a resting iris sits.
+
+mod common;
+
+use std::collections::HashMap;
+use std::path::Path;
+
+use facemirror::detect::to_gray;
+use facemirror::fit::{CandideFitter, FitSettings};
+use facemirror::track::{FaceLandmarker, Tracker, TrackerSettings};
+use serde_json::Value;
+
+/// One of MediaPipe's faces: iris centres and eye corners, eye 0 first.
+type MediaPipeEyes = ([[f64; 2]; 2], [[f64; 2]; 4]);
+
+/// MediaPipe's faces on each photo, by file name.
+fn mediapipe() -> HashMap<String, Vec<MediaPipeEyes>> {
+    let text = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/reference/faces68_val.mediapipe.jsonl"),
+    )
+    .unwrap();
+    let pt = |v: &Value| [v[0].as_f64().unwrap(), v[1].as_f64().unwrap()];
+    text.lines()
+        .map(|l| {
+            let v: Value = serde_json::from_str(l).unwrap();
+            let faces = v["faces"].as_array().unwrap().iter();
+            let faces = faces
+                .map(|f| {
+                    let iris = [pt(&f["iris"][0]), pt(&f["iris"][1])];
+                    (iris, std::array::from_fn(|k| pt(&f["corners"][k])))
+                })
+                .collect();
+            (v["image"].as_str().unwrap().to_string(), faces)
+        })
+        .collect()
+}
+
+fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
+    (a[0] - b[0]).hypot(a[1] - b[1])
+}
+
+fn pearson(a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len() as f64;
+    let (ma, mb) = (a.iter().sum::<f64>() / n, b.iter().sum::<f64>() / n);
+    let cov: f64 = a.iter().zip(b).map(|(x, y)| (x - ma) * (y - mb)).sum();
+    let va: f64 = a.iter().map(|x| (x - ma).powi(2)).sum();
+    let vb: f64 = b.iter().map(|y| (y - mb).powi(2)).sum();
+    cov / (va * vb).sqrt()
+}
+
+fn spread(a: &[f64]) -> f64 {
+    let m = a.iter().sum::<f64>() / a.len() as f64;
+    (a.iter().map(|x| (x - m).powi(2)).sum::<f64>() / a.len() as f64).sqrt()
+}
+
+#[test]
+fn irises_on_photos_lie_where_mediapipe_finds_them_and_move_as_the_eyes_look() {
+    let model = common::model();
+    let lm = FaceLandmarker::new(None).unwrap();
+    let fitter = CandideFitter::new(&model, FitSettings::new(&model));
+    let reference = mediapipe();
+    let dir = facemirror::eval::faces68_dir(&common::data(), "val").unwrap();
+    let photos = facemirror::eval::annotated_images(&dir).unwrap();
+    // Per photo with both irises found on the annotated face: each iris's distance to
+    // MediaPipe's, and the mean iris offset from the eye's centre along the eyes' axis and
+    // across it, ours and MediaPipe's, all over the true outer-corner distance.
+    let (mut errors, mut ours, mut theirs) = (Vec::new(), [vec![], vec![]], [vec![], vec![]]);
+    for photo in &photos {
+        let truth = facemirror::asm::read_pts(&photo.with_extension("pts")).unwrap();
+        let d = dist(truth[36], truth[45]);
+        let name = photo.file_name().unwrap().to_string_lossy().to_string();
+        let Some((mp_iris, _)) = reference[&name]
+            .iter()
+            .find(|(_, c)| dist(c[0], truth[36]) + dist(c[3], truth[45]) < 0.2 * d)
+        else {
+            continue;
+        };
+        let gray = to_gray(&facemirror::imageio::load_rgb(photo).unwrap());
+        let mut t = Tracker::new(
+            &lm,
+            &fitter,
+            model.neutral_params(),
+            TrackerSettings::new(false, 0),
+        );
+        let result = t.process(&gray, 0, 0.0);
+        let Some([Some(a), Some(b)]) = result.gaze.map(|g| g.eyes) else {
+            continue;
+        };
+        let centres = [0, 1].map(|k| {
+            let (p, q) = (truth[36 + 6 * k], truth[39 + 6 * k]);
+            [(p[0] + q[0]) / 2.0, (p[1] + q[1]) / 2.0]
+        });
+        let irises = [a.iris.centre, b.iris.centre];
+        if (0..2).any(|k| dist(irises[k], centres[k]) > 0.35 * d) {
+            continue; // the tracker took another face of the photo
+        }
+        let along = [
+            (truth[45][0] - truth[36][0]) / d,
+            (truth[45][1] - truth[36][1]) / d,
+        ];
+        let offset = |iris: &[[f64; 2]; 2]| {
+            (0..2).fold([0.0; 2], |s, k| {
+                let v = [iris[k][0] - centres[k][0], iris[k][1] - centres[k][1]];
+                [
+                    s[0] + (v[0] * along[0] + v[1] * along[1]) / (2.0 * d),
+                    s[1] + (v[1] * along[0] - v[0] * along[1]) / (2.0 * d),
+                ]
+            })
+        };
+        for k in 0..2 {
+            errors.push(dist(irises[k], mp_iris[k]) / d);
+        }
+        let (o, m) = (offset(&irises), offset(mp_iris));
+        for axis in 0..2 {
+            ours[axis].push(o[axis]);
+            theirs[axis].push(m[axis]);
+        }
+    }
+    let n = ours[0].len();
+    errors.sort_by(f64::total_cmp);
+    let median = errors[errors.len() / 2];
+    let (rx, ry) = (pearson(&ours[0], &theirs[0]), pearson(&ours[1], &theirs[1]));
+    eprintln!(
+        "{n} photos: iris error median {median:.4}, offset r along {rx:.3} across {ry:.3}, \
+         MediaPipe's offset spread {:.4} / {:.4}",
+        spread(&theirs[0]),
+        spread(&theirs[1])
+    );
+    // Measured: 189 of the 200 photos, median 0.0148, r 0.877 along and 0.694 across,
+    // MediaPipe's spread 0.027 / 0.012; before the iris radius (`track::iris`) 0.0221 and
+    // r 0.818 along, which fail here.
+    assert!(n >= 180, "both irises found on {n} photos");
+    assert!(
+        spread(&theirs[0]) > 0.02,
+        "the photos' eyes look aside: MediaPipe's offsets spread {:.4}",
+        spread(&theirs[0])
+    );
+    assert!(median < 0.02, "iris error median {median:.4}");
+    assert!(
+        rx > 0.83,
+        "our irises follow MediaPipe's along the eye: r {rx:.3}"
+    );
+    assert!(ry > 0.6, "and across it: r {ry:.3}");
+}
