@@ -236,10 +236,6 @@ proptest! {
                         prop_assert_eq!(l.outputs, 3 * 68);
                         values = 136;
                     }
-                    facemirror::asm::LayerKind::FineCells { from } => {
-                        prop_assert!(from < net.layers.len());
-                        prop_assert_eq!(l.outputs, 3 * 68);
-                    }
                 }
             }
             prop_assert_eq!(values, 136);
@@ -384,74 +380,4 @@ fn a_network_with_the_cell_head_loads_and_gives_68_points() {
     // A version-1 file may not hold the cell head, nor may the head be any but 204 wide.
     let e = LandmarkCnn::from_bytes(&cell_network(1, 2), Path::new("old.bin")).unwrap_err();
     assert!(e.to_string().contains("layer 1: kind 2"), "{e}");
-}
-
-/// A version-3 file: two 3 × 3 convolutions (16 → 16 → 8 pixels a side), the fine cell
-/// head reading convolution `from`'s map, and the cell head.
-fn fine_cell_network(version: u32, from: u32) -> Vec<u8> {
-    let mut b = b"FMCNN68\0".to_vec();
-    let u = |b: &mut Vec<u8>, v: u32| b.extend(v.to_le_bytes());
-    let f = |b: &mut Vec<u8>, v: f32| b.extend(v.to_le_bytes());
-    u(&mut b, version);
-    u(&mut b, 16);
-    u(&mut b, 4);
-    f(&mut b, 72.0);
-    for i in 0..136 {
-        f(&mut b, (i % 17) as f32 - 8.0);
-    }
-    for (inputs, stride) in [(1u32, 1u32), (4, 2)] {
-        for v in [0, inputs, 4, stride] {
-            u(&mut b, v);
-        }
-        for i in 0..4 * 9 * inputs {
-            f(&mut b, (i % 5) as f32 * 0.1 - 0.2);
-        }
-        (0..4).for_each(|_| f(&mut b, 0.1));
-    }
-    for (kind, stride) in [(3, from), (2, 0)] {
-        for v in [kind, 4, 3 * 68, stride] {
-            u(&mut b, v);
-        }
-        for i in 0..3 * 68 * 4 {
-            f(&mut b, ((i * 7 + kind as usize) % 11) as f32 * 0.05 - 0.25);
-        }
-        (0..3 * 68).for_each(|_| f(&mut b, 0.0));
-    }
-    common::reseal(b)
-}
-
-#[test]
-fn a_network_with_the_fine_cell_head_loads_and_gives_68_points() {
-    let net = LandmarkCnn::from_bytes(&fine_cell_network(3, 0), Path::new("fine.bin")).unwrap();
-    assert_eq!(
-        net.layers[2].kind,
-        facemirror::asm::LayerKind::FineCells { from: 0 }
-    );
-    let crop: Vec<f32> = (0..16 * 16)
-        .map(|i| ((i * 37) % 23) as f32 / 23.0 - 0.5)
-        .collect();
-    let out = net.forward(crop.clone());
-    assert_eq!(out.len(), 136);
-    assert!(out.iter().all(|v| v.is_finite()));
-    // The fine head has its say: the same file without it (as version 2) places the
-    // points elsewhere.
-    let mut coarse = fine_cell_network(3, 0);
-    coarse.truncate(coarse.len() - 8);
-    let head_at = coarse.len() - 2 * (16 + 4 * 3 * 68 * 5);
-    coarse.drain(head_at..head_at + 16 + 4 * 3 * 68 * 5);
-    coarse[8] = 2;
-    coarse[16] = 3;
-    let coarse = LandmarkCnn::from_bytes(&common::reseal(coarse), Path::new("coarse.bin")).unwrap();
-    let moved = (out.iter().zip(coarse.forward(crop)))
-        .map(|(a, b)| (a - b).abs())
-        .fold(0.0f32, f32::max);
-    assert!(moved > 0.5, "the fine head moved no point: {moved}");
-    // Its map must be twice as fine as the last (convolution 1's is the last itself),
-    // and an older file may not hold it.
-    let e = LandmarkCnn::from_bytes(&fine_cell_network(3, 1), Path::new("same.bin")).unwrap_err();
-    assert!(e.to_string().contains("not twice"), "{e}");
-    let e = LandmarkCnn::from_bytes(&fine_cell_network(2, 0), Path::new("old.bin")).unwrap_err();
-    assert!(e.to_string().contains("layer 2: kind 3"), "{e}");
-    let e = LandmarkCnn::from_bytes(&fine_cell_network(3, 7), Path::new("far.bin")).unwrap_err();
-    assert!(e.to_string().contains("layer 2: kind 3"), "{e}");
 }

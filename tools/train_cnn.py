@@ -167,24 +167,13 @@ def aflw_is_val(stem):
 
 
 GRID = 7  # the points head's cells a side (the last feature map)
-# `--head fine`: the cells of the 14 x 14 map (the last feature map at stride 8)
-FINE_GRID = 14
-
-
-def cells(grid):
-    """Crop pixels a cell, and the cell centres in crop pixel coordinates."""
-    cell = CROP / grid
-    return cell, (np.arange(grid) + 0.5) * cell - 0.5
-
-
+CELL = CROP / GRID  # crop pixels a cell
+CENTRES = (np.arange(GRID) + 0.5) * CELL - 0.5  # cell centres, crop pixel coordinates
 # A cell's say in the decoded point is its score less this: the cells that reach it lie
 # within about 1.5 cells of the point, so the window moving with the best cell changes
 # nothing (with the plain score, a still face's points jumped when it moved).
 FLOOR = 0.2
-HEAT_SIGMA = {GRID: 0.8, FINE_GRID: 1.0}  # cells
-# The cells around the nearest whose offsets are trained: 1 (3 x 3) or 2 (5 x 5), as far
-# as the cells the decode weighs reach.
-NEAR = {GRID: 1, FINE_GRID: 2}
+HEAT_SIGMA = 0.8  # cells
 
 
 class Net(nn.Module):
@@ -203,8 +192,7 @@ class Net(nn.Module):
         for _, s in self.layer_plan:
             side = (side + 2 - 3) // s + 1
         self.side = side
-        self.grid = GRID
-        if head in ("heatmap", "fine"):
+        if head == "heatmap":
             assert side == GRID
             # per point: a score per cell, then the point's x and y offsets from each
             # cell's centre, in cells
@@ -213,67 +201,46 @@ class Net(nn.Module):
             nn.init.zeros_(self.head.bias)
             with torch.no_grad():
                 self.head.bias[:68] = -4.0  # most cells hold no point
-        if head == "fine":
-            # A second 1 x 1 head on the last 14 x 14 map: its cells' say is added to
-            # that of the 7 x 7 cell each lies in (the deep head upsampled by repeating).
-            side, self.skip_from = CROP, None
-            for k, (c, s) in enumerate(self.layer_plan):
-                side = (side + 2 - 3) // s + 1
-                if side == FINE_GRID:
-                    self.skip_from, skip_channels = k, c
-            assert self.skip_from is not None
-            self.fine = nn.Conv2d(skip_channels, 3 * 68, 1)
-            nn.init.normal_(self.fine.weight, 0, 1e-3)
-            nn.init.zeros_(self.fine.bias)
-            self.grid = FINE_GRID
-        if head == "regress":
+        else:
             self.head = nn.Linear(cin * side * side, 136)
             nn.init.zeros_(self.head.weight)
             nn.init.zeros_(self.head.bias)
 
     def forward(self, x):
-        if self.kind == "fine":
-            end = 3 * (self.skip_from + 1)
-            f14 = self.features[:end](x)
-            deep = self.head(self.features[end:](f14))
-            return self.fine(f14) + F.interpolate(deep, scale_factor=2, mode="nearest")
         f = self.features(x)
         if self.kind == "heatmap":
             return self.head(f)
         return self.head(f.flatten(1))
 
 
-def heat_targets(t, grid):
+def heat_targets(t):
     """Per point and cell (n, 68, G, G): the score a cell should give (a Gaussian of its
     centre's distance to the point, 1 at the nearest cell) and whether its offsets are
-    trained (the cells within NEAR of the nearest)."""
-    cell, centres = cells(grid)
-    c = torch.from_numpy(centres.astype(np.float32))
-    dx = (c[None, None, :] - t[:, :, 0:1]) / cell  # (n, 68, G) over columns
-    dy = (c[None, None, :] - t[:, :, 1:2]) / cell
+    trained (the 3 x 3 cells around the nearest)."""
+    c = torch.from_numpy(CENTRES.astype(np.float32))
+    dx = (c[None, None, :] - t[:, :, 0:1]) / CELL  # (n, 68, G) over columns
+    dy = (c[None, None, :] - t[:, :, 1:2]) / CELL
     d2 = dy[..., :, None] ** 2 + dx[..., None, :] ** 2
-    score = torch.exp(-d2 / (2 * HEAT_SIGMA[grid] ** 2))
+    score = torch.exp(-d2 / (2 * HEAT_SIGMA ** 2))
     score = score / score.amax(dim=(2, 3), keepdim=True)
-    ix = torch.clamp(torch.floor((t[:, :, 0] + 0.5) / cell), 0, grid - 1)
-    iy = torch.clamp(torch.floor((t[:, :, 1] + 0.5) / cell), 0, grid - 1)
-    g = torch.arange(grid, dtype=torch.float32)
-    r = NEAR[grid]
-    near = ((g[None, None, :] - ix[..., None]).abs() <= r)[..., None, :] & \
-        ((g[None, None, :] - iy[..., None]).abs() <= r)[..., :, None]
+    ix = torch.clamp(torch.floor((t[:, :, 0] + 0.5) / CELL), 0, GRID - 1)
+    iy = torch.clamp(torch.floor((t[:, :, 1] + 0.5) / CELL), 0, GRID - 1)
+    g = torch.arange(GRID, dtype=torch.float32)
+    near = ((g[None, None, :] - ix[..., None]).abs() <= 1)[..., None, :] & \
+        ((g[None, None, :] - iy[..., None]).abs() <= 1)[..., :, None]
     return score, near
 
 
-def heat_loss(out, t, grid):
+def heat_loss(out, t):
     """Binary cross-entropy of the scores against the Gaussian targets, summed over the
     cells, plus the wing loss (crop pixels) of each trained cell's point."""
     n = out.shape[0]
-    out = out.reshape(n, 3, 68, grid, grid)
-    score, near = heat_targets(t, grid)
+    out = out.reshape(n, 3, 68, GRID, GRID)
+    score, near = heat_targets(t)
     bce = F.binary_cross_entropy_with_logits(out[:, 0], score, reduction="none")
-    cell, centres = cells(grid)
-    c = torch.from_numpy(centres.astype(np.float32))
-    px = c[None, None, None, :] + out[:, 1] * cell
-    py = c[None, None, :, None] + out[:, 2] * cell
+    c = torch.from_numpy(CENTRES.astype(np.float32))
+    px = c[None, None, None, :] + out[:, 1] * CELL
+    py = c[None, None, :, None] + out[:, 2] * CELL
     ex = (px - t[:, :, 0, None, None])[near]
     ey = (py - t[:, :, 1, None, None])[near]
     return bce.sum(dim=(2, 3)).mean() + 0.5 * (wing(ex).mean() + wing(ey).mean())
@@ -282,9 +249,7 @@ def heat_loss(out, t, grid):
 def heat_decode(out):
     """(n, 204, G, G) -> (n, 68, 2) crop pixels: what the cells within two of the best one
     say, each weighted by its score less FLOOR (src/asm/cnn.rs `decode_cells`)."""
-    grid = out.shape[-1]
-    cell, centres = cells(grid)
-    out = np.asarray(out).reshape(out.shape[0], 3, 68, grid, grid)
+    out = np.asarray(out).reshape(out.shape[0], 3, 68, GRID, GRID)
     n = out.shape[0]
     res = np.zeros((n, 68, 2))
     for i in range(n):
@@ -293,15 +258,15 @@ def heat_decode(out):
             by, bx = np.unravel_index(np.argmax(s), s.shape)
             acc = np.zeros(2)
             wsum = 0.0
-            for y in range(max(by - 2, 0), min(by + 3, grid)):
-                for x in range(max(bx - 2, 0), min(bx + 3, grid)):
+            for y in range(max(by - 2, 0), min(by + 3, GRID)):
+                for x in range(max(bx - 2, 0), min(bx + 3, GRID)):
                     w = max(1.0 / (1.0 + math.exp(-float(s[y, x]))) - FLOOR, 0.0)
-                    acc += w * np.array([centres[x] + out[i, 1, p, y, x] * cell,
-                                         centres[y] + out[i, 2, p, y, x] * cell])
+                    acc += w * np.array([CENTRES[x] + out[i, 1, p, y, x] * CELL,
+                                         CENTRES[y] + out[i, 2, p, y, x] * CELL])
                     wsum += w
             if wsum == 0.0:  # no cell is sure (facemirror sees no face): the best one says
-                res[i, p] = [centres[bx] + out[i, 1, p, by, bx] * cell,
-                             centres[by] + out[i, 2, p, by, bx] * cell]
+                res[i, p] = [CENTRES[bx] + out[i, 1, p, by, bx] * CELL,
+                             CENTRES[by] + out[i, 2, p, by, bx] * CELL]
             else:
                 res[i, p] = acc / wsum
     return res
@@ -509,7 +474,7 @@ def evaluate(net, crops, targets, norms, base):
     with torch.no_grad():
         x = standardise(torch.from_numpy(crops[:, None]))
         out = net(x).numpy()
-    out = heat_decode(out) if net.kind != "regress" else out.reshape(-1, 68, 2) + base
+    out = heat_decode(out) if net.kind == "heatmap" else out.reshape(-1, 68, 2) + base
     net.train()
     err = np.linalg.norm(out - targets, axis=2).mean(1)  # crop pixels
     img_err = err * norms[:, 2]  # crop pixels -> image pixels
@@ -543,19 +508,14 @@ def export(net, mean, path):
         w = conv.weight * g[:, None, None, None]
         bias = bn.bias - bn.running_mean * g
         blobs.append((0, w.shape[1], cout, stride, w, bias))
-    if net.kind == "fine":
-        # the 14 x 14 head first, its "stride" the layer whose output it reads
-        blobs.append((3, net.fine.in_channels, 3 * 68, net.skip_from, net.fine.weight,
-                      net.fine.bias))
-    if net.kind != "regress":
+    if net.kind == "heatmap":
         blobs.append((2, net.head.in_channels, 3 * 68, 0, net.head.weight, net.head.bias))
     else:
         blobs.append((1, net.head.in_features, 136, 0, net.head.weight, net.head.bias))
-    version = {"regress": 1, "heatmap": 2, "fine": 3}[net.kind]
     f = io.BytesIO()
     if True:
         f.write(MAGIC)
-        f.write(struct.pack("<III", version, CROP, len(blobs)))
+        f.write(struct.pack("<III", 2 if net.kind == "heatmap" else 1, CROP, len(blobs)))
         f.write(struct.pack("<f", SPAN))
         f.write(mean.astype("<f4").tobytes())
         for kind, cin, cout, stride, w, b in blobs:
@@ -586,7 +546,9 @@ def load_exported(path):
     for _ in range(n):
         kind, cin, cout, stride = struct.unpack("<IIII", body[at:at + 16])
         at += 16
-        size = cout * cin * (9 if kind == 0 else 1)
+        size = cout * cin * (9 if kind == 0 else 1 if kind == 2 else 1)
+        if kind == 1:
+            size = cout * cin
         w = np.frombuffer(body[at:at + 4 * size], "<f4").copy()
         at += 4 * size
         b = np.frombuffer(body[at:at + 4 * cout], "<f4").copy()
@@ -594,7 +556,7 @@ def load_exported(path):
         blobs.append((kind, cin, cout, stride, w, b))
     convs = [x for x in blobs if x[0] == 0]
     width = convs[0][2] / LAYERS[0][0]
-    head = "fine" if blobs[-2][0] == 3 else "heatmap" if blobs[-1][0] == 2 else "regress"
+    head = "heatmap" if blobs[-1][0] == 2 else "regress"
     net = Net(head, len(convs) - len(LAYERS), width)
     mods = list(net.features)
     with torch.no_grad():
@@ -608,10 +570,6 @@ def load_exported(path):
         _, cin, cout, _, w, b = blobs[-1]
         net.head.weight.copy_(torch.from_numpy(w).reshape(net.head.weight.shape))
         net.head.bias.copy_(torch.from_numpy(b))
-        if head == "fine":
-            _, cin, cout, _, w, b = blobs[-2]
-            net.fine.weight.copy_(torch.from_numpy(w).reshape(net.fine.weight.shape))
-            net.fine.bias.copy_(torch.from_numpy(b))
     return net, mean
 
 
@@ -632,7 +590,7 @@ def write_reference(net, mean, face, path):
     with torch.no_grad():
         x = standardise(torch.from_numpy(crop[None, None].copy()))
         out = net(x).numpy()
-    out = heat_decode(out)[0] if net.kind != "regress" else \
+    out = heat_decode(out)[0] if net.kind == "heatmap" else \
         out.reshape(68, 2) + mean * K + (CROP - 1) / 2.0
     net.train()
     a, b, tx, ty = sim
@@ -655,7 +613,7 @@ def main():
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--no-aflw", action="store_true", help="train on faces68/train alone")
-    ap.add_argument("--head", choices=["regress", "heatmap", "fine"], default="heatmap")
+    ap.add_argument("--head", choices=["regress", "heatmap"], default="heatmap")
     ap.add_argument("--extra", type=int, default=2, help="more 3 x 3 layers at the last size")
     ap.add_argument("--width", type=float, default=1.0, help="every layer's channels times this")
     ap.add_argument("--limit", type=int, default=0, help="first N training faces (a quick run)")
@@ -734,8 +692,8 @@ def main():
             x = torch.from_numpy(np.stack([b[0] for b in batch])[:, None])
             x = standardise(x).contiguous(memory_format=torch.channels_last)
             t = torch.from_numpy(np.stack([b[1] for b in batch]).astype(np.float32))
-            if net.kind != "regress":
-                loss = heat_loss(net(x), t, net.grid)
+            if net.kind == "heatmap":
+                loss = heat_loss(net(x), t)
             else:
                 loss = (wing(net(x) - (t.reshape(len(batch), -1) - base_t)) * point_weights).mean()
             opt.zero_grad()

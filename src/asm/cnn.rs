@@ -10,10 +10,7 @@
 //! followed by ReLU (batch norm folded in by the trainer), and a head: one linear layer
 //! whose 136 outputs are the points' offsets, in crop pixels, from the mean shape in the
 //! crop (version 1), or a 1 × 1 convolution giving each point a score and an offset in
-//! every cell of the last feature map (version 2, [`decode_cells`]), or that and a second
-//! 1 × 1 convolution on an earlier map twice as fine, whose cells add their say to that of
-//! the coarse cell each lies in (version 3: the coarse head's output upsampled by
-//! repeating each cell 2 × 2, `f_fine + up(f_coarse)`).
+//! every cell of the last feature map (version 2, [`decode_cells`]).
 //!
 //! Each convolution is an im2col product: with `X` the `9·cᵢₙ × hw` matrix of each output
 //! pixel's 3 × 3 input neighbourhoods, the output is `W·X + b` (`W` the `cₒᵤₜ × 9·cᵢₙ`
@@ -22,8 +19,7 @@
 //!
 //! File: `b"FMCNN68\0"`, `u32` version, crop side, layer count, `f32` span, the mean
 //! shape (`68 × 2 f32`), then per layer `u32` kind (0: 3 × 3 convolution, 1: linear,
-//! 2: the cell head, version 2 and last only, 3: the fine cell head, version 3 and just
-//! before the cell head, its stride field the convolution whose output it reads),
+//! 2: the cell head, version 2 and last only),
 //! inputs, outputs, stride, its weights (`f32`, PyTorch's order) and biases; then the
 //! `u64` FNV-1a checksum of everything before it, all little endian.
 
@@ -36,9 +32,8 @@ use super::landmarks::N_POINTS;
 use super::procrustes::{align, Similarity};
 
 const MAGIC: &[u8; 8] = b"FMCNN68\0";
-/// The newest network file version this build reads (version 1 has no cell head,
-/// version 2 no fine cell head).
-pub const CNN_VERSION: u32 = 3;
+/// The newest network file version this build reads (version 1 has no cell head).
+pub const CNN_VERSION: u32 = 2;
 /// Times a search from a box runs the network, each pass cropped by the last one's
 /// points ([`LandmarkCnn::search`]).
 pub const CNN_PASSES: usize = 2;
@@ -56,11 +51,6 @@ pub enum LayerKind {
     /// feature map, a score and the point's offset from the cell's centre (in cells);
     /// decoded by [`decode_cells`].
     PointCells,
-    /// The fine points head: a 1 × 1 convolution on the output of convolution `from`,
-    /// whose map is twice as fine as the last; its cells' scores and offsets are added to
-    /// those of the [`LayerKind::PointCells`] cell each lies in, and the points are read
-    /// from the fine cells.
-    FineCells { from: usize },
 }
 
 /// One layer's weights: `outputs × inputs·taps` row-major, and one bias per output.
@@ -166,9 +156,6 @@ impl LandmarkCnn {
             .map(|c| [c[0] as f64, c[1] as f64])
             .collect();
         let (mut channels, mut side, mut flat) = (1usize, crop, false);
-        // Each convolution's output: channels and side (what a fine head may read).
-        let mut maps: Vec<Option<(usize, usize)>> = Vec::with_capacity(n_layers);
-        let mut fine_side = None;
         let mut layers = Vec::with_capacity(n_layers);
         for i in 0..n_layers {
             const W: &str = "a layer";
@@ -180,13 +167,6 @@ impl LandmarkCnn {
                 (0, false) if (1..=2).contains(&stride) => (LayerKind::Conv3x3 { stride }, 9),
                 (1, _) => (LayerKind::Linear, 1),
                 (2, false) if version >= 2 && i + 1 == n_layers => (LayerKind::PointCells, 1),
-                (3, false)
-                    if version >= 3
-                        && i + 2 == n_layers
-                        && maps.get(stride).is_some_and(|m| m.is_some()) =>
-                {
-                    (LayerKind::FineCells { from: stride }, 1)
-                }
                 _ => {
                     return Err(r.invalid(format!(
                         "layer {i}: kind {kind} with stride {stride}{}",
@@ -196,12 +176,11 @@ impl LandmarkCnn {
             };
             let expected = match kind {
                 LayerKind::Conv3x3 { .. } | LayerKind::PointCells => channels,
-                LayerKind::FineCells { from } => maps[from].map_or(0, |m| m.0),
                 LayerKind::Linear if flat => channels,
                 LayerKind::Linear => channels * side * side,
             };
             let outputs_allowed = match kind {
-                LayerKind::PointCells | LayerKind::FineCells { .. } => outputs == 3 * N_POINTS,
+                LayerKind::PointCells => outputs == 3 * N_POINTS,
                 _ => outputs > 0 && outputs <= 4096,
             };
             if inputs != expected || !outputs_allowed {
@@ -214,21 +193,10 @@ impl LandmarkCnn {
             match kind {
                 LayerKind::Conv3x3 { stride } => side = (side - 1) / stride + 1,
                 LayerKind::Linear => flat = true,
-                LayerKind::PointCells => {
-                    flat = true;
-                    if fine_side.is_some_and(|f| f != 2 * side) {
-                        return Err(r.invalid(format!(
-                            "the fine cell head's {}-cell map is not twice the {side}-cell one",
-                            fine_side.unwrap_or(0)
-                        )));
-                    }
-                }
-                LayerKind::FineCells { from } => fine_side = maps[from].map(|m| m.1),
+                LayerKind::PointCells => flat = true,
             }
-            maps.push(matches!(kind, LayerKind::Conv3x3 { .. }).then_some((outputs, side)));
             channels = match kind {
                 LayerKind::PointCells => 2 * N_POINTS,
-                LayerKind::FineCells { .. } => channels,
                 _ => outputs,
             };
             let packed = (kind != LayerKind::Linear)
@@ -339,14 +307,7 @@ impl LandmarkCnn {
         let mut side = self.crop;
         let mut cols = Panels::new();
         let mut y = Vec::new();
-        let skip_from = self.layers.iter().find_map(|l| match l.kind {
-            LayerKind::FineCells { from } => Some(from),
-            _ => None,
-        });
-        // The fine head's map while the layers after it run, then its cells.
-        let mut skip: Option<(Vec<f32>, usize)> = None;
-        let mut fine: Option<(Vec<f32>, usize)> = None;
-        for (i, layer) in self.layers.iter().enumerate() {
+        for layer in &self.layers {
             match (layer.kind, &layer.packed) {
                 (LayerKind::Conv3x3 { stride }, Some(w)) => {
                     let out_side = (side - 1) / stride + 1;
@@ -354,22 +315,6 @@ impl LandmarkCnn {
                     multiply(w, &cols, true, &mut y);
                     std::mem::swap(&mut x, &mut y);
                     side = out_side;
-                    if skip_from == Some(i) {
-                        skip = Some((x.clone(), side));
-                    }
-                }
-                (LayerKind::FineCells { .. }, Some(w)) => {
-                    let (map, s) = skip
-                        .take()
-                        .expect("the file puts the fine head after its map");
-                    let mut out = Vec::new();
-                    multiply(
-                        w,
-                        &Panels::from_rows(&map, layer.inputs, s * s),
-                        false,
-                        &mut out,
-                    );
-                    fine = Some((out, s));
                 }
                 (LayerKind::PointCells, Some(w)) => {
                     multiply(
@@ -378,11 +323,6 @@ impl LandmarkCnn {
                         false,
                         &mut y,
                     );
-                    if let Some((mut out, s)) = fine.take() {
-                        add_upsampled(&mut out, s, &y, side);
-                        y = out;
-                        side = s;
-                    }
                     let cell = self.crop as f64 / side as f64;
                     let (k, c) = (self.k(), (self.crop as f64 - 1.0) / 2.0);
                     x = decode_cells(&y, side, cell)
@@ -439,23 +379,6 @@ pub fn decode_cells(cells: &[f32], g: usize, cell: f64) -> Vec<Option<[f64; 2]>>
             (total > 0.0).then(|| [acc[0] / total, acc[1] / total])
         })
         .collect()
-}
-
-/// Adds to each of the `rows × fine²` values of `fine` the value of the cell of the
-/// `rows × coarse²` map `coarse` it lies in (`fine = 2·coarse`): the coarse map upsampled
-/// by repeating each cell 2 × 2.
-fn add_upsampled(fine: &mut [f32], fs: usize, coarse: &[f32], cs: usize) {
-    for (f, c) in fine
-        .chunks_exact_mut(fs * fs)
-        .zip(coarse.chunks_exact(cs * cs))
-    {
-        for (y, row) in f.chunks_exact_mut(fs).enumerate() {
-            let src = &c[(y / 2) * cs..][..cs];
-            for (x, v) in row.iter_mut().enumerate() {
-                *v += src[x / 2];
-            }
-        }
-    }
 }
 
 /// What a cell's score must pass to have a say in its point ([`decode_cells`]; the
@@ -574,21 +497,6 @@ mod tests {
         cells[n..2 * n].iter_mut().for_each(|s| *s = -2.0);
         let seen = decode_cells(&cells, g, cell);
         assert!(seen[1].is_none() && seen[2].is_some(), "{:?}", &seen[..3]);
-    }
-
-    /// Each fine cell gets the value of the coarse cell it lies in, row by row.
-    #[test]
-    fn the_coarse_head_is_repeated_over_the_fine_cells_it_covers() {
-        let coarse = [1.0f32, 2.0, 3.0, 4.0, 10.0, 20.0, 30.0, 40.0];
-        let mut fine = vec![0.5f32; 2 * 16];
-        add_upsampled(&mut fine, 4, &coarse, 2);
-        #[rustfmt::skip]
-        let want = [
-            1.5, 1.5, 2.5, 2.5, 1.5, 1.5, 2.5, 2.5, 3.5, 3.5, 4.5, 4.5, 3.5, 3.5, 4.5, 4.5,
-            10.5, 10.5, 20.5, 20.5, 10.5, 10.5, 20.5, 20.5, 30.5, 30.5, 40.5, 40.5, 30.5, 30.5,
-            40.5, 40.5,
-        ];
-        assert_eq!(fine, want);
     }
 
     /// A point moving steadily across cell boundaries, scored as the head was trained to
