@@ -208,9 +208,9 @@ impl AsmModel {
         }
         for st in &self.stages {
             w.f64s(&[st.step]);
-            w.f32s(&st.update.x_mean);
-            w.f32s(&st.update.y_mean);
-            w.f32s(&st.update.weights);
+            w.f32s(st.update.x_mean());
+            w.f32s(st.update.y_mean());
+            w.f32s(st.update.weights());
         }
         w.u32(0);
         let sum = checksum(&w.0);
@@ -329,12 +329,7 @@ impl AsmModel {
             let weights = r.f32s(features * cols, "a stage")?;
             st.push(Stage {
                 step,
-                update: Ridge {
-                    x_mean,
-                    y_mean,
-                    weights,
-                    outputs: cols,
-                },
+                update: Ridge::new(x_mean, y_mean, weights, cols),
             });
         }
         let flag = if version >= 2 {
@@ -372,10 +367,10 @@ impl AsmModel {
             && st.iter().all(|s| {
                 let u = &s.update;
                 s.step.is_finite()
-                    && u.x_mean
+                    && u.x_mean()
                         .iter()
-                        .chain(&u.y_mean)
-                        .chain(&u.weights)
+                        .chain(u.y_mean())
+                        .chain(u.weights())
                         .all(|v| v.is_finite())
             });
         if !all_finite {

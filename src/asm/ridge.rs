@@ -12,19 +12,39 @@
 //! columns between rayon's threads, each block one single-threaded product: the matrix
 //! kernel's own threads are off, because the network's small products at run time are
 //! slower on two threads than on one.
+//!
+//! At run time a prediction reads every weight once, 1.25 MB a stage of the landmark
+//! model (8704 features × 36 outputs), more than a core's cache holds, so it waits on memory. The weights are kept as
+//! half-precision numbers `h` times a scale per output (`w = s_c · h`, `s_c` the
+//! output's largest |w| over 2¹⁴), which halves what a prediction reads: `ŷ_c = ȳ_c +
+//! s_c · Σ_r (x_r − x̄_r) · h_rc`, summed in the order of `r`, with the same operations on
+//! processors with and without AVX2 so both give the same numbers.
 
+use half::f16;
 use nalgebra::{DMatrix, DMatrixView, DMatrixViewMut};
 use rayon::prelude::*;
 
 /// Fitted weights: `ŷ = (x − x̄)ᵀ W + ȳ`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Ridge {
-    pub x_mean: Vec<f32>,
-    pub y_mean: Vec<f32>,
-    /// `f × k`, row-major (one row per feature).
-    pub weights: Vec<f32>,
-    pub outputs: usize,
+    x_mean: Vec<f32>,
+    y_mean: Vec<f32>,
+    /// `f × k`, row-major (one row per feature), each `scale[c] · h` for a half `h`.
+    weights: Vec<f32>,
+    outputs: usize,
+    /// Per output, the factor of its halves.
+    scale: Vec<f32>,
+    /// The weights over their output's scale, as half-precision bits, each row padded
+    /// with zeros to [`Self::stride`] outputs (a multiple of 8: whole AVX registers).
+    halves: Vec<u16>,
+    stride: usize,
+    /// The halves as `f32`, for processors without AVX2 (made on first asking).
+    unpacked: std::sync::OnceLock<Vec<f32>>,
 }
+
+/// A scaled weight's largest magnitude: far from the halves' largest (65 504), and with
+/// every weight above 2⁻¹⁰ of it a normal half.
+const HALF_TOP: f32 = 16384.0;
 
 impl Ridge {
     /// Fits `rows` feature rows (each `f` long, row-major in `x`) to `y` (`k` per row).
@@ -72,11 +92,63 @@ impl Ridge {
                 weights[r * outputs + c] = w[(r, c)] as f32;
             }
         }
+        Ridge::new(x_mean, y_mean, weights, outputs)
+    }
+
+    /// The regression `ŷ = (x − x̄)ᵀ W + ȳ` with `weights` (`f × k` row-major, `f` the
+    /// length of `x_mean`, `k = outputs` the length of `y_mean`), each weight rounded to
+    /// its output's scale times a half (see the module's documentation): rounding them
+    /// again changes nothing.
+    ///
+    /// ```
+    /// use facemirror::asm::Ridge;
+    /// // ŷ = 2 + 0.5·(x₀ − 1) − 2·x₁, one output: its scale 2 / 2¹⁴, both weights halves
+    /// // times it exactly.
+    /// let r = Ridge::new(vec![1.0, 0.0], vec![2.0], vec![0.5, -2.0], 1);
+    /// let mut y = [0f32];
+    /// r.predict(&[3.0, 1.0], &mut y);
+    /// assert_eq!(y[0], 2.0 + 0.5 * 2.0 - 2.0);
+    /// // 0.3 is not: it becomes the nearest half times the scale, 2458 · 2⁻¹³.
+    /// let r = Ridge::new(vec![0.0, 0.0], vec![0.0], vec![0.3, -2.0], 1);
+    /// assert_eq!(r.weights()[0], 2458.0 / 8192.0);
+    /// ```
+    pub fn new(x_mean: Vec<f32>, y_mean: Vec<f32>, weights: Vec<f32>, outputs: usize) -> Ridge {
+        let features = x_mean.len();
+        assert!(
+            y_mean.len() == outputs && weights.len() == features * outputs,
+            "{features} features and {outputs} outputs take {} weights, not {}",
+            features * outputs,
+            weights.len()
+        );
+        let scale: Vec<f32> = (0..outputs)
+            .map(|c| {
+                let top = (0..features).fold(0f32, |m, r| m.max(weights[r * outputs + c].abs()));
+                if top > 0.0 && top.is_finite() {
+                    top / HALF_TOP
+                } else {
+                    1.0
+                }
+            })
+            .collect();
+        let stride = outputs.div_ceil(8) * 8;
+        let mut halves = vec![0u16; features * stride];
+        let mut rounded = weights;
+        for r in 0..features {
+            for c in 0..outputs {
+                let h = f16::from_f32(rounded[r * outputs + c] / scale[c]);
+                halves[r * stride + c] = h.to_bits();
+                rounded[r * outputs + c] = scale[c] * h.to_f32();
+            }
+        }
         Ridge {
             x_mean,
             y_mean,
-            weights,
+            weights: rounded,
             outputs,
+            scale,
+            halves,
+            stride,
+            unpacked: Default::default(),
         }
     }
 
@@ -84,33 +156,127 @@ impl Ridge {
         self.x_mean.len()
     }
 
+    pub fn outputs(&self) -> usize {
+        self.outputs
+    }
+
+    /// `x̄`, one per feature.
+    pub fn x_mean(&self) -> &[f32] {
+        &self.x_mean
+    }
+
+    /// `ȳ`, one per output.
+    pub fn y_mean(&self) -> &[f32] {
+        &self.y_mean
+    }
+
+    /// `W` as rounded, `f × k` row-major.
+    pub fn weights(&self) -> &[f32] {
+        &self.weights
+    }
+
     /// `ŷ` for one feature row.
     pub fn predict(&self, x: &[f32], out: &mut [f32]) {
+        self.predict_with(x, out, crate::cpu::has_avx2_f16c())
+    }
+
+    /// [`Self::predict`] with AVX2 (`simd`, where the processor has it and F16C) or
+    /// without: the same numbers either way.
+    fn predict_with(&self, x: &[f32], out: &mut [f32], simd: bool) {
+        assert!(
+            x.len() == self.features() && out.len() == self.outputs,
+            "a prediction takes {} features to {} outputs",
+            self.features(),
+            self.outputs
+        );
+        let d: Vec<f32> = x.iter().zip(&self.x_mean).map(|(&v, &m)| v - m).collect();
+        let mut acc = vec![0f32; self.stride];
         #[cfg(target_arch = "x86_64")]
-        if crate::cpu::has_avx2_fma() {
-            // SAFETY: the processor has AVX2 and FMA.
-            return unsafe { self.predict_avx2(x, out) };
+        if simd && crate::cpu::has_avx2_f16c() {
+            for at in (0..self.stride).step_by(8 * MAX_REGISTERS) {
+                let registers = ((self.stride - at) / 8).min(MAX_REGISTERS);
+                // SAFETY: the processor has AVX2 and F16C; every row holds `stride`
+                // halves and `at + 8·registers ≤ stride`.
+                unsafe { sum_rows_avx2(&self.halves, self.stride, at, registers, &d, &mut acc) };
+            }
+            return self.finish(&acc, out);
         }
-        self.predict_body(x, out)
-    }
-
-    /// [`Self::predict`] compiled for AVX2 (see [`crate::cpu`]).
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2,fma")]
-    unsafe fn predict_avx2(&self, x: &[f32], out: &mut [f32]) {
-        self.predict_body(x, out)
-    }
-
-    #[inline(always)]
-    fn predict_body(&self, x: &[f32], out: &mut [f32]) {
-        out.copy_from_slice(&self.y_mean);
-        for (r, (&xi, &m)) in x.iter().zip(&self.x_mean).enumerate() {
-            let d = xi - m;
-            let row = &self.weights[r * self.outputs..(r + 1) * self.outputs];
-            for (o, &w) in out.iter_mut().zip(row) {
-                *o += d * w;
+        let w = self.unpacked.get_or_init(|| {
+            self.halves
+                .iter()
+                .map(|&h| f16::from_bits(h).to_f32())
+                .collect()
+        });
+        for (r, &dr) in d.iter().enumerate() {
+            for (a, &h) in acc.iter_mut().zip(&w[r * self.stride..][..self.stride]) {
+                *a += dr * h;
             }
         }
+        self.finish(&acc, out)
+    }
+
+    fn finish(&self, acc: &[f32], out: &mut [f32]) {
+        for (c, o) in out.iter_mut().enumerate() {
+            *o = self.y_mean[c] + self.scale[c] * acc[c];
+        }
+    }
+}
+
+/// Outputs summed at once by [`sum_rows_avx2`]: 8 AVX registers of 8.
+const MAX_REGISTERS: usize = 8;
+
+/// `acc[at..at + 8·registers] += Σ_r d_r · h_r`, `h_r` the halves of row `r` there, each
+/// product rounded before its sum (no fused multiply-add: the same numbers as without AVX2).
+///
+/// # Safety
+/// The processor must have AVX2 and F16C, every row `stride` halves long, and
+/// `at + 8·registers ≤ stride ≤ acc.len()`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,f16c")]
+unsafe fn sum_rows_avx2(
+    halves: &[u16],
+    stride: usize,
+    at: usize,
+    registers: usize,
+    d: &[f32],
+    acc: &mut [f32],
+) {
+    match registers {
+        1 => sum_rows::<1>(halves, stride, at, d, acc),
+        2 => sum_rows::<2>(halves, stride, at, d, acc),
+        3 => sum_rows::<3>(halves, stride, at, d, acc),
+        4 => sum_rows::<4>(halves, stride, at, d, acc),
+        5 => sum_rows::<5>(halves, stride, at, d, acc),
+        6 => sum_rows::<6>(halves, stride, at, d, acc),
+        7 => sum_rows::<7>(halves, stride, at, d, acc),
+        _ => sum_rows::<8>(halves, stride, at, d, acc),
+    }
+}
+
+/// [`sum_rows_avx2`] with its registers' count known, so that they stay registers.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,f16c")]
+unsafe fn sum_rows<const G: usize>(
+    halves: &[u16],
+    stride: usize,
+    at: usize,
+    d: &[f32],
+    acc: &mut [f32],
+) {
+    use std::arch::x86_64::*;
+    assert!(at + 8 * G <= stride && stride <= acc.len() && halves.len() >= d.len() * stride);
+    let mut sums = [_mm256_setzero_ps(); G];
+    for (r, &dr) in d.iter().enumerate() {
+        let dv = _mm256_set1_ps(dr);
+        let row = halves.as_ptr().add(r * stride + at);
+        for (g, sum) in sums.iter_mut().enumerate() {
+            let h = _mm_loadu_si128(row.add(8 * g) as *const __m128i);
+            *sum = _mm256_add_ps(*sum, _mm256_mul_ps(dv, _mm256_cvtph_ps(h)));
+        }
+    }
+    for (g, sum) in sums.iter().enumerate() {
+        let lane = acc.as_mut_ptr().add(at + 8 * g);
+        _mm256_storeu_ps(lane, _mm256_add_ps(_mm256_loadu_ps(lane), *sum));
     }
 }
 
@@ -285,6 +451,48 @@ mod tests {
         (x, y)
     }
 
+    /// Weights rounded to halves: within a half's precision of what was fitted, the
+    /// rounding done twice is done once, and the prediction is the same with and without
+    /// AVX2, bit for bit, and within rounding of the sum in `f64`.
+    #[test]
+    fn half_weights_predict_alike_everywhere_and_near_the_fitted_map() {
+        let mut seed = 7u64;
+        let mut rnd = move || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((seed >> 33) as f32 / (1u64 << 31) as f32) - 0.5
+        };
+        // 71 outputs: two passes of the AVX registers, the second part-filled.
+        let (f, k) = (300, 71);
+        let exact: Vec<f32> = (0..f * k)
+            .map(|i| rnd() * 10f32.powi((i % 5) as i32 - 3))
+            .collect();
+        let x_mean: Vec<f32> = (0..f).map(|_| rnd()).collect();
+        let y_mean: Vec<f32> = (0..k).map(|_| rnd()).collect();
+        let r = Ridge::new(x_mean.clone(), y_mean.clone(), exact.clone(), k);
+        for c in 0..k {
+            let top = (0..f).fold(0f32, |m, i| m.max(exact[i * k + c].abs()));
+            for i in 0..f {
+                let (w, e) = (r.weights()[i * k + c], exact[i * k + c]);
+                assert!((w - e).abs() <= top / 1024.0, "{w} for {e}");
+            }
+        }
+        assert_eq!(Ridge::new(x_mean, y_mean, r.weights().to_vec(), k), r);
+        let x: Vec<f32> = (0..f).map(|_| rnd()).collect();
+        let (mut a, mut b) = (vec![0f32; k], vec![0f32; k]);
+        r.predict_with(&x, &mut a, true);
+        r.predict_with(&x, &mut b, false);
+        assert_eq!(a, b);
+        for (c, &got) in a.iter().enumerate() {
+            let want: f64 = r.y_mean()[c] as f64
+                + (0..f)
+                    .map(|i| (x[i] - r.x_mean()[i]) as f64 * r.weights()[i * k + c] as f64)
+                    .sum::<f64>();
+            assert!((got as f64 - want).abs() < 1e-4, "{got} {want}");
+        }
+    }
+
     #[test]
     fn recovers_a_linear_map_in_the_primal_form() {
         let (x, y) = data(200, 6);
@@ -314,9 +522,12 @@ mod tests {
             a[(i, i)] += 0.1 * trace / 40.0;
         }
         let w = a.cholesky().unwrap().solve(&(xm.transpose() * ym));
-        for r in 0..40 {
-            for c in 0..2 {
-                assert!((w[(r, c)] as f32 - dual.weights[r * 2 + c]).abs() < 1e-4);
+        for c in 0..2 {
+            // Within the rounding to halves of the output's scale.
+            let top = (0..40).fold(0f64, |m, r| m.max(w[(r, c)].abs())) as f32;
+            for r in 0..40 {
+                let d = (w[(r, c)] as f32 - dual.weights[r * 2 + c]).abs();
+                assert!(d < 1e-4 + top / 2048.0, "{d}");
             }
         }
     }

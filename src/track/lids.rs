@@ -118,12 +118,12 @@ impl EyeOpenness {
             return Err(refuse("a number that is not finite"));
         }
         Ok(EyeOpenness {
-            ridge: Ridge {
-                y_mean: vec![values[0]],
-                x_mean: values[1..1 + FEATURES].to_vec(),
-                weights: values[1 + FEATURES..].to_vec(),
-                outputs: 1,
-            },
+            ridge: Ridge::new(
+                values[1..1 + FEATURES].to_vec(),
+                vec![values[0]],
+                values[1 + FEATURES..].to_vec(),
+                1,
+            ),
         })
     }
 
@@ -131,9 +131,9 @@ impl EyeOpenness {
         let mut out = MAGIC.to_vec();
         out.extend((ALONG as u32).to_le_bytes());
         out.extend((ACROSS as u32).to_le_bytes());
-        let numbers = std::iter::once(self.ridge.y_mean[0])
-            .chain(self.ridge.x_mean.iter().copied())
-            .chain(self.ridge.weights.iter().copied());
+        let numbers = std::iter::once(self.ridge.y_mean()[0])
+            .chain(self.ridge.x_mean().iter().copied())
+            .chain(self.ridge.weights().iter().copied());
         for v in numbers {
             out.extend(v.to_le_bytes());
         }
