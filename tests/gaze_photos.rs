@@ -43,20 +43,6 @@ fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
     (a[0] - b[0]).hypot(a[1] - b[1])
 }
 
-fn pearson(a: &[f64], b: &[f64]) -> f64 {
-    let n = a.len() as f64;
-    let (ma, mb) = (a.iter().sum::<f64>() / n, b.iter().sum::<f64>() / n);
-    let cov: f64 = a.iter().zip(b).map(|(x, y)| (x - ma) * (y - mb)).sum();
-    let va: f64 = a.iter().map(|x| (x - ma).powi(2)).sum();
-    let vb: f64 = b.iter().map(|y| (y - mb).powi(2)).sum();
-    cov / (va * vb).sqrt()
-}
-
-fn spread(a: &[f64]) -> f64 {
-    let m = a.iter().sum::<f64>() / a.len() as f64;
-    (a.iter().map(|x| (x - m).powi(2)).sum::<f64>() / a.len() as f64).sqrt()
-}
-
 #[test]
 fn irises_on_photos_lie_where_mediapipe_finds_them_and_move_as_the_eyes_look() {
     let model = common::model();
@@ -123,21 +109,24 @@ fn irises_on_photos_lie_where_mediapipe_finds_them_and_move_as_the_eyes_look() {
     let n = ours[0].len();
     errors.sort_by(f64::total_cmp);
     let median = errors[errors.len() / 2];
-    let (rx, ry) = (pearson(&ours[0], &theirs[0]), pearson(&ours[1], &theirs[1]));
+    let (rx, ry) = (
+        common::correlation(&ours[0], &theirs[0]),
+        common::correlation(&ours[1], &theirs[1]),
+    );
     eprintln!(
         "{n} photos: iris error median {median:.4}, offset r along {rx:.3} across {ry:.3}, \
          MediaPipe's offset spread {:.4} / {:.4}",
-        spread(&theirs[0]),
-        spread(&theirs[1])
+        common::standard_deviation(&theirs[0]),
+        common::standard_deviation(&theirs[1])
     );
     // Measured: 189 of the 200 photos, median 0.0148, r 0.877 along and 0.694 across,
     // MediaPipe's spread 0.027 / 0.012; before the iris radius (`track::iris`) 0.0221 and
     // r 0.818 along, which fail here.
     assert!(n >= 180, "both irises found on {n} photos");
     assert!(
-        spread(&theirs[0]) > 0.02,
+        common::standard_deviation(&theirs[0]) > 0.02,
         "the photos' eyes look aside: MediaPipe's offsets spread {:.4}",
-        spread(&theirs[0])
+        common::standard_deviation(&theirs[0])
     );
     assert!(median < 0.02, "iris error median {median:.4}");
     assert!(

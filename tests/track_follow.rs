@@ -94,11 +94,6 @@ fn a_jaw_drop_step_reaches_the_head_within_two_frames() {
     }
 }
 
-fn sd(v: &[f64]) -> f64 {
-    let m = v.iter().sum::<f64>() / v.len() as f64;
-    (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / v.len() as f64).sqrt()
-}
-
 #[test]
 fn a_still_face_with_noisy_points_is_held_still() {
     let model = common::model();
@@ -116,7 +111,10 @@ fn a_still_face_with_noisy_points_is_held_still() {
         ("yaw (degrees)", &yaw_of),
         ("nose tip x (px)", &point_of),
     ] {
-        let (s, r) = (sd(&series(&smooth, f)), sd(&series(&raw, f)));
+        let (s, r) = (
+            common::standard_deviation(&series(&smooth, f)),
+            common::standard_deviation(&series(&raw, f)),
+        );
         eprintln!("still face, σ of {name}: {r:.4} raw, {s:.4} smoothed");
         assert!(s < 0.6 * r, "{name}: σ {r:.4} raw, {s:.4} smoothed");
     }
