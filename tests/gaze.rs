@@ -315,3 +315,62 @@ fn searched_both_ways_the_mirrored_clip_swaps_every_side_exactly() {
     let [(plain, a), (mirrored, b)] = track_both(Search::BothWays, SHORT);
     assert_every_side_swaps(&plain, &mirrored, a.max(b), 0.99);
 }
+
+/// Each eye's openness by MediaPipe on each frame of the talking clip (its mid-lid gap
+/// over its corner distance), eye 0 (iBUG 36–41, the person's right) first.
+fn mediapipe_openness() -> Vec<Option<[f64; 2]>> {
+    let text = std::fs::read_to_string(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("assets/reference/talking_cap12.mediapipe.jsonl"),
+    )
+    .unwrap();
+    let pt = |v: &Value| [v[0].as_f64().unwrap(), v[1].as_f64().unwrap()];
+    let dist = |a: [f64; 2], b: [f64; 2]| (a[0] - b[0]).hypot(a[1] - b[1]);
+    text.lines()
+        .map(|l| {
+            let v: Value = serde_json::from_str(l).unwrap();
+            let face = v["faces"].get(0)?;
+            let (c, lid) = (&face["corners"], &face["lids"]);
+            Some([0, 1].map(|k| {
+                dist(pt(&lid[2 * k]), pt(&lid[2 * k + 1])) / dist(pt(&c[2 * k]), pt(&c[2 * k + 1]))
+            }))
+        })
+        .collect()
+}
+
+/// A reference we did not write for each eye on its own: as the clip's eyes blink, each
+/// side's Eyes closed unit falls and rises as MediaPipe sees that eye open and shut
+/// (dlib's eyes, in `eval-track`, give 0.74 / 0.75 over the whole clip).
+#[test]
+fn each_eye_closes_as_mediapipe_sees_that_eye_close() {
+    let (ours, calibrated) = &by_default()[0];
+    let reference = mediapipe_openness();
+    let model = common::model();
+    let [left, right] =
+        ["Eyes closed left", "Eyes closed right"].map(|n| model.au_index(n).unwrap());
+    // Per side: ours (closure) and MediaPipe's openness of the same eye.
+    let mut sides: [[Vec<f64>; 2]; 2] = Default::default();
+    for r in ours[*calibrated..].iter().filter(|r| r.success) {
+        let Some(Some(open)) = reference.get(r.frame as usize) else {
+            continue;
+        };
+        // The person's right eye is MediaPipe's eye 0.
+        for (k, unit) in [(0, right), (1, left)] {
+            sides[k][0].push(r.params.au[unit] as f64);
+            sides[k][1].push(open[k]);
+        }
+    }
+    let r: Vec<f64> = sides
+        .iter()
+        .map(|[ours, theirs]| -common::correlation(ours, theirs))
+        .collect();
+    eprintln!(
+        "{} frames: Eyes closed right ~ MediaPipe's eye 0 r {:.3}, left ~ eye 1 r {:.3}",
+        sides[0][0].len(),
+        r[0],
+        r[1]
+    );
+    // Measured 0.868 / 0.833 (the whole clip, `track`: 0.884 / 0.829); the issue asks 0.7.
+    assert!(sides[0][0].len() > 500, "{} frames", sides[0][0].len());
+    assert!(r[0] > 0.75 && r[1] > 0.75, "each eye: r {r:.3?}");
+}
