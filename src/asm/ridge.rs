@@ -201,6 +201,8 @@ impl Ridge {
             }
             return self.finish(&acc, out);
         }
+        #[cfg(not(target_arch = "x86_64"))]
+        let _ = simd;
         let w = self.unpacked.get_or_init(|| {
             self.halves
                 .iter()
