@@ -314,14 +314,37 @@ fn vmc_and_faceosc_from_a_tracked_clip_reach_a_real_receiver() {
         "the avatar turns against CANDIDE's yaw: r = {r_yaw:.3}"
     );
 
-    // The clip's own rate, as the receiver clocks it.
+    // Sent at the frames' own times: no bundle arrives well before its frame's time
+    // (counted from the earliest of the first ten), and the whole run keeps about the
+    // clip's own rate. A host that slows down makes bundles late, never early (a run
+    // beside other busy tests received 18.9 bundles/s of a 25 fps clip), and oscdump's
+    // stamps are its receipt times, late by however long it waited for the processor; so
+    // earliness is allowed a quarter of a second (frames sent as fast as they are tracked
+    // arrive tens of seconds early by the end) and the rate is bounded loosely below.
     let ts = &rows["timestamp"];
     let clip_fps = (n - 1) as f64 / (ts[n - 1] - ts[0]);
     let times: Vec<f64> = vmc_bundles.iter().map(|b| b[0].time).collect();
+    let offsets: Vec<f64> = (vmc_bundles.iter().zip(&times))
+        .map(|(b, t)| t - b[1].float(0))
+        .collect();
+    let start = offsets[..10].iter().cloned().fold(f64::INFINITY, f64::min);
+    let earliest = offsets
+        .iter()
+        .map(|o| o - start)
+        .fold(f64::INFINITY, f64::min);
     let sent_fps = (times.len() - 1) as f64 / (times[times.len() - 1] - times[0]);
-    println!("clip {clip_fps:.2} fps, received {sent_fps:.2} bundles/s");
+    println!(
+        "clip {clip_fps:.2} fps, received {sent_fps:.2} bundles/s, the earliest {:.1} ms \
+         before its frame's time",
+        -1000.0 * earliest
+    );
     assert!(
-        (sent_fps / clip_fps - 1.0).abs() <= 0.05,
+        earliest > -0.25,
+        "a bundle left {:.1} ms before its frame's time",
+        -1000.0 * earliest
+    );
+    assert!(
+        sent_fps <= 1.05 * clip_fps && sent_fps >= 0.6 * clip_fps,
         "received {sent_fps:.2}/s for a {clip_fps:.2} fps clip"
     );
 
