@@ -8,7 +8,6 @@ use facemirror::capture::open_input;
 use facemirror::detect::to_gray;
 use facemirror::fit::{CandideFitter, FitSettings};
 use facemirror::track::{EyeGaze, FaceLandmarker, TrackResult, Tracker, TrackerSettings};
-use serde_json::Value;
 
 /// Frames of the talking clip tracked here (the first 25 s; enough for both measures).
 const FRAMES: u64 = 600;
@@ -100,25 +99,11 @@ fn track_with(flip: bool, search: Search, frames: u64) -> Tracked {
     (out, calibrated)
 }
 
-/// MediaPipe's face on each frame: (iris centres, eye corners), eye 0 first.
-/// MediaPipe's iris centres and eye corners on a frame.
-type MediaPipeEyes = ([[f64; 2]; 2], [[f64; 2]; 4]);
-
-fn mediapipe() -> Vec<Option<MediaPipeEyes>> {
-    let text = std::fs::read_to_string(
-        std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("assets/reference/talking_cap12.mediapipe.jsonl"),
-    )
-    .unwrap();
-    let pt = |v: &Value| [v[0].as_f64().unwrap(), v[1].as_f64().unwrap()];
-    text.lines()
-        .map(|l| {
-            let v: Value = serde_json::from_str(l).unwrap();
-            let face = v["faces"].get(0)?;
-            let iris = [pt(&face["iris"][0]), pt(&face["iris"][1])];
-            let corners = std::array::from_fn(|k| pt(&face["corners"][k]));
-            Some((iris, corners))
-        })
+/// MediaPipe's face on each frame of the talking clip.
+fn mediapipe() -> Vec<Option<common::MediaPipeFace>> {
+    common::mediapipe_reference("talking_cap12.mediapipe.jsonl")
+        .into_iter()
+        .map(|(_, faces)| faces.first().copied())
         .collect()
 }
 
@@ -147,10 +132,10 @@ fn irises_lie_where_mediapipe_finds_them_the_eyes_turn_as_its_irises_do_and_rest
     let (mut errors, mut yaw, mut offset, mut confident, mut found) =
         (vec![], vec![], vec![], 0, 0);
     for r in &ours[calibrated..] {
-        let (Some(gaze), Some(Some((iris, corners)))) = (&r.gaze, reference.get(r.frame as usize))
-        else {
+        let (Some(gaze), Some(Some(face))) = (&r.gaze, reference.get(r.frame as usize)) else {
             continue;
         };
+        let (iris, corners) = (face.iris, face.corners);
         let eye_distance = (corners[3][0] - corners[0][0]).hypot(corners[3][1] - corners[0][1]);
         for (k, e) in gaze.eyes.iter().enumerate() {
             let Some(e) = e else { continue };
@@ -316,48 +301,26 @@ fn searched_both_ways_the_mirrored_clip_swaps_every_side_exactly() {
     assert_every_side_swaps(&plain, &mirrored, a.max(b), 0.99);
 }
 
-/// Each eye's openness by MediaPipe on each frame of the talking clip (its mid-lid gap
-/// over its corner distance), eye 0 (iBUG 36–41, the person's right) first.
-fn mediapipe_openness() -> Vec<Option<[f64; 2]>> {
-    let text = std::fs::read_to_string(
-        std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("assets/reference/talking_cap12.mediapipe.jsonl"),
-    )
-    .unwrap();
-    let pt = |v: &Value| [v[0].as_f64().unwrap(), v[1].as_f64().unwrap()];
-    let dist = |a: [f64; 2], b: [f64; 2]| (a[0] - b[0]).hypot(a[1] - b[1]);
-    text.lines()
-        .map(|l| {
-            let v: Value = serde_json::from_str(l).unwrap();
-            let face = v["faces"].get(0)?;
-            let (c, lid) = (&face["corners"], &face["lids"]);
-            Some([0, 1].map(|k| {
-                dist(pt(&lid[2 * k]), pt(&lid[2 * k + 1])) / dist(pt(&c[2 * k]), pt(&c[2 * k + 1]))
-            }))
-        })
-        .collect()
-}
-
 /// A reference we did not write for each eye on its own: as the clip's eyes blink, each
 /// side's Eyes closed unit falls and rises as MediaPipe sees that eye open and shut
 /// (dlib's eyes, in `eval-track`, give 0.74 / 0.75 over the whole clip).
 #[test]
 fn each_eye_closes_as_mediapipe_sees_that_eye_close() {
     let (ours, calibrated) = &by_default()[0];
-    let reference = mediapipe_openness();
+    let reference = mediapipe();
     let model = common::model();
     let [left, right] =
         ["Eyes closed left", "Eyes closed right"].map(|n| model.au_index(n).unwrap());
     // Per side: ours (closure) and MediaPipe's openness of the same eye.
     let mut sides: [[Vec<f64>; 2]; 2] = Default::default();
     for r in ours[*calibrated..].iter().filter(|r| r.success) {
-        let Some(Some(open)) = reference.get(r.frame as usize) else {
+        let Some(Some(face)) = reference.get(r.frame as usize) else {
             continue;
         };
         // The person's right eye is MediaPipe's eye 0.
         for (k, unit) in [(0, right), (1, left)] {
             sides[k][0].push(r.params.au[unit] as f64);
-            sides[k][1].push(open[k]);
+            sides[k][1].push(face.openness(k));
         }
     }
     let r: Vec<f64> = sides

@@ -7,35 +7,16 @@
 mod common;
 
 use std::collections::HashMap;
-use std::path::Path;
 
 use facemirror::detect::to_gray;
 use facemirror::fit::{CandideFitter, FitSettings};
 use facemirror::track::{FaceLandmarker, Tracker, TrackerSettings};
-use serde_json::Value;
-
-/// One of MediaPipe's faces: iris centres and eye corners, eye 0 first.
-type MediaPipeEyes = ([[f64; 2]; 2], [[f64; 2]; 4]);
 
 /// MediaPipe's faces on each photo, by file name.
-fn mediapipe() -> HashMap<String, Vec<MediaPipeEyes>> {
-    let text = std::fs::read_to_string(
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/reference/faces68_val.mediapipe.jsonl"),
-    )
-    .unwrap();
-    let pt = |v: &Value| [v[0].as_f64().unwrap(), v[1].as_f64().unwrap()];
-    text.lines()
-        .map(|l| {
-            let v: Value = serde_json::from_str(l).unwrap();
-            let faces = v["faces"].as_array().unwrap().iter();
-            let faces = faces
-                .map(|f| {
-                    let iris = [pt(&f["iris"][0]), pt(&f["iris"][1])];
-                    (iris, std::array::from_fn(|k| pt(&f["corners"][k])))
-                })
-                .collect();
-            (v["image"].as_str().unwrap().to_string(), faces)
-        })
+fn mediapipe() -> HashMap<String, Vec<common::MediaPipeFace>> {
+    common::mediapipe_reference("faces68_val.mediapipe.jsonl")
+        .into_iter()
+        .map(|(v, faces)| (v["image"].as_str().unwrap().to_string(), faces))
         .collect()
 }
 
@@ -59,9 +40,9 @@ fn irises_on_photos_lie_where_mediapipe_finds_them_and_move_as_the_eyes_look() {
         let truth = facemirror::asm::read_pts(&photo.with_extension("pts")).unwrap();
         let d = dist(truth[36], truth[45]);
         let name = photo.file_name().unwrap().to_string_lossy().to_string();
-        let Some((mp_iris, _)) = reference[&name]
+        let Some(mp) = reference[&name]
             .iter()
-            .find(|(_, c)| dist(c[0], truth[36]) + dist(c[3], truth[45]) < 0.2 * d)
+            .find(|f| dist(f.corners[0], truth[36]) + dist(f.corners[3], truth[45]) < 0.2 * d)
         else {
             continue;
         };
@@ -97,10 +78,8 @@ fn irises_on_photos_lie_where_mediapipe_finds_them_and_move_as_the_eyes_look() {
                 ]
             })
         };
-        for k in 0..2 {
-            errors.push(dist(irises[k], mp_iris[k]) / d);
-        }
-        let (o, m) = (offset(&irises), offset(mp_iris));
+        errors.extend(irises.iter().zip(&mp.iris).map(|(a, b)| dist(*a, *b) / d));
+        let (o, m) = (offset(&irises), offset(&mp.iris));
         for axis in 0..2 {
             ours[axis].push(o[axis]);
             theirs[axis].push(m[axis]);

@@ -262,3 +262,55 @@ pub fn standard_deviation(v: &[f64]) -> f64 {
     let m = v.iter().sum::<f64>() / v.len() as f64;
     (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / v.len() as f64).sqrt()
 }
+
+/// One face as `tools/mediapipe_reference.py` writes it (`assets/reference/`): eye 0 is
+/// the eye of iBUG points 36–41.
+#[derive(Debug, Clone, Copy)]
+pub struct MediaPipeFace {
+    /// Iris centres, eye 0 then eye 1.
+    pub iris: [[f64; 2]; 2],
+    /// Eye corners: outer 0, inner 0, inner 1, outer 1.
+    pub corners: [[f64; 2]; 4],
+    /// Mid-lid points: upper 0, lower 0, upper 1, lower 1.
+    pub lids: [[f64; 2]; 4],
+}
+
+impl MediaPipeFace {
+    fn parse(face: &serde_json::Value) -> MediaPipeFace {
+        let pt = |v: &serde_json::Value| [v[0].as_f64().unwrap(), v[1].as_f64().unwrap()];
+        MediaPipeFace {
+            iris: std::array::from_fn(|k| pt(&face["iris"][k])),
+            corners: std::array::from_fn(|k| pt(&face["corners"][k])),
+            lids: std::array::from_fn(|k| pt(&face["lids"][k])),
+        }
+    }
+
+    /// Eye `k`'s mid-lid gap over its corner distance.
+    pub fn openness(&self, k: usize) -> f64 {
+        let d = |a: [f64; 2], b: [f64; 2]| (a[0] - b[0]).hypot(a[1] - b[1]);
+        d(self.lids[2 * k], self.lids[2 * k + 1]) / d(self.corners[2 * k], self.corners[2 * k + 1])
+    }
+}
+
+/// The lines of `assets/reference/NAME`, each with its faces: a clip's frames in order, or
+/// a folder's photos keyed by `"image"`.
+pub fn mediapipe_reference(name: &str) -> Vec<(serde_json::Value, Vec<MediaPipeFace>)> {
+    let text = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("assets/reference")
+            .join(name),
+    )
+    .unwrap();
+    text.lines()
+        .map(|l| {
+            let v: serde_json::Value = serde_json::from_str(l).unwrap();
+            let faces = v["faces"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(MediaPipeFace::parse)
+                .collect();
+            (v, faces)
+        })
+        .collect()
+}
