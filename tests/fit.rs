@@ -15,7 +15,9 @@ fn fitter(model: &CandideModel) -> CandideFitter {
 }
 
 /// A random pose within yaw/pitch ±30°, roll ±20°, a face of [`SCALE`] in a 1920×1080
-/// frame, and random driven AUs within their usual range.
+/// frame, and random driven AUs within their usual range; the Upper lip raisers, which the
+/// fit holds near neutral ([`facemirror::fit::UPPER_LIP_PRIOR_SCALE`]), at 0 (their own
+/// test is `an_open_mouth_is_read_as_a_dropped_jaw_and_a_raised_lip_still_shows`).
 fn random_params(model: &CandideModel, f: &CandideFitter, rng: &mut common::Rng) -> Params {
     let mut p = model.neutral_params();
     p.pose = Pose {
@@ -31,6 +33,9 @@ fn random_params(model: &CandideModel, f: &CandideFitter, rng: &mut common::Rng)
         let name = model.aus[i].name.to_ascii_lowercase();
         p.au[i] = if name == "jaw drop" {
             rng.range(0.0, 0.8)
+        } else if name.starts_with("upper lip raiser") {
+            // Drawn all the same, so that the other units' draws stay as they were.
+            rng.range(-0.5, 0.5) * 0.0
         } else {
             rng.range(-0.5, 0.5)
         };
@@ -108,6 +113,66 @@ fn synthetic_pose_and_aus_are_recovered_from_noisy_points() {
         good as f64 >= 0.95 * trials as f64,
         "{good} of {trials} recovered; misses (rotation °, AU, side): {worst:?}"
     );
+}
+
+/// Fits the points of `truth` (1 px noise) from neutral.
+fn fit_noisy(
+    model: &CandideModel,
+    f: &CandideFitter,
+    truth: &Params,
+    rng: &mut common::Rng,
+) -> Params {
+    let mut pts = f.synthetic_points(truth);
+    for p in pts.iter_mut() {
+        for v in p.iter_mut() {
+            *v += rng.range(-1.7, 1.7) as f64;
+        }
+    }
+    let _ = model;
+    f.fit(&pts, &truth.su, facemirror::fit::History::NONE)
+        .unwrap()
+        .params
+}
+
+#[test]
+fn an_open_mouth_is_read_as_a_dropped_jaw_and_a_raised_lip_still_shows() {
+    let model = common::model();
+    let f = fitter(&model);
+    let at = |n: &str| model.au_index(n).unwrap();
+    let (jaw, lips) = (
+        at("Jaw drop"),
+        [at("Upper lip raiser left"), at("Upper lip raiser right")],
+    );
+    let mut rng = common::Rng::new(11);
+    let mut posed = |set: &[(usize, f32)]| {
+        let mut p = random_params(&model, &f, &mut rng);
+        p.au.iter_mut().for_each(|a| *a = 0.0);
+        for &(i, v) in set {
+            p.au[i] = v;
+        }
+        fit_noisy(&model, &f, &p, &mut rng)
+    };
+    for trial in 0..20 {
+        // A dropped jaw: all of it in the Jaw drop, none in the upper lip.
+        let open = 0.1 + 0.03 * trial as f32;
+        let fit = posed(&[(jaw, open)]);
+        let lip = lips.map(|i| fit.au[i]);
+        assert!(
+            (fit.au[jaw] - open).abs() < 0.05 && lip.iter().all(|v| v.abs() < 0.05),
+            "a Jaw drop of {open:.2} read as {:.3}, the upper lip {lip:.3?}",
+            fit.au[jaw]
+        );
+        // A raised upper lip, the jaw shut: the lip rises, held back to about half by its
+        // prior (measured 0.25–0.28 of 0.6), and the jaw takes a little of it (up to
+        // 0.06).
+        let fit = posed(&[(lips[0], 0.6), (lips[1], 0.6)]);
+        let lip = lips.map(|i| fit.au[i]);
+        assert!(
+            lip.iter().all(|&v| v > 0.2) && fit.au[jaw].abs() < 0.1,
+            "an Upper lip raiser of 0.6 read as {lip:.3?}, the Jaw drop {:.3}",
+            fit.au[jaw]
+        );
+    }
 }
 
 #[test]

@@ -128,13 +128,22 @@ fn the_talking_clip_is_mirrored() {
     );
 }
 
-/// With the SUs held (the default of the window and `track`), the brow units follow
-/// dlib's brow height and each eye's units follow dlib's eye of that side.
+/// With the SUs held (the default of the window and `track`), the Jaw drop follows dlib's
+/// mouth opening, the brow units dlib's brow height and each eye's units dlib's eye of
+/// that side.
 #[test]
 fn the_talking_clip_with_held_sus_moves_brows_and_each_eye() {
     let model = common::model();
     let lm = FaceLandmarker::new(None).unwrap();
     let (c, worst) = clip_calibrated(&model, &lm, "talking_cap12", 20);
+    // The bound for the mouth: 0.919 with the Upper lip raisers held near neutral
+    // (`facemirror::fit::UPPER_LIP_PRIOR_SCALE`), 0.898 without, when the fit traded a
+    // dropped jaw for a lowered upper lip.
+    assert!(
+        c.mouth_r >= 0.9,
+        "jaw drop ~ mouth opening r = {:.3}",
+        c.mouth_r
+    );
     assert!(
         c.brows_r >= 0.7,
         "brow raisers ~ brow height r = {:.2}",

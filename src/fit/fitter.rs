@@ -10,7 +10,8 @@
 //!
 //! **Energy**: `Σ wⱼ |q̂ⱼ(θ) − qⱼ|² / s₀²` over the fixed landmarks, plus the squared
 //! normal distance of each jaw landmark to the projected outline, plus
-//! `λ_n Σ aᵢ²` (AUs toward neutral) and `λ_s Σ σᵢ²` (SUs toward the mean face). Dividing
+//! `λ_n Σ cᵢ aᵢ²` (AUs toward neutral, `cᵢ` from [`au_prior_scale`]) and `λ_s Σ σᵢ²` (SUs
+//! toward the mean face). Dividing
 //! by the face scale `s₀` makes every weight independent of the face's size. A previous
 //! frame only warm-starts the solve: there is no pull toward it (a pull of 0.3 held the
 //! jaw still while the mouth opened and closed; the tracker smooths the points instead).
@@ -95,6 +96,8 @@ pub struct CandideFitter {
     pub n_au: usize,
     pub n_su: usize,
     pub(super) au_bounds: Vec<(f64, f64)>,
+    /// Each AU's share of [`FitSettings::au_prior`] (see [`au_prior_scale`]).
+    pub(super) au_prior_scale: Vec<f64>,
     /// `FIXED_POINTS` in order, then the jaw contour vertices.
     pub(super) sites: Vec<Site>,
     pub(super) fixed_landmarks: Vec<usize>,
@@ -110,6 +113,25 @@ pub struct CandideFitter {
 
 /// The AU ranges: 0 … 1.2 for the jaw drop, −1 … 1 otherwise (a negative brow raiser is
 /// a lowered brow; a negative "Eyes closed" a wide-open eye).
+/// How many times [`FitSettings::au_prior`] holds each AU at neutral: the Upper lip
+/// raisers [`UPPER_LIP_PRIOR_SCALE`] times, every other AU once.
+pub fn au_prior_scale(name: &str) -> f64 {
+    if name.starts_with("Upper lip raiser") {
+        UPPER_LIP_PRIOR_SCALE
+    } else {
+        1.0
+    }
+}
+
+/// The Upper lip raisers' prior over the other AUs': an Upper lip raiser of 1 costs as
+/// much as one landmark off by 0.1 model units. The 68 points hardly tell a raised upper
+/// lip from a dropped jaw with the whole mouth lowered, and with the AUs' own prior
+/// (1·10⁻⁵) the fit traded one for the other from frame to frame: on the talking clip the
+/// Jaw drop's departures from the points' inner-lip gap followed the Upper lip raisers at
+/// r −0.99, and the Jaw drop followed dlib's mouth opening at r 0.898 (0.919 with this
+/// prior). A rendered raise of 1 was read as +0.09 before, +0.01 now.
+pub const UPPER_LIP_PRIOR_SCALE: f64 = 1000.0;
+
 fn au_bound(name: &str) -> (f64, f64) {
     match crate::candide::unsided_name(&name.to_ascii_lowercase()) {
         "jaw drop" => (-0.1, 1.2),
@@ -206,6 +228,7 @@ impl CandideFitter {
             n_au: basis.n_au,
             n_su: basis.n_su,
             au_bounds: model.aus.iter().map(|u| au_bound(&u.name)).collect(),
+            au_prior_scale: model.aus.iter().map(|u| au_prior_scale(&u.name)).collect(),
             sites,
             fixed_landmarks: FIXED_POINTS.iter().map(|p| p.landmark).collect(),
             fixed_weights: FIXED_POINTS.iter().map(|p| p.weight as f64).collect(),

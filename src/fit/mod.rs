@@ -11,7 +11,7 @@ mod problem;
 pub use camera::project_vertices;
 pub use correspond::{FixedPoint, FIXED_POINTS, JAW_CONTOUR, JAW_WEIGHT};
 pub use fitter::{
-    default_driven_aus, CandideFitter, FitError, FitResult, FitSettings, History,
-    DEFAULT_DRIVEN_AUS, POSE_LEN,
+    au_prior_scale, default_driven_aus, CandideFitter, FitError, FitResult, FitSettings, History,
+    DEFAULT_DRIVEN_AUS, POSE_LEN, UPPER_LIP_PRIOR_SCALE,
 };
 pub use lm::{solve, LmReport, LmSettings, Residuals};

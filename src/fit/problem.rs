@@ -178,7 +178,7 @@ impl Residuals for Problem<'_> {
         // Pulls toward neutral.
         for k in 0..self.aus.len() + self.sus.len() {
             let lam = if k < self.aus.len() {
-                self.au_prior
+                self.au_prior * self.f.au_prior_scale[self.aus[k]]
             } else {
                 self.su_prior
             };
