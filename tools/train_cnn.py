@@ -31,7 +31,10 @@ Variants measured (docs/landmarks.md): `--extra N` more 3 x 3 layers at the last
 `--width F` every layer's channels times F. `--init FILE` fine-tunes an exported
 network (its batch norms, folded on export, stay frozen); `--wink P` closes one eye by a warp on a share P of the crops
 (both on 0.3 P): the lid painted shut in the skin's shade with a lash line where the lids
-meet, the lid points moved with it; `--eye-weight W` weighs the eyes' points W times.
+meet, the lid points moved with it; `--eye-weight W` weighs the eyes' points W times;
+`--no-aflw` trains on faces68/train alone; `--aflw-jaw-weight W` weighs the AFLW2000-3D
+faces' jaw points (0-16, which follow the 3-D jaw rather than 300-W's outline) W times in
+the cell head's loss.
 """
 
 import argparse
@@ -231,10 +234,13 @@ def heat_targets(t):
     return score, near
 
 
-def heat_loss(out, t):
+def heat_loss(out, t, w=None):
     """Binary cross-entropy of the scores against the Gaussian targets, summed over the
-    cells, plus the wing loss (crop pixels) of each trained cell's point."""
+    cells, plus the wing loss (crop pixels) of each trained cell's point; with `w`
+    (n × 68), each point's share weighted by it."""
     n = out.shape[0]
+    if w is None:
+        w = torch.ones(n, 68)
     out = out.reshape(n, 3, 68, GRID, GRID)
     score, near = heat_targets(t)
     bce = F.binary_cross_entropy_with_logits(out[:, 0], score, reduction="none")
@@ -243,7 +249,9 @@ def heat_loss(out, t):
     py = c[None, None, :, None] + out[:, 2] * CELL
     ex = (px - t[:, :, 0, None, None])[near]
     ey = (py - t[:, :, 1, None, None])[near]
-    return bce.sum(dim=(2, 3)).mean() + 0.5 * (wing(ex).mean() + wing(ey).mean())
+    wn = w[:, :, None, None].expand_as(near)[near]
+    return ((bce.sum(dim=(2, 3)) * w).mean() / w.mean()
+            + 0.5 * ((wing(ex) * wn).mean() + (wing(ey) * wn).mean()) / wn.mean())
 
 
 def heat_decode(out):
@@ -613,6 +621,8 @@ def main():
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--no-aflw", action="store_true", help="train on faces68/train alone")
+    ap.add_argument("--aflw-jaw-weight", type=float, default=1.0,
+                    help="the AFLW2000-3D faces' jaw points (which follow the 3-D jaw) weigh this much")
     ap.add_argument("--head", choices=["regress", "heatmap"], default="heatmap")
     ap.add_argument("--extra", type=int, default=2, help="more 3 x 3 layers at the last size")
     ap.add_argument("--width", type=float, default=1.0, help="every layer's channels times this")
@@ -693,7 +703,13 @@ def main():
             x = standardise(x).contiguous(memory_format=torch.channels_last)
             t = torch.from_numpy(np.stack([b[1] for b in batch]).astype(np.float32))
             if net.kind == "heatmap":
-                loss = heat_loss(net(x), t)
+                w = torch.ones(len(batch), 68)
+                if args.aflw_jaw_weight != 1.0:
+                    names = [train[i][2] for i in order[s * args.batch:(s + 1) * args.batch]]
+                    for k, name in enumerate(names):
+                        if name.startswith("aflw"):
+                            w[k, :17] = args.aflw_jaw_weight
+                loss = heat_loss(net(x), t, w)
             else:
                 loss = (wing(net(x) - (t.reshape(len(batch), -1) - base_t)) * point_weights).mean()
             opt.zero_grad()
