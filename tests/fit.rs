@@ -68,14 +68,7 @@ fn synthetic_pose_and_aus_are_recovered_from_noisy_points() {
     let mut worst = Vec::new();
     for _ in 0..trials {
         let truth = random_params(&model, &f, &mut rng);
-        let mut pts = f.synthetic_points(&truth);
-        for p in pts.iter_mut() {
-            // Box–Muller, σ = 1 px.
-            let (u1, u2) = (rng.range(1e-6, 1.0) as f64, rng.range(0.0, 1.0) as f64);
-            let r = (-2.0 * u1.ln()).sqrt();
-            p[0] += r * (std::f64::consts::TAU * u2).cos();
-            p[1] += r * (std::f64::consts::TAU * u2).sin();
-        }
+        let pts = noisy_points(&f, &truth, &mut rng);
         let fit = f
             .fit(&pts, &truth.su, facemirror::fit::History::NONE)
             .unwrap();
@@ -115,20 +108,21 @@ fn synthetic_pose_and_aus_are_recovered_from_noisy_points() {
     );
 }
 
-/// Fits the points of `truth` (1 px noise) from neutral.
-fn fit_noisy(
-    model: &CandideModel,
-    f: &CandideFitter,
-    truth: &Params,
-    rng: &mut common::Rng,
-) -> Params {
+/// The points of `truth` with Gaussian noise, σ = 1 px (Box–Muller).
+fn noisy_points(f: &CandideFitter, truth: &Params, rng: &mut common::Rng) -> Vec<[f64; 2]> {
     let mut pts = f.synthetic_points(truth);
     for p in pts.iter_mut() {
-        for v in p.iter_mut() {
-            *v += rng.range(-1.7, 1.7) as f64;
-        }
+        let (u1, u2) = (rng.range(1e-6, 1.0) as f64, rng.range(0.0, 1.0) as f64);
+        let r = (-2.0 * u1.ln()).sqrt();
+        p[0] += r * (std::f64::consts::TAU * u2).cos();
+        p[1] += r * (std::f64::consts::TAU * u2).sin();
     }
-    let _ = model;
+    pts
+}
+
+/// Fits [`noisy_points`] of `truth` from neutral.
+fn fit_noisy(f: &CandideFitter, truth: &Params, rng: &mut common::Rng) -> Params {
+    let pts = noisy_points(f, truth, rng);
     f.fit(&pts, &truth.su, facemirror::fit::History::NONE)
         .unwrap()
         .params
@@ -150,7 +144,7 @@ fn an_open_mouth_is_read_as_a_dropped_jaw_and_a_raised_lip_still_shows() {
         for &(i, v) in set {
             p.au[i] = v;
         }
-        fit_noisy(&model, &f, &p, &mut rng)
+        fit_noisy(&f, &p, &mut rng)
     };
     for trial in 0..20 {
         // A dropped jaw: all of it in the Jaw drop, none in the upper lip.
@@ -163,8 +157,8 @@ fn an_open_mouth_is_read_as_a_dropped_jaw_and_a_raised_lip_still_shows() {
             fit.au[jaw]
         );
         // A raised upper lip, the jaw shut: the lip rises, held back to about half by its
-        // prior (measured 0.25–0.28 of 0.6), and the jaw takes a little of it (up to
-        // 0.06).
+        // prior (measured 0.22–0.33 of 0.6), and the jaw takes a little of it (up to
+        // 0.055).
         let fit = posed(&[(lips[0], 0.6), (lips[1], 0.6)]);
         let lip = lips.map(|i| fit.au[i]);
         assert!(

@@ -210,7 +210,7 @@ impl AsmModel {
             w.f64s(&[st.step]);
             w.f32s(st.update.x_mean());
             w.f32s(st.update.y_mean());
-            w.f32s(st.update.weights());
+            w.f32s(&st.update.weights());
         }
         w.u32(0);
         let sum = checksum(&w.0);
@@ -370,7 +370,7 @@ impl AsmModel {
                     && u.x_mean()
                         .iter()
                         .chain(u.y_mean())
-                        .chain(u.weights())
+                        .chain(&u.weights())
                         .all(|v| v.is_finite())
             });
         if !all_finite {

@@ -24,13 +24,12 @@ use half::f16;
 use nalgebra::{DMatrix, DMatrixView, DMatrixViewMut};
 use rayon::prelude::*;
 
-/// Fitted weights: `ŷ = (x − x̄)ᵀ W + ȳ`.
-#[derive(Debug, Clone, PartialEq)]
+/// Fitted weights: `ŷ = (x − x̄)ᵀ W + ȳ`, each weight `W_rc = scale[c] · h_rc` for a
+/// half `h_rc`.
+#[derive(Debug, Clone)]
 pub struct Ridge {
     x_mean: Vec<f32>,
     y_mean: Vec<f32>,
-    /// `f × k`, row-major (one row per feature), each `scale[c] · h` for a half `h`.
-    weights: Vec<f32>,
     outputs: usize,
     /// Per output, the factor of its halves.
     scale: Vec<f32>,
@@ -132,18 +131,15 @@ impl Ridge {
             .collect();
         let stride = outputs.div_ceil(8) * 8;
         let mut halves = vec![0u16; features * stride];
-        let mut rounded = weights;
         for r in 0..features {
             for c in 0..outputs {
-                let h = f16::from_f32(rounded[r * outputs + c] / scale[c]);
-                halves[r * stride + c] = h.to_bits();
-                rounded[r * outputs + c] = scale[c] * h.to_f32();
+                halves[r * stride + c] =
+                    f16::from_f32(weights[r * outputs + c] / scale[c]).to_bits();
             }
         }
         Ridge {
             x_mean,
             y_mean,
-            weights: rounded,
             outputs,
             scale,
             halves,
@@ -170,9 +166,19 @@ impl Ridge {
         &self.y_mean
     }
 
-    /// `W` as rounded, `f × k` row-major.
-    pub fn weights(&self) -> &[f32] {
-        &self.weights
+    /// `W` as rounded, `f × k` row-major (made from the halves and their scales).
+    pub fn weights(&self) -> Vec<f32> {
+        let (features, k) = (self.features(), self.outputs);
+        let mut w = Vec::with_capacity(features * k);
+        for row in self.halves.chunks_exact(self.stride).take(features) {
+            w.extend(
+                row[..k]
+                    .iter()
+                    .zip(&self.scale)
+                    .map(|(&h, &s)| s * f16::from_bits(h).to_f32()),
+            );
+        }
+        w
     }
 
     /// `ŷ` for one feature row.
@@ -221,6 +227,19 @@ impl Ridge {
         for (c, o) in out.iter_mut().enumerate() {
             *o = self.y_mean[c] + self.scale[c] * acc[c];
         }
+    }
+}
+
+/// Two regressions are equal when they predict alike: the same means, scales and halves
+/// (the cache of unpacked halves, made on first use, does not count).
+impl PartialEq for Ridge {
+    fn eq(&self, other: &Ridge) -> bool {
+        self.x_mean == other.x_mean
+            && self.y_mean == other.y_mean
+            && self.outputs == other.outputs
+            && self.scale == other.scale
+            && self.stride == other.stride
+            && self.halves == other.halves
     }
 }
 
@@ -473,14 +492,15 @@ mod tests {
         let x_mean: Vec<f32> = (0..f).map(|_| rnd()).collect();
         let y_mean: Vec<f32> = (0..k).map(|_| rnd()).collect();
         let r = Ridge::new(x_mean.clone(), y_mean.clone(), exact.clone(), k);
+        let rounded = r.weights();
         for c in 0..k {
             let top = (0..f).fold(0f32, |m, i| m.max(exact[i * k + c].abs()));
             for i in 0..f {
-                let (w, e) = (r.weights()[i * k + c], exact[i * k + c]);
+                let (w, e) = (rounded[i * k + c], exact[i * k + c]);
                 assert!((w - e).abs() <= top / 1024.0, "{w} for {e}");
             }
         }
-        assert_eq!(Ridge::new(x_mean, y_mean, r.weights().to_vec(), k), r);
+        assert_eq!(Ridge::new(x_mean, y_mean, rounded.clone(), k), r);
         let x: Vec<f32> = (0..f).map(|_| rnd()).collect();
         let (mut a, mut b) = (vec![0f32; k], vec![0f32; k]);
         r.predict_with(&x, &mut a, true);
@@ -489,7 +509,7 @@ mod tests {
         for (c, &got) in a.iter().enumerate() {
             let want: f64 = r.y_mean()[c] as f64
                 + (0..f)
-                    .map(|i| (x[i] - r.x_mean()[i]) as f64 * r.weights()[i * k + c] as f64)
+                    .map(|i| (x[i] - r.x_mean()[i]) as f64 * rounded[i * k + c] as f64)
                     .sum::<f64>();
             assert!((got as f64 - want).abs() < 1e-4, "{got} {want}");
         }
@@ -512,8 +532,8 @@ mod tests {
         // The same problem with more features than rows goes through the dual form.
         let (xw, yw) = data(30, 40);
         let dual = Ridge::fit(&xw, &yw, 40, 2, 0.1);
-        assert!(primal.weights.iter().all(|w| w.is_finite()));
-        assert!(dual.weights.iter().all(|w| w.is_finite()));
+        assert!(primal.weights().iter().all(|w| w.is_finite()));
+        assert!(dual.weights().iter().all(|w| w.is_finite()));
         // Compare against the primal solution of the wide problem computed directly.
         let n = 30;
         let xm = DMatrix::<f64>::from_fn(n, 40, |r, c| (xw[r * 40 + c] - dual.x_mean[c]) as f64);
@@ -528,7 +548,7 @@ mod tests {
             // Within the rounding to halves of the output's scale.
             let top = (0..40).fold(0f64, |m, r| m.max(w[(r, c)].abs())) as f32;
             for r in 0..40 {
-                let d = (w[(r, c)] as f32 - dual.weights[r * 2 + c]).abs();
+                let d = (w[(r, c)] as f32 - dual.weights()[r * 2 + c]).abs();
                 assert!(d < 1e-4 + top / 2048.0, "{d}");
             }
         }

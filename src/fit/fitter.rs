@@ -111,15 +111,12 @@ pub struct CandideFitter {
     pub eyes_closed_sides: Option<(usize, usize)>,
 }
 
-/// The AU ranges: 0 … 1.2 for the jaw drop, −1 … 1 otherwise (a negative brow raiser is
-/// a lowered brow; a negative "Eyes closed" a wide-open eye).
 /// How many times [`FitSettings::au_prior`] holds each AU at neutral: the Upper lip
 /// raisers [`UPPER_LIP_PRIOR_SCALE`] times, every other AU once.
 pub fn au_prior_scale(name: &str) -> f64 {
-    if name.starts_with("Upper lip raiser") {
-        UPPER_LIP_PRIOR_SCALE
-    } else {
-        1.0
+    match crate::candide::unsided_name(&name.to_ascii_lowercase()) {
+        "upper lip raiser" => UPPER_LIP_PRIOR_SCALE,
+        _ => 1.0,
     }
 }
 
@@ -132,6 +129,8 @@ pub fn au_prior_scale(name: &str) -> f64 {
 /// prior). A rendered raise of 1 was read as +0.09 before, +0.01 now.
 pub const UPPER_LIP_PRIOR_SCALE: f64 = 1000.0;
 
+/// The AU ranges: 0 … 1.2 for the jaw drop, −1 … 1 otherwise (a negative brow raiser is
+/// a lowered brow; a negative "Eyes closed" a wide-open eye).
 fn au_bound(name: &str) -> (f64, f64) {
     match crate::candide::unsided_name(&name.to_ascii_lowercase()) {
         "jaw drop" => (-0.1, 1.2),

@@ -133,7 +133,7 @@ impl EyeOpenness {
         out.extend((ACROSS as u32).to_le_bytes());
         let numbers = std::iter::once(self.ridge.y_mean()[0])
             .chain(self.ridge.x_mean().iter().copied())
-            .chain(self.ridge.weights().iter().copied());
+            .chain(self.ridge.weights());
         for v in numbers {
             out.extend(v.to_le_bytes());
         }
