@@ -17,10 +17,10 @@ fn network() -> LandmarkCnn {
     LandmarkCnn::load(&committed()).expect("assets/cnn68.bin is committed")
 }
 
-fn val_gray(stem: &str) -> image::GrayImage {
+fn photo_gray(folder: &str, stem: &str) -> image::GrayImage {
     let photo = common::data()
-        .find(&format!("faces68/val/{stem}.jpg"), "")
-        .expect("faces68/val in ../shared/data");
+        .find(&format!("{folder}/{stem}.jpg"), "")
+        .expect("the photo in ../shared/data");
     facemirror::detect::to_gray(&facemirror::imageio::load_rgb(&photo).unwrap())
 }
 
@@ -120,7 +120,8 @@ fn pytorch_parity(net: &LandmarkCnn, reference: &str) {
         b: s[1],
         t: [s[2], s[3]],
     };
-    let pyr = ImagePyramid::new(&val_gray(r["photo"].as_str().unwrap()));
+    let folder = r["folder"].as_str().unwrap_or("faces68/val");
+    let pyr = ImagePyramid::new(&photo_gray(folder, r["photo"].as_str().unwrap()));
     let got = net.locate(&pyr, &t).expect("the network sees the face");
     let worst = got
         .iter()
@@ -233,7 +234,7 @@ proptest! {
                     }
                     facemirror::asm::LayerKind::PointCells => {
                         prop_assert_eq!(l.inputs * side * side, values);
-                        prop_assert_eq!(l.outputs, 3 * 68);
+                        prop_assert!(l.outputs == 3 * 68 || l.outputs == 6 * 68);
                         values = 136;
                     }
                 }
@@ -335,8 +336,9 @@ const RELIT_FAIL: f64 = 0.09;
 /// on the data's own held-out part: 95 % / 0.036, 58 % / 0.067, 17 % / 0.166.
 const YAW_BOUNDS: [(f64, f64); 3] = [(0.95, 0.034), (0.75, 0.07), (0.24, 0.16)];
 
-/// A version-2 file: one 3 × 3 convolution to four channels and the cell head.
-fn cell_network(version: u32, head_kind: u32) -> Vec<u8> {
+/// A version-2 file: one 3 × 3 convolution to four channels and the cell head (with
+/// `conventions` sets of cells: two from version 3).
+fn cell_network(version: u32, head_kind: u32, conventions: usize) -> Vec<u8> {
     let mut b = b"FMCNN68\0".to_vec();
     let u = |b: &mut Vec<u8>, v: u32| b.extend(v.to_le_bytes());
     let f = |b: &mut Vec<u8>, v: f32| b.extend(v.to_le_bytes());
@@ -354,19 +356,20 @@ fn cell_network(version: u32, head_kind: u32) -> Vec<u8> {
         f(&mut b, (i % 5) as f32 * 0.1 - 0.2);
     }
     (0..4).for_each(|_| f(&mut b, 0.1));
-    for v in [head_kind, 4, 3 * 68, 0] {
+    let outputs = 3 * 68 * conventions;
+    for v in [head_kind, 4, outputs as u32, 0] {
         u(&mut b, v);
     }
-    for i in 0..3 * 68 * 4 {
+    for i in 0..outputs * 4 {
         f(&mut b, ((i * 7) % 11) as f32 * 0.05 - 0.25);
     }
-    (0..3 * 68).for_each(|_| f(&mut b, 0.0));
+    (0..outputs).for_each(|_| f(&mut b, 0.0));
     common::reseal(b)
 }
 
 #[test]
 fn a_network_with_the_cell_head_loads_and_gives_68_points() {
-    let net = LandmarkCnn::from_bytes(&cell_network(2, 2), Path::new("cells.bin")).unwrap();
+    let net = LandmarkCnn::from_bytes(&cell_network(2, 2, 1), Path::new("cells.bin")).unwrap();
     assert_eq!(
         net.layers.last().unwrap().kind,
         facemirror::asm::LayerKind::PointCells
@@ -378,6 +381,14 @@ fn a_network_with_the_cell_head_loads_and_gives_68_points() {
     assert_eq!(out.len(), 136);
     assert!(out.iter().all(|v| v.is_finite()));
     // A version-1 file may not hold the cell head, nor may the head be any but 204 wide.
-    let e = LandmarkCnn::from_bytes(&cell_network(1, 2), Path::new("old.bin")).unwrap_err();
+    let e = LandmarkCnn::from_bytes(&cell_network(1, 2, 1), Path::new("old.bin")).unwrap_err();
     assert!(e.to_string().contains("layer 1: kind 2"), "{e}");
+    // Two conventions' cells from version 3 on, and 68 points out of them.
+    let e = LandmarkCnn::from_bytes(&cell_network(2, 2, 2), Path::new("v2.bin")).unwrap_err();
+    assert!(e.to_string().contains("408 outputs"), "{e}");
+    let two = LandmarkCnn::from_bytes(&cell_network(3, 2, 2), Path::new("two.bin")).unwrap();
+    let crop: Vec<f32> = (0..16 * 16)
+        .map(|i| ((i * 37) % 23) as f32 / 23.0)
+        .collect();
+    assert_eq!(two.forward(crop).len(), 136);
 }

@@ -34,7 +34,11 @@ network (its batch norms, folded on export, stay frozen); `--wink P` closes one 
 meet, the lid points moved with it; `--eye-weight W` weighs the eyes' points W times;
 `--no-aflw` trains on faces68/train alone; `--aflw-jaw-weight W` weighs the AFLW2000-3D
 faces' jaw points (0-16, which follow the 3-D jaw rather than 300-W's outline) W times in
-the cell head's loss.
+the cell head's loss; `--conventions 2` gives the head a second set of cells that learns
+AFLW2000-3D's points while the first learns 300-W's from faces68 alone, the face's points
+taken from one or the other by how far it is turned (network file version 3, `gated`);
+`--f68-repeats N` shows each faces68 face N times an epoch; `--references-of FILE` only
+writes an exported network's reference points for tests/cnn.rs.
 """
 
 import argparse
@@ -177,13 +181,22 @@ CENTRES = (np.arange(GRID) + 0.5) * CELL - 0.5  # cell centres, crop pixel coord
 # nothing (with the plain score, a still face's points jumped when it moved).
 FLOOR = 0.2
 HEAT_SIGMA = 0.8  # cells
+# With two conventions (`--conventions 2`, network file version 3) the head has a second
+# set of cells for AFLW2000-3D's points (its jaw follows the 3-D jaw, its brows and lids
+# its 3-D model's), trained on those faces only, while the first set learns 300-W's
+# outline from faces68 alone. A face's points are the first set's until the second set's
+# turn of the nose from the eyes' midpoint, over the eye-corner distance, passes
+# GATE_FROM (about 32 degrees of yaw, past nearly all 300-W faces), the second set's from
+# GATE_TO (about 45 degrees) on, smoothly between (`gated`, src/asm/cnn.rs).
+GATE_FROM, GATE_TO = 0.3, 0.5
 
 
 class Net(nn.Module):
-    def __init__(self, head="regress", extra=0, width=1.0):
+    def __init__(self, head="regress", extra=0, width=1.0, conventions=1):
         super().__init__()
         layers, cin = [], 1
         self.kind = head
+        self.conventions = conventions
         plan = [(int(round(c * width)), st) for c, st in LAYERS]
         self.layer_plan = plan + [(plan[-1][0], 1)] * extra
         for cout, stride in self.layer_plan:
@@ -199,11 +212,12 @@ class Net(nn.Module):
             assert side == GRID
             # per point: a score per cell, then the point's x and y offsets from each
             # cell's centre, in cells
-            self.head = nn.Conv2d(cin, 3 * 68, 1)
+            self.head = nn.Conv2d(cin, 3 * 68 * conventions, 1)
             nn.init.normal_(self.head.weight, 0, 1e-3)
             nn.init.zeros_(self.head.bias)
             with torch.no_grad():
-                self.head.bias[:68] = -4.0  # most cells hold no point
+                for c in range(conventions):
+                    self.head.bias[204 * c:204 * c + 68] = -4.0  # most cells hold no point
         else:
             self.head = nn.Linear(cin * side * side, 136)
             nn.init.zeros_(self.head.weight)
@@ -252,6 +266,32 @@ def heat_loss(out, t, w=None):
     wn = w[:, :, None, None].expand_as(near)[near]
     return ((bce.sum(dim=(2, 3)) * w).mean() / w.mean()
             + 0.5 * ((wing(ex) * wn).mean() + (wing(ey) * wn).mean()) / wn.mean())
+
+
+def convention(out, c):
+    """One convention's cells, (n, 204, G, G), of a head's output."""
+    return out[:, 204 * c:204 * (c + 1)]
+
+
+def gate_weight(pts):
+    """The second convention's share for points (68, 2) in its own convention."""
+    e = pts[45] - pts[36]
+    n = np.linalg.norm(e)
+    turn = abs(float((pts[30] - (pts[36] + pts[45]) / 2) @ e)) / (n * n)
+    x = min(max((turn - GATE_FROM) / (GATE_TO - GATE_FROM), 0.0), 1.0)
+    return x * x * (3 - 2 * x)
+
+
+def gated(out):
+    """A head's output -> (n, 68, 2) crop pixels as facemirror gives them: the one
+    convention's points, or with two the blend `gate_weight` says."""
+    out = np.asarray(out)
+    first = heat_decode(convention(out, 0))
+    if out.shape[1] == 204:
+        return first
+    second = heat_decode(convention(out, 1))
+    w = np.array([gate_weight(p) for p in second])[:, None, None]
+    return (1 - w) * first + w * second
 
 
 def heat_decode(out):
@@ -477,12 +517,17 @@ def eval_crops(faces, mean, seed):
     return np.stack(xs), np.stack(ts), np.array(norms)
 
 
-def evaluate(net, crops, targets, norms, base):
+def evaluate(net, crops, targets, norms, base, conv=None):
+    """Each crop's error over the eye-corner distance and over sqrt(w h): of the points
+    facemirror gives, or with `conv` of that convention's cells alone."""
     net.eval()
     with torch.no_grad():
         x = standardise(torch.from_numpy(crops[:, None]))
         out = net(x).numpy()
-    out = heat_decode(out) if net.kind == "heatmap" else out.reshape(-1, 68, 2) + base
+    if net.kind != "heatmap":
+        out = out.reshape(-1, 68, 2) + base
+    else:
+        out = gated(out) if conv is None else heat_decode(convention(out, conv))
     net.train()
     err = np.linalg.norm(out - targets, axis=2).mean(1)  # crop pixels
     img_err = err * norms[:, 2]  # crop pixels -> image pixels
@@ -517,13 +562,15 @@ def export(net, mean, path):
         bias = bn.bias - bn.running_mean * g
         blobs.append((0, w.shape[1], cout, stride, w, bias))
     if net.kind == "heatmap":
-        blobs.append((2, net.head.in_channels, 3 * 68, 0, net.head.weight, net.head.bias))
+        blobs.append((2, net.head.in_channels, 3 * 68 * net.conventions, 0, net.head.weight,
+                      net.head.bias))
     else:
         blobs.append((1, net.head.in_features, 136, 0, net.head.weight, net.head.bias))
     f = io.BytesIO()
     if True:
         f.write(MAGIC)
-        f.write(struct.pack("<III", 2 if net.kind == "heatmap" else 1, CROP, len(blobs)))
+        version = 1 if net.kind != "heatmap" else 2 if net.conventions == 1 else 3
+        f.write(struct.pack("<III", version, CROP, len(blobs)))
         f.write(struct.pack("<f", SPAN))
         f.write(mean.astype("<f4").tobytes())
         for kind, cin, cout, stride, w, b in blobs:
@@ -565,7 +612,7 @@ def load_exported(path):
     convs = [x for x in blobs if x[0] == 0]
     width = convs[0][2] / LAYERS[0][0]
     head = "heatmap" if blobs[-1][0] == 2 else "regress"
-    net = Net(head, len(convs) - len(LAYERS), width)
+    net = Net(head, len(convs) - len(LAYERS), width, blobs[-1][2] // 204 if head == "heatmap" else 1)
     mods = list(net.features)
     with torch.no_grad():
         for k, (_, cin, cout, _, w, b) in enumerate(convs):
@@ -588,8 +635,21 @@ def freeze_norms(net):
             m.eval()
 
 
-def write_reference(net, mean, face, path):
-    """What PyTorch finds on one val photo, for the Rust inference test (tests/cnn.rs)."""
+def turned_reference_face(net, mean, faces):
+    """The first of `faces` whose points a two-convention head takes from both
+    conventions (the gate's share between 0.2 and 0.8), for the Rust test of the blend."""
+    for levels, pts, stem in faces:
+        crop = sample_crop(levels, align(mean, pts))
+        net.eval()
+        with torch.no_grad():
+            out = net(standardise(torch.from_numpy(crop[None, None].copy()))).numpy()
+        if 0.2 < gate_weight(heat_decode(convention(out, 1))[0]) < 0.8:
+            return levels, pts, stem
+    raise SystemExit("no AFLW2000-3D val face in the gate's middle")
+
+
+def write_reference(net, mean, face, path, folder="faces68/val"):
+    """What PyTorch finds on one photo, for the Rust inference test (tests/cnn.rs)."""
     import json
     levels, pts, stem = face
     sim = align(mean, pts)
@@ -598,14 +658,14 @@ def write_reference(net, mean, face, path):
     with torch.no_grad():
         x = standardise(torch.from_numpy(crop[None, None].copy()))
         out = net(x).numpy()
-    out = heat_decode(out)[0] if net.kind == "heatmap" else \
+    out = gated(out)[0] if net.kind == "heatmap" else \
         out.reshape(68, 2) + mean * K + (CROP - 1) / 2.0
     net.train()
     a, b, tx, ty = sim
     r = (out - (CROP - 1) / 2.0) / K
     img = np.stack([a * r[:, 0] - b * r[:, 1] + tx, b * r[:, 0] + a * r[:, 1] + ty], 1)
     with open(path, "w") as f:
-        json.dump({"photo": stem, "similarity": [a, b, tx, ty],
+        json.dump({"photo": stem, "folder": folder, "similarity": [a, b, tx, ty],
                    "crop_mean": float(crop.mean()), "points": img.tolist()}, f, indent=1)
 
 
@@ -624,10 +684,20 @@ def main():
     ap.add_argument("--aflw-jaw-weight", type=float, default=1.0,
                     help="the AFLW2000-3D faces' jaw points (which follow the 3-D jaw) weigh this much")
     ap.add_argument("--head", choices=["regress", "heatmap"], default="heatmap")
+    ap.add_argument("--conventions", type=int, choices=[1, 2], default=1,
+                    help="2: a second set of cells for AFLW2000-3D's points (file version 3)")
+    ap.add_argument("--split-jaw", action="store_true",
+                    help="with --conventions 2, only the jaw's points differ between the two "
+                         "sets of cells: their other points learn from every face")
+    ap.add_argument("--f68-repeats", type=int, default=1,
+                    help="times an epoch shows each faces68/train face")
     ap.add_argument("--extra", type=int, default=2, help="more 3 x 3 layers at the last size")
     ap.add_argument("--width", type=float, default=1.0, help="every layer's channels times this")
     ap.add_argument("--limit", type=int, default=0, help="first N training faces (a quick run)")
     ap.add_argument("--init", help="fine-tune this network file (its layout and mean shape)")
+    ap.add_argument("--references-of",
+                    help="only write this network file's reference points (--reference, and "
+                         "for two conventions a turned AFLW2000-3D face's beside it) and stop")
     ap.add_argument("--eye-weight", type=float, default=1.0,
                     help="the eye points' weight in the loss, against 1 for the others")
     ap.add_argument("--wink", type=float, default=0.0,
@@ -649,6 +719,10 @@ def main():
     aval = load_set(faces_in(aflw, aflw_is_val), "aflw2000 val")
     print(f"{len(train)} training faces, {len(val)} faces68/val, {len(aval)} aflw2000 val",
           flush=True)
+    if args.references_of:
+        net, mean = load_exported(args.references_of)
+        write_references(net, mean, val, aval, args.reference)
+        return
 
     if args.init:
         net, mean = load_exported(args.init)
@@ -661,7 +735,7 @@ def main():
     ax, at, an = eval_crops(aval, mean, 8)
 
     if net is None:
-        net = Net(args.head, args.extra, args.width)
+        net = Net(args.head, args.extra, args.width, args.conventions)
     net = net.to(memory_format=torch.channels_last)
     opt = torch.optim.AdamW(net.parameters(), lr=args.lr, weight_decay=1e-4)
     # Turned faces are few (446 of the AFLW2000-3D faces past 30 degrees of yaw against
@@ -669,7 +743,9 @@ def main():
     # three times.
     bins = yaw_bins(aflw)
     repeats = {"30-60": 2, "60-90": 3}
-    epoch_faces = [i for i, (_, _, n) in enumerate(train) for _ in range(repeats.get(bins.get(n), 1))]
+    epoch_faces = [i for i, (_, _, n) in enumerate(train)
+                   for _ in range(repeats.get(bins.get(n), 1) if n.startswith("aflw")
+                                  else args.f68_repeats)]
     print(f"{len(epoch_faces)} crops an epoch", flush=True)
     steps_per_epoch = len(epoch_faces) // args.batch
     total = steps_per_epoch * args.epochs
@@ -709,7 +785,20 @@ def main():
                     for k, name in enumerate(names):
                         if name.startswith("aflw"):
                             w[k, :17] = args.aflw_jaw_weight
-                loss = heat_loss(net(x), t, w)
+                out = net(x)
+                names = [train[i][2] for i in order[s * args.batch:(s + 1) * args.batch]]
+                conv = torch.tensor([1 if n.startswith("aflw") else 0 for n in names])
+                if net.conventions == 2 and args.split_jaw:
+                    # each set learns its own data's jaw and every face's other points
+                    out = out.reshape(len(batch), 2, 204, GRID, GRID)
+                    w0, w1 = w.clone(), w.clone()
+                    w0[conv == 1, :17] = 0.0
+                    w1[conv == 0, :17] = 0.0
+                    loss = 0.5 * (heat_loss(out[:, 0], t, w0) + heat_loss(out[:, 1], t, w1))
+                else:
+                    if net.conventions == 2:  # each face trains its own data's cells
+                        out = out.reshape(len(batch), 2, 204, GRID, GRID)[torch.arange(len(batch)), conv]
+                    loss = heat_loss(out, t, w)
             else:
                 loss = (wing(net(x) - (t.reshape(len(batch), -1) - base_t)) * point_weights).mean()
             opt.zero_grad()
@@ -720,12 +809,27 @@ def main():
             bar.set_postfix(loss=f"{np.mean(losses[-20:]):.3f}")
         v, _ = evaluate(net, vx, vt, vn, base)
         _, a = evaluate(net, ax, at, an, base)
+        own = ""
+        if net.kind == "heatmap" and net.conventions == 2:
+            v0, _ = evaluate(net, vx, vt, vn, base, 0)
+            _, a1 = evaluate(net, ax, at, an, base, 1)
+            own = f"  own cells: faces68/val median {np.median(v0):.4f}, aflw val {a1.mean():.4f}"
         print(f"epoch {epoch + 1}: loss {np.mean(losses):.3f}  faces68/val NME mean "
               f"{v.mean():.4f} median {np.median(v):.4f} fail>0.08 {(v > 0.08).mean():.3f}  "
-              f"aflw val /sqrt(wh) {a.mean():.4f}  {time.time() - started:.0f} s", flush=True)
+              f"aflw val /sqrt(wh) {a.mean():.4f}{own}  {time.time() - started:.0f} s", flush=True)
         export(net, mean, args.out)
         write_reference(net, mean, val[0], args.reference)
+    write_references(net, mean, val, aval, args.reference)
     print(f"wrote {args.out} in {time.time() - started:.0f} s")
+
+
+def write_references(net, mean, val, aval, path):
+    """The reference points of the first val photo, and with two conventions those of a
+    turned AFLW2000-3D val face (`*_turned.json` beside them)."""
+    write_reference(net, mean, val[0], path)
+    if net.kind == "heatmap" and net.conventions == 2:
+        face = turned_reference_face(net, mean, aval)
+        write_reference(net, mean, face, path.replace(".json", "_turned.json"), "aflw2000")
 
 
 if __name__ == "__main__":

@@ -10,7 +10,9 @@
 //! followed by ReLU (batch norm folded in by the trainer), and a head: one linear layer
 //! whose 136 outputs are the points' offsets, in crop pixels, from the mean shape in the
 //! crop (version 1), or a 1 × 1 convolution giving each point a score and an offset in
-//! every cell of the last feature map (version 2, [`decode_cells`]).
+//! every cell of the last feature map (version 2, [`decode_cells`]), or two such sets of
+//! cells, one for each of two annotation conventions, the face's points taken from one
+//! or the other by how far it is turned (version 3, [`gate_weight`]).
 //!
 //! Each convolution is an im2col product: with `X` the `9·cᵢₙ × hw` matrix of each output
 //! pixel's 3 × 3 input neighbourhoods, the output is `W·X + b` (`W` the `cₒᵤₜ × 9·cᵢₙ`
@@ -19,7 +21,7 @@
 //!
 //! File: `b"FMCNN68\0"`, `u32` version, crop side, layer count, `f32` span, the mean
 //! shape (`68 × 2 f32`), then per layer `u32` kind (0: 3 × 3 convolution, 1: linear,
-//! 2: the cell head, version 2 and last only),
+//! 2: the cell head, version 2 or 3 and last only, `3·68` outputs, or `6·68` in version 3),
 //! inputs, outputs, stride, its weights (`f32`, PyTorch's order) and biases; then the
 //! `u64` FNV-1a checksum of everything before it, all little endian.
 
@@ -32,8 +34,9 @@ use super::landmarks::N_POINTS;
 use super::procrustes::{align, Similarity};
 
 const MAGIC: &[u8; 8] = b"FMCNN68\0";
-/// The newest network file version this build reads (version 1 has no cell head).
-pub const CNN_VERSION: u32 = 2;
+/// The newest network file version this build reads (version 1 has no cell head,
+/// version 2 one convention's cells).
+pub const CNN_VERSION: u32 = 3;
 /// Times a search from a box runs the network, each pass cropped by the last one's
 /// points ([`LandmarkCnn::search`]).
 pub const CNN_PASSES: usize = 2;
@@ -49,7 +52,8 @@ pub enum LayerKind {
     Linear,
     /// The points head: a 1 × 1 convolution giving, per point and cell of the last
     /// feature map, a score and the point's offset from the cell's centre (in cells);
-    /// decoded by [`decode_cells`].
+    /// decoded by [`decode_cells`]. With `6·68` outputs, two conventions' cells, blended
+    /// by [`gate_weight`].
     PointCells,
 }
 
@@ -180,7 +184,9 @@ impl LandmarkCnn {
                 LayerKind::Linear => channels * side * side,
             };
             let outputs_allowed = match kind {
-                LayerKind::PointCells => outputs == 3 * N_POINTS,
+                LayerKind::PointCells => {
+                    outputs == 3 * N_POINTS || (version >= 3 && outputs == 6 * N_POINTS)
+                }
                 _ => outputs > 0 && outputs <= 4096,
             };
             if inputs != expected || !outputs_allowed {
@@ -325,7 +331,14 @@ impl LandmarkCnn {
                     );
                     let cell = self.crop as f64 / side as f64;
                     let (k, c) = (self.k(), (self.crop as f64 - 1.0) / 2.0);
-                    x = decode_cells(&y, side, cell)
+                    let per = 3 * N_POINTS * side * side;
+                    let first = decode_cells(&y[..per], side, cell);
+                    let points = if y.len() == 2 * per {
+                        gated(first, decode_cells(&y[per..], side, cell))
+                    } else {
+                        first
+                    };
+                    x = points
                         .iter()
                         .zip(&self.mean)
                         .flat_map(|(p, m)| match p {
@@ -377,6 +390,53 @@ pub fn decode_cells(cells: &[f32], g: usize, cell: f64) -> Vec<Option<[f64; 2]>>
                 }
             }
             (total > 0.0).then(|| [acc[0] / total, acc[1] / total])
+        })
+        .collect()
+}
+
+/// Where a two-convention head hands over: the second convention's share is 0 until the
+/// turn of the nose tip from the outer eye corners' midpoint, along the corners' line
+/// over their distance, passes [`GATE_FROM`] (about 32° of yaw on AFLW2000-3D's faces,
+/// more than nearly all of 300-W's show), 1 from [`GATE_TO`] (about 45°), and smoothstep
+/// between, so a head turning in a video changes convention without a jump. The turn is
+/// read from the second convention's points (3-D ones, whose nose and eye corners keep
+/// their places on a turned face).
+///
+/// The first convention is 300-W's, trained on faces68 alone: the jaw on the face's
+/// outline. The second is AFLW2000-3D's: the jaw where the 3-D jaw line projects, the
+/// hidden side's points where they would be. The trainer's `GATE_FROM`/`GATE_TO`.
+pub fn gate_weight(second: &[Option<[f64; 2]>]) -> f64 {
+    let (Some(l), Some(r), Some(nose)) = (second[36], second[45], second[30]) else {
+        return 0.0;
+    };
+    let e = [r[0] - l[0], r[1] - l[1]];
+    let d2 = e[0] * e[0] + e[1] * e[1];
+    if d2 <= 0.0 {
+        return 0.0;
+    }
+    let mid = [(l[0] + r[0]) / 2.0, (l[1] + r[1]) / 2.0];
+    let turn = ((nose[0] - mid[0]) * e[0] + (nose[1] - mid[1]) * e[1]).abs() / d2;
+    let x = ((turn - GATE_FROM) / (GATE_TO - GATE_FROM)).clamp(0.0, 1.0);
+    x * x * (3.0 - 2.0 * x)
+}
+
+/// The nose's turn at which a two-convention head starts handing over ([`gate_weight`]).
+pub const GATE_FROM: f64 = 0.3;
+/// The nose's turn from which it gives the second convention's points alone.
+pub const GATE_TO: f64 = 0.5;
+
+/// Each point blended by [`gate_weight`]; a point is seen where every convention with a
+/// share in it sees it.
+fn gated(first: Vec<Option<[f64; 2]>>, second: Vec<Option<[f64; 2]>>) -> Vec<Option<[f64; 2]>> {
+    let w = gate_weight(&second);
+    first
+        .into_iter()
+        .zip(second)
+        .map(|(a, b)| match (a, b) {
+            (Some(a), Some(b)) => Some([a[0] + w * (b[0] - a[0]), a[1] + w * (b[1] - a[1])]),
+            (Some(a), None) if w == 0.0 => Some(a),
+            (None, Some(b)) if w == 1.0 => Some(b),
+            _ => None,
         })
         .collect()
 }
@@ -497,6 +557,77 @@ mod tests {
         cells[n..2 * n].iter_mut().for_each(|s| *s = -2.0);
         let seen = decode_cells(&cells, g, cell);
         assert!(seen[1].is_none() && seen[2].is_some(), "{:?}", &seen[..3]);
+    }
+
+    /// Points with the nose tip `turn` eye-corner distances along the corners' line from
+    /// their midpoint, the whole face rolled by `roll` radians.
+    fn turned_face(turn: f64, roll: f64) -> Vec<Option<[f64; 2]>> {
+        let (c, s) = (roll.cos(), roll.sin());
+        let mut pts = vec![[0.0, 30.0]; N_POINTS];
+        pts[36] = [-40.0, 0.0];
+        pts[45] = [40.0, 0.0];
+        pts[30] = [80.0 * turn, 35.0];
+        pts.iter()
+            .map(|p| Some([c * p[0] - s * p[1] + 50.0, s * p[0] + c * p[1] + 60.0]))
+            .collect()
+    }
+
+    /// The second convention's share is 0 on a face looking ahead, 1 on one turned past
+    /// the gate, halfway at its middle, the same either way and at any roll, and it rises
+    /// without a jump as the head turns.
+    #[test]
+    fn the_gate_hands_over_with_the_turn_and_only_with_it() {
+        assert_eq!(gate_weight(&turned_face(0.0, 0.0)), 0.0);
+        assert_eq!(gate_weight(&turned_face(GATE_FROM - 0.01, 0.3)), 0.0);
+        assert_eq!(gate_weight(&turned_face(GATE_TO + 0.01, -0.4)), 1.0);
+        let mid = (GATE_FROM + GATE_TO) / 2.0;
+        for roll in [-0.6, 0.0, 0.5] {
+            for turn in [mid, -mid] {
+                let w = gate_weight(&turned_face(turn, roll));
+                assert!((w - 0.5).abs() < 1e-9, "turn {turn} roll {roll}: {w}");
+            }
+        }
+        let sweep: Vec<f64> = (0..=700)
+            .map(|i| gate_weight(&turned_face(i as f64 * 0.001, 0.2)))
+            .collect();
+        assert!(sweep.windows(2).all(|w| w[1] >= w[0] && w[1] - w[0] < 0.01));
+        // Without the nose or an eye corner there is no turn to read: the first convention.
+        let mut blind = turned_face(0.6, 0.0);
+        blind[30] = None;
+        assert_eq!(gate_weight(&blind), 0.0);
+    }
+
+    /// Blended points lie between the conventions' by the gate's share, and a point is
+    /// seen only where every convention with a share in it sees it.
+    #[test]
+    fn gated_points_blend_by_the_share_and_need_each_sharing_convention() {
+        let ahead = turned_face(0.0, 0.0);
+        let mut first: Vec<_> = ahead
+            .iter()
+            .map(|p| p.map(|p| [p[0] + 4.0, p[1]]))
+            .collect();
+        first[5] = None;
+        // Looking ahead: the first convention's points, and its unseen point unseen.
+        let mut second = ahead.clone();
+        second[7] = None;
+        let g = gated(first.clone(), second);
+        assert_eq!(g[0], first[0]);
+        assert!(g[5].is_none() && g[7].is_some());
+        // Halfway through the turn: the mean, and a point either convention misses is
+        // not seen.
+        let mid = turned_face((GATE_FROM + GATE_TO) / 2.0, 0.0);
+        let mut second = mid.clone();
+        second[7] = None;
+        let g = gated(first.clone(), second);
+        let (a, b) = (first[0].unwrap(), mid[0].unwrap());
+        let want = [(a[0] + b[0]) / 2.0, (a[1] + b[1]) / 2.0];
+        let got = g[0].unwrap();
+        assert!((got[0] - want[0]).abs() < 1e-9 && (got[1] - want[1]).abs() < 1e-9);
+        assert!(g[5].is_none() && g[7].is_none());
+        // Turned past the gate: the second convention's, whatever the first missed.
+        let past = turned_face(GATE_TO + 0.1, 0.0);
+        let g = gated(first, past.clone());
+        assert_eq!(g, past);
     }
 
     /// A point moving steadily across cell boundaries, scored as the head was trained to
