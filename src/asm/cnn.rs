@@ -30,7 +30,7 @@ use std::path::{Path, PathBuf};
 use super::descriptor::ImagePyramid;
 use super::file::{asset_paths, sealed_body, ModelFileError, Reader};
 use super::gemm::{multiply, multiply_vector, PackedWeights, Panels, NR};
-use super::landmarks::N_POINTS;
+use super::landmarks::{NOSE_TIP, N_POINTS, OUTER_EYE_CORNERS};
 use super::procrustes::{align, Similarity};
 
 const MAGIC: &[u8; 8] = b"FMCNN68\0";
@@ -406,7 +406,9 @@ pub fn decode_cells(cells: &[f32], g: usize, cell: f64) -> Vec<Option<[f64; 2]>>
 /// outline. The second is AFLW2000-3D's: the jaw where the 3-D jaw line projects, the
 /// hidden side's points where they would be. The trainer's `GATE_FROM`/`GATE_TO`.
 pub fn gate_weight(second: &[Option<[f64; 2]>]) -> f64 {
-    let (Some(l), Some(r), Some(nose)) = (second[36], second[45], second[30]) else {
+    let (corners, nose) = (OUTER_EYE_CORNERS, NOSE_TIP);
+    let (Some(l), Some(r), Some(nose)) = (second[corners.0], second[corners.1], second[nose])
+    else {
         return 0.0;
     };
     let e = [r[0] - l[0], r[1] - l[1]];
@@ -564,9 +566,10 @@ mod tests {
     fn turned_face(turn: f64, roll: f64) -> Vec<Option<[f64; 2]>> {
         let (c, s) = (roll.cos(), roll.sin());
         let mut pts = vec![[0.0, 30.0]; N_POINTS];
-        pts[36] = [-40.0, 0.0];
-        pts[45] = [40.0, 0.0];
-        pts[30] = [80.0 * turn, 35.0];
+        let (l, r) = OUTER_EYE_CORNERS;
+        pts[l] = [-40.0, 0.0];
+        pts[r] = [40.0, 0.0];
+        pts[NOSE_TIP] = [80.0 * turn, 35.0];
         pts.iter()
             .map(|p| Some([c * p[0] - s * p[1] + 50.0, s * p[0] + c * p[1] + 60.0]))
             .collect()
@@ -593,7 +596,7 @@ mod tests {
         assert!(sweep.windows(2).all(|w| w[1] >= w[0] && w[1] - w[0] < 0.01));
         // Without the nose or an eye corner there is no turn to read: the first convention.
         let mut blind = turned_face(0.6, 0.0);
-        blind[30] = None;
+        blind[NOSE_TIP] = None;
         assert_eq!(gate_weight(&blind), 0.0);
     }
 

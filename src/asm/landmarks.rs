@@ -37,6 +37,9 @@ pub const MIRROR: [usize; N_POINTS] = [
 /// landmark error.
 pub const OUTER_EYE_CORNERS: (usize, usize) = (36, 45);
 
+/// Index of the nose tip (iBUG point 31).
+pub const NOSE_TIP: usize = 30;
+
 /// The six points of the eye on the image's left (the person's right), outer corner
 /// first, then clockwise in the image.
 pub const IMAGE_LEFT_EYE: std::ops::Range<usize> = 36..42;
