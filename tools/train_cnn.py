@@ -518,20 +518,25 @@ def eval_crops(faces, mean, seed):
 
 
 def evaluate(net, crops, targets, norms, base, conv=None):
-    """Each crop's error over the eye-corner distance and over sqrt(w h): of the points
-    facemirror gives, or with `conv` of that convention's cells alone."""
+    """Each crop's error over the eye-corner distance and over sqrt(w h) of the points
+    facemirror gives; with `conv`, also (second) the errors of that convention's cells
+    alone, from the same pass."""
     net.eval()
     with torch.no_grad():
         x = standardise(torch.from_numpy(crops[:, None]))
         out = net(x).numpy()
-    if net.kind != "heatmap":
-        out = out.reshape(-1, 68, 2) + base
-    else:
-        out = gated(out) if conv is None else heat_decode(convention(out, conv))
     net.train()
-    err = np.linalg.norm(out - targets, axis=2).mean(1)  # crop pixels
-    img_err = err * norms[:, 2]  # crop pixels -> image pixels
-    return img_err / norms[:, 0], img_err / norms[:, 1]
+
+    def errors(pts):
+        img_err = np.linalg.norm(pts - targets, axis=2).mean(1) * norms[:, 2]  # image px
+        return img_err / norms[:, 0], img_err / norms[:, 1]
+
+    if net.kind != "heatmap":
+        return errors(out.reshape(-1, 68, 2) + base)
+    given = errors(gated(out))
+    if conv is None:
+        return given
+    return given, errors(heat_decode(convention(out, conv)))
 
 
 def wing(x, w=4.0, eps=1.0):
@@ -637,7 +642,8 @@ def freeze_norms(net):
 
 def turned_reference_face(net, mean, faces):
     """The first of `faces` whose points a two-convention head takes from both
-    conventions (the gate's share between 0.2 and 0.8), for the Rust test of the blend."""
+    conventions (the gate's share between 0.2 and 0.8), for the Rust test of the blend;
+    None if there is none (a short run)."""
     for levels, pts, stem in faces:
         crop = sample_crop(levels, align(mean, pts))
         net.eval()
@@ -645,7 +651,7 @@ def turned_reference_face(net, mean, faces):
             out = net(standardise(torch.from_numpy(crop[None, None].copy()))).numpy()
         if 0.2 < gate_weight(heat_decode(convention(out, 1))[0]) < 0.8:
             return levels, pts, stem
-    raise SystemExit("no AFLW2000-3D val face in the gate's middle")
+    return None
 
 
 def write_reference(net, mean, face, path, folder="faces68/val"):
@@ -721,7 +727,8 @@ def main():
           flush=True)
     if args.references_of:
         net, mean = load_exported(args.references_of)
-        write_references(net, mean, val, aval, args.reference)
+        write_reference(net, mean, val[0], args.reference)
+        write_turned_reference(net, mean, aval, args.reference)
         return
 
     if args.init:
@@ -779,15 +786,11 @@ def main():
             x = standardise(x).contiguous(memory_format=torch.channels_last)
             t = torch.from_numpy(np.stack([b[1] for b in batch]).astype(np.float32))
             if net.kind == "heatmap":
-                w = torch.ones(len(batch), 68)
-                if args.aflw_jaw_weight != 1.0:
-                    names = [train[i][2] for i in order[s * args.batch:(s + 1) * args.batch]]
-                    for k, name in enumerate(names):
-                        if name.startswith("aflw"):
-                            w[k, :17] = args.aflw_jaw_weight
-                out = net(x)
                 names = [train[i][2] for i in order[s * args.batch:(s + 1) * args.batch]]
                 conv = torch.tensor([1 if n.startswith("aflw") else 0 for n in names])
+                w = torch.ones(len(batch), 68)
+                w[conv == 1, :17] = args.aflw_jaw_weight
+                out = net(x)
                 if net.conventions == 2 and args.split_jaw:
                     # each set learns its own data's jaw and every face's other points
                     out = out.reshape(len(batch), 2, 204, GRID, GRID)
@@ -807,29 +810,32 @@ def main():
             sched.step()
             losses.append(loss.item())
             bar.set_postfix(loss=f"{np.mean(losses[-20:]):.3f}")
-        v, _ = evaluate(net, vx, vt, vn, base)
-        _, a = evaluate(net, ax, at, an, base)
         own = ""
         if net.kind == "heatmap" and net.conventions == 2:
-            v0, _ = evaluate(net, vx, vt, vn, base, 0)
-            _, a1 = evaluate(net, ax, at, an, base, 1)
+            (v, _), (v0, _) = evaluate(net, vx, vt, vn, base, 0)
+            (_, a), (_, a1) = evaluate(net, ax, at, an, base, 1)
             own = f"  own cells: faces68/val median {np.median(v0):.4f}, aflw val {a1.mean():.4f}"
+        else:
+            v, _ = evaluate(net, vx, vt, vn, base)
+            _, a = evaluate(net, ax, at, an, base)
         print(f"epoch {epoch + 1}: loss {np.mean(losses):.3f}  faces68/val NME mean "
               f"{v.mean():.4f} median {np.median(v):.4f} fail>0.08 {(v > 0.08).mean():.3f}  "
               f"aflw val /sqrt(wh) {a.mean():.4f}{own}  {time.time() - started:.0f} s", flush=True)
         export(net, mean, args.out)
         write_reference(net, mean, val[0], args.reference)
-    write_references(net, mean, val, aval, args.reference)
+    write_turned_reference(net, mean, aval, args.reference)
     print(f"wrote {args.out} in {time.time() - started:.0f} s")
 
 
-def write_references(net, mean, val, aval, path):
-    """The reference points of the first val photo, and with two conventions those of a
-    turned AFLW2000-3D val face (`*_turned.json` beside them)."""
-    write_reference(net, mean, val[0], path)
+def write_turned_reference(net, mean, aval, path):
+    """With two conventions, the reference points of a turned AFLW2000-3D val face
+    (`*_turned.json` beside `path`); nothing with one."""
     if net.kind == "heatmap" and net.conventions == 2:
         face = turned_reference_face(net, mean, aval)
-        write_reference(net, mean, face, path.replace(".json", "_turned.json"), "aflw2000")
+        if face is None:
+            print("no AFLW2000-3D val face in the gate's middle: no turned reference", flush=True)
+        else:
+            write_reference(net, mean, face, path.replace(".json", "_turned.json"), "aflw2000")
 
 
 if __name__ == "__main__":

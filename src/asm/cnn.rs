@@ -406,9 +406,8 @@ pub fn decode_cells(cells: &[f32], g: usize, cell: f64) -> Vec<Option<[f64; 2]>>
 /// outline. The second is AFLW2000-3D's: the jaw where the 3-D jaw line projects, the
 /// hidden side's points where they would be. The trainer's `GATE_FROM`/`GATE_TO`.
 pub fn gate_weight(second: &[Option<[f64; 2]>]) -> f64 {
-    let (corners, nose) = (OUTER_EYE_CORNERS, NOSE_TIP);
-    let (Some(l), Some(r), Some(nose)) = (second[corners.0], second[corners.1], second[nose])
-    else {
+    let (l, r) = OUTER_EYE_CORNERS;
+    let (Some(l), Some(r), Some(nose)) = (second[l], second[r], second[NOSE_TIP]) else {
         return 0.0;
     };
     let e = [r[0] - l[0], r[1] - l[1]];
