@@ -239,18 +239,37 @@ fn a_model_naming_a_file_as_its_cascade_is_refused() {
 
 #[test]
 fn the_committed_model_keeps_its_accuracy_on_val() {
-    let lm = FaceLandmarker::new(None).expect("assets/asm68.bin and cnn68.bin are committed");
+    let lm = FaceLandmarker::new(None).expect("assets/asm68.bin and the networks are committed");
     let dir = faces("val")[0].parent().unwrap().to_path_buf();
     let s = evaluate(&lm, &dir, None, 0.0).unwrap();
     assert_eq!(s.faces, 200);
-    // Measured with the cell network and the ridge stages blended: mean 0.0397, median
-    // 0.0356, 2.0 % failures, AUC 0.514, 3 faces not found (the README's figures); the
-    // bounds sit just above, and below the linear network's (0.0387, 0.0375, 4.0 %,
-    // 0.501, 6) but the mean, which the hard faces the cell network finds raise.
-    assert!(s.mean <= MEAN_BOUND, "mean NME {:.4}", s.mean);
-    assert!(s.median <= MEDIAN_BOUND, "median NME {:.4}", s.median);
-    assert!(s.fail_008 <= FAIL_BOUND, "failure rate {:.3}", s.fail_008);
-    assert!(s.auc_008 >= AUC_BOUND, "AUC {:.3}", s.auc_008);
+    // Measured with the photo network and the ridge stages blended: mean 0.0372, median
+    // 0.0348, 2.5 % failures, AUC 0.522, 5 faces not found (the README's figures); the
+    // bounds sit just above, and below the tracked network's on photos (next test).
+    assert!(s.mean <= 0.039, "mean NME {:.4}", s.mean);
+    assert!(s.median <= 0.0353, "median NME {:.4}", s.median);
+    assert!(s.fail_008 <= 0.03, "failure rate {:.3}", s.fail_008);
+    assert!(s.auc_008 >= 0.518, "AUC {:.3}", s.auc_008);
+    assert!(
+        s.detection_failures <= 6,
+        "{} faces not found",
+        s.detection_failures
+    );
+}
+
+#[test]
+fn the_tracked_network_on_photos_keeps_its_accuracy_on_val() {
+    let net = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/cnn68.bin");
+    let lm = FaceLandmarker::new(Some(&net)).unwrap();
+    assert!(lm.model.photo_cnn.is_none());
+    let dir = faces("val")[0].parent().unwrap().to_path_buf();
+    let s = evaluate(&lm, &dir, None, 0.0).unwrap();
+    // Measured (the default on photos until stop 44): mean 0.0397, median 0.0356, 2.0 %
+    // failures, AUC 0.514, 3 faces not found.
+    assert!(s.mean <= 0.041, "mean NME {:.4}", s.mean);
+    assert!(s.median <= 0.0365, "median NME {:.4}", s.median);
+    assert!(s.fail_008 <= 0.03, "failure rate {:.3}", s.fail_008);
+    assert!(s.auc_008 >= 0.505, "AUC {:.3}", s.auc_008);
     assert!(
         s.detection_failures <= 4,
         "{} faces not found",
@@ -269,11 +288,6 @@ fn the_ridge_stages_alone_stay_loadable_and_keep_their_accuracy() {
     assert!(s.median <= 0.039, "median NME {:.4}", s.median);
     assert!(s.auc_008 >= 0.47, "AUC {:.3}", s.auc_008);
 }
-
-const MEAN_BOUND: f64 = 0.041;
-const MEDIAN_BOUND: f64 = 0.0365;
-const FAIL_BOUND: f64 = 0.03;
-const AUC_BOUND: f64 = 0.505;
 
 /// A model file of an earlier build that carries regression-tree levels (the `u32` flag
 /// before the checksum set) is refused by name, not misread; a flag of 0 loads.

@@ -17,6 +17,18 @@ fn network() -> LandmarkCnn {
     LandmarkCnn::load(&committed()).expect("assets/cnn68.bin is committed")
 }
 
+fn photo_network() -> LandmarkCnn {
+    LandmarkCnn::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/cnn68_photo.bin"))
+        .expect("assets/cnn68_photo.bin is committed")
+}
+
+fn parameters(net: &LandmarkCnn) -> usize {
+    net.layers
+        .iter()
+        .map(|l| l.weights.len() + l.bias.len())
+        .sum()
+}
+
 fn photo_gray(folder: &str, stem: &str) -> image::GrayImage {
     let photo = common::data()
         .find(&format!("{folder}/{stem}.jpg"), "")
@@ -30,6 +42,62 @@ fn rust_inference_gives_the_points_pytorch_gave() {
     // photo through PyTorch, so this checks the crop sampling, the standardisation, the
     // folded batch norm, the padding, the strides and the flattening order at once.
     pytorch_parity(&network(), "tests/data/cnn_reference.json");
+}
+
+#[test]
+fn the_photo_network_gives_the_points_pytorch_gave() {
+    // The photos' network (`--width 1.5`): every layer 1.5 times as wide as the tracked
+    // one's, so 2.25 times its weights, and the same cell head.
+    let (photo, tracked) = (photo_network(), network());
+    assert_eq!(
+        photo.layers.last().unwrap().kind,
+        facemirror::asm::LayerKind::PointCells
+    );
+    let ratio = parameters(&photo) as f64 / parameters(&tracked) as f64;
+    assert!((2.0..2.5).contains(&ratio), "{ratio:.2} times the weights");
+    pytorch_parity(&photo, "tests/data/cnn_photo_reference.json");
+}
+
+/// Photos are searched with the photo network and tracked frames with the tracked one: the
+/// default model's photo search is exactly the search of a model with the photo network
+/// alone, its tracked search exactly that of a model with the tracked network alone, and
+/// the two differ.
+#[test]
+fn photos_run_the_photo_network_and_tracked_frames_the_tracked_one() {
+    let default = load_model(None).unwrap();
+    assert!(default.photo_cnn.is_some(), "a photo network by default");
+    let mut photo_only = default.clone();
+    photo_only.cnn = photo_only.photo_cnn.take();
+    let mut tracked_only = default.clone();
+    tracked_only.photo_cnn = None;
+    let gray = photo_gray("faces68/val", "afw_1602308_1");
+    let pyr = ImagePyramid::new(&gray);
+    let truth = facemirror::asm::read_pts(
+        &common::data()
+            .find("faces68/val/afw_1602308_1.pts", "")
+            .unwrap(),
+    )
+    .unwrap();
+    let start = default.start_from_shape(&truth);
+    let photo = default.photo_search(&pyr, &start, 0);
+    assert_eq!(photo, photo_only.search(&pyr, &start, 0));
+    let tracked = default.track_search(&pyr, &start, 0);
+    assert_eq!(tracked, tracked_only.track_search(&pyr, &start, 0));
+    assert_eq!(
+        default.search(&pyr, &start, 0),
+        tracked_only.search(&pyr, &start, 0),
+        "the tracker's searches from a box run the tracked network too"
+    );
+    let moved = photo
+        .points
+        .iter()
+        .zip(&tracked_only.photo_search(&pyr, &start, 0).points)
+        .map(|(a, b)| (a[0] - b[0]).hypot(a[1] - b[1]))
+        .fold(0.0, f64::max);
+    assert!(
+        moved > 0.1,
+        "the two networks give the same points ({moved:.3} px)"
+    );
 }
 
 #[test]
@@ -47,9 +115,21 @@ fn the_committed_network_reads_its_points_from_cells() {
 /// away from the face (as after a video's cut or a lost face), where the tracker must
 /// look again.
 #[test]
-fn the_network_sees_faces_where_they_are_and_none_elsewhere() {
+fn the_networks_see_faces_where_they_are_and_none_elsewhere() {
+    // Measured: 105 of 156 crops away from the face unseen (67 %); the rest have some
+    // texture the network takes for a face, and the ridge stages' confidence is left to
+    // refuse them.
+    sees_faces_where_they_are(&network(), 0.6);
+    // The photos' network too (a crop it sees no face in is a box it gives no face for):
+    // 91 of 156 (58 %). Only photos' boxes reach it; the tracker, which must see a lost
+    // face as lost, runs the tracked network.
+    sees_faces_where_they_are(&photo_network(), 0.55);
+}
+
+/// Every val face seen in the crop its true points place, and at least `unseen_share` of
+/// the crops in the photos' corners seen as no face.
+fn sees_faces_where_they_are(net: &LandmarkCnn, unseen_share: f64) {
     use facemirror::asm::{align, read_pts};
-    let net = network();
     let dir = facemirror::eval::faces68_dir(&common::data(), "val").unwrap();
     let (mut faces, mut seen, mut away, mut unseen_away) = (0, 0, 0, 0);
     for f in &facemirror::eval::annotated_images(&dir).unwrap() {
@@ -88,10 +168,8 @@ fn the_network_sees_faces_where_they_are_and_none_elsewhere() {
     );
     assert_eq!(seen, faces, "every val face seen where its points are");
     assert!(away >= 10, "only {away} crops away from the faces");
-    // Measured: 105 of 156 (67 %); the rest have some texture the network takes for a
-    // face, and the ridge stages' confidence is left to refuse them.
     assert!(
-        unseen_away * 10 >= away * 6,
+        unseen_away as f64 >= unseen_share * away as f64,
         "only {unseen_away} of {away} crops away from the face seen as no face"
     );
 }
@@ -165,8 +243,8 @@ fn the_default_model_is_the_network_and_an_asm_file_loads_alone() {
     );
     let named = load_model(Some(&committed())).unwrap();
     assert!(
-        named.cnn.is_some(),
-        "--model with a network file puts it in front"
+        named.cnn.is_some() && named.photo_cnn.is_none(),
+        "--model with a network file puts it in front, on photos too"
     );
     assert!(FaceLandmarker::new(None).unwrap().model.cnn.is_some());
 }

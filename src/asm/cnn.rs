@@ -103,6 +103,12 @@ pub fn default_cnn_paths() -> Vec<PathBuf> {
     asset_paths("FACEMIRROR_CNN", "assets/cnn68.bin")
 }
 
+/// Where the committed photo network is looked for: `$FACEMIRROR_PHOTO_CNN`,
+/// `assets/cnn68_photo.bin`, and beside the executable.
+pub fn default_photo_cnn_paths() -> Vec<PathBuf> {
+    asset_paths("FACEMIRROR_PHOTO_CNN", "assets/cnn68_photo.bin")
+}
+
 impl LandmarkCnn {
     /// Whether the file at `path` starts as a network file does (an unreadable one is not).
     pub fn is_network_file(path: &Path) -> bool {

@@ -393,6 +393,7 @@ impl AsmModel {
             trained_faces,
             trained_boxes,
             cnn: None,
+            photo_cnn: None,
             blend_ridge: false,
             symmetric: false,
         })

@@ -15,8 +15,8 @@ mod ridge;
 mod train;
 
 pub use cnn::{
-    decode_cells, default_cnn_paths, gate_weight, LandmarkCnn, Layer, LayerKind, CNN_VERSION,
-    GATE_FROM, GATE_TO,
+    decode_cells, default_cnn_paths, default_photo_cnn_paths, gate_weight, LandmarkCnn, Layer,
+    LayerKind, CNN_VERSION, GATE_FROM, GATE_TO,
 };
 pub use descriptor::{describe, FloatImage, ImagePyramid, DESCRIPTOR_LEN};
 pub use file::{default_model_paths, ModelFileError, MODEL_VERSION};

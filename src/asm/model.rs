@@ -133,6 +133,11 @@ pub struct AsmModel {
     /// when one is attached (its own file: [`LandmarkCnn::load`]); the descriptors
     /// still give the confidence.
     pub cnn: Option<LandmarkCnn>,
+    /// A larger network for photos ([`Self::photo_search`]), where a tracked frame's cost
+    /// bar does not apply; `None`: [`Self::cnn`] there too. The tracker runs [`Self::cnn`]
+    /// alone: its re-detections with another network than its tracked frames would make
+    /// the points jump between the two networks' conventions.
+    pub photo_cnn: Option<LandmarkCnn>,
     /// With a network: also run the ridge stages from the network's points and give the
     /// mean of the two.
     pub blend_ridge: bool,
@@ -350,8 +355,28 @@ impl AsmModel {
     /// its final move, a fraction of a pixel, of the result), which saves a descriptor
     /// pass per search.
     pub fn search(&self, pyr: &ImagePyramid, start: &[[f64; 2]], first: usize) -> AsmFit {
+        self.search_with(self.cnn.as_ref(), pyr, start, first)
+    }
+
+    /// [`Self::search`] for a photo: with [`Self::photo_cnn`] where there is one.
+    pub fn photo_search(&self, pyr: &ImagePyramid, start: &[[f64; 2]], first: usize) -> AsmFit {
+        self.search_with(
+            self.photo_cnn.as_ref().or(self.cnn.as_ref()),
+            pyr,
+            start,
+            first,
+        )
+    }
+
+    fn search_with(
+        &self,
+        cnn: Option<&LandmarkCnn>,
+        pyr: &ImagePyramid,
+        start: &[[f64; 2]],
+        first: usize,
+    ) -> AsmFit {
         self.both_ways(pyr, start, |pyr, start| {
-            self.search_passes(pyr, start, first, CNN_PASSES, true)
+            self.search_passes(cnn, pyr, start, first, CNN_PASSES, true)
         })
     }
 
@@ -362,7 +387,14 @@ impl AsmModel {
     /// moving sequences of `eval-track` the same figures to ±0.0002).
     pub fn track_search(&self, pyr: &ImagePyramid, start: &[[f64; 2]], first: usize) -> AsmFit {
         self.both_ways(pyr, start, |pyr, start| {
-            self.search_passes(pyr, start, first, TRACK_CNN_PASSES, false)
+            self.search_passes(
+                self.cnn.as_ref(),
+                pyr,
+                start,
+                first,
+                TRACK_CNN_PASSES,
+                false,
+            )
         })
     }
 
@@ -382,6 +414,7 @@ impl AsmModel {
         }
         let w = pyr.levels[0].width as f64;
         let other = self.search_passes(
+            self.cnn.as_ref(),
             pyr.mirrored(),
             &mirror_shape(start, w),
             first,
@@ -413,6 +446,7 @@ impl AsmModel {
 
     fn search_passes(
         &self,
+        cnn: Option<&LandmarkCnn>,
         pyr: &ImagePyramid,
         start: &[[f64; 2]],
         first: usize,
@@ -426,7 +460,7 @@ impl AsmModel {
             confidence: 0.0,
             stages: 0,
         };
-        let (shape, last_feats) = match &self.cnn {
+        let (shape, last_feats) = match cnn {
             Some(net) if self.blend_ridge => {
                 // The network's points and the ridge stages' from the network's similarity
                 // err in different ways: their mean is better than either.
@@ -470,7 +504,7 @@ impl AsmModel {
             points: shape,
             quality,
             confidence,
-            stages: match &self.cnn {
+            stages: match cnn {
                 Some(_) => passes,
                 None => self.stages.len() - first.min(self.stages.len()),
             },

@@ -121,6 +121,7 @@ impl AsmModel {
             trained_faces: samples.len() as u32,
             trained_boxes: maps.iter().map(|m| m.faces).sum(),
             cnn: None,
+            photo_cnn: None,
             blend_ridge: false,
             symmetric: false,
         };

@@ -21,7 +21,8 @@ pub struct LandmarksArgs {
     #[arg(required = true, value_name = "IMAGES")]
     pub inputs: Vec<PathBuf>,
     /// Landmark model: a network file (in front of the default ASM) or an ASM file alone
-    /// (default: assets/cnn68.bin in front of assets/asm68.bin).
+    /// (default: assets/cnn68.bin in front of assets/asm68.bin, and
+    /// assets/cnn68_photo.bin in its place on photos).
     #[arg(long, value_name = "FILE")]
     pub model: Option<PathBuf>,
     /// Search the landmarks on the image and on its mirror image and give the mean
@@ -42,7 +43,8 @@ pub struct EvalArgs {
     #[arg(long, value_name = "DIR")]
     pub data: Option<PathBuf>,
     /// Landmark model: a network file (in front of the default ASM) or an ASM file alone
-    /// (default: assets/cnn68.bin in front of assets/asm68.bin).
+    /// (default: assets/cnn68.bin in front of assets/asm68.bin, and
+    /// assets/cnn68_photo.bin in its place on photos).
     #[arg(long, value_name = "FILE")]
     pub model: Option<PathBuf>,
     /// Search the landmarks on the image and on its mirror image and give the mean

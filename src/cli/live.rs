@@ -25,7 +25,8 @@ pub struct LiveArgs {
     #[arg(long, default_value_t = 30.0, value_parser = parse_fps)]
     pub fps: f64,
     /// Landmark model: a network file (in front of the default ASM) or an ASM file alone
-    /// (default: assets/cnn68.bin in front of assets/asm68.bin).
+    /// (default: assets/cnn68.bin in front of assets/asm68.bin, and
+    /// assets/cnn68_photo.bin in its place on photos).
     #[arg(long, value_name = "FILE")]
     pub model: Option<PathBuf>,
     /// Search the landmarks on the frame and on its mirror image and give the mean, so a

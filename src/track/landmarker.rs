@@ -9,8 +9,8 @@ use image::{GrayImage, RgbImage};
 use super::lids::{EyeOpenness, READ_LIDS};
 use crate::asm::shape_roll;
 use crate::asm::{
-    bounds, default_cnn_paths, default_model_paths, AsmFit, AsmModel, ImagePyramid, LandmarkCnn,
-    ModelFileError,
+    bounds, default_cnn_paths, default_model_paths, default_photo_cnn_paths, AsmFit, AsmModel,
+    ImagePyramid, LandmarkCnn, ModelFileError,
 };
 use crate::detect::{
     detect, equalize_hist, to_gray, Cascade, CascadeError, DetectParams, DetectorChain, Rect,
@@ -61,8 +61,10 @@ pub struct FaceLandmarker {
 /// ridge stages place the points, as before the network), or a network file in front of
 /// the default ASM; with `$FACEMIRROR_ASM`, that ASM alone; otherwise the first of
 /// [`default_model_paths`] that exists with the first of [`default_cnn_paths`] in front,
-/// and where none exists the copies built into the program (so an installed binary
-/// works from any folder).
+/// and the first of [`default_photo_cnn_paths`] as the photos' network
+/// ([`AsmModel::photo_cnn`]), and where none exists the copies built into the program (so
+/// an installed binary works from any folder). A network named by `path` runs on photos
+/// and in tracking alike.
 /// With a network, the points are the mean of the network's and the ridge stages' from
 /// the network's similarity ([`AsmModel::blend_ridge`]).
 pub fn load_model(path: Option<&std::path::Path>) -> Result<AsmModel, LandmarkerError> {
@@ -86,6 +88,16 @@ pub fn load_model(path: Option<&std::path::Path>) -> Result<AsmModel, Landmarker
         LandmarkCnn::load,
         || LandmarkCnn::from_bytes(EMBEDDED_CNN, Path::new("(built in) assets/cnn68.bin")),
     )?);
+    model.photo_cnn = Some(first_existing(
+        &default_photo_cnn_paths(),
+        LandmarkCnn::load,
+        || {
+            LandmarkCnn::from_bytes(
+                EMBEDDED_PHOTO_CNN,
+                Path::new("(built in) assets/cnn68_photo.bin"),
+            )
+        },
+    )?);
     model.blend_ridge = true;
     Ok(model)
 }
@@ -93,6 +105,7 @@ pub fn load_model(path: Option<&std::path::Path>) -> Result<AsmModel, Landmarker
 /// The committed models, built into the program for when no file is found.
 const EMBEDDED_ASM: &[u8] = include_bytes!("../../assets/asm68.bin");
 const EMBEDDED_CNN: &[u8] = include_bytes!("../../assets/cnn68.bin");
+const EMBEDDED_PHOTO_CNN: &[u8] = include_bytes!("../../assets/cnn68_photo.bin");
 
 fn default_asm() -> Result<AsmModel, LandmarkerError> {
     first_existing(&default_model_paths(), AsmModel::load, || {
@@ -258,14 +271,14 @@ impl FaceLandmarker {
     /// turned wrongly for most of the way: it is run again from where it ended, and the
     /// more confident of the two is kept.
     fn search_turned(&self, pyr: &ImagePyramid, start: &[[f64; 2]], roll_deg: f64) -> AsmFit {
-        let fit = self.model.search(pyr, start, 0);
+        let fit = self.model.photo_search(pyr, start, 0);
         let turned = shape_roll(&fit.points).to_degrees() - roll_deg;
         if turned.abs() <= SETTLE_TURN_DEG {
             return fit;
         }
         let again = self
             .model
-            .search(pyr, &self.model.start_from_shape(&fit.points), 0);
+            .photo_search(pyr, &self.model.start_from_shape(&fit.points), 0);
         if again.confidence > fit.confidence {
             again
         } else {

@@ -44,7 +44,8 @@ pub struct LiveOptions {
     /// Frame rate of an image folder given as `input`.
     pub fps: f64,
     /// Landmark model: a network file (in front of the default ASM) or an ASM file alone
-    /// (default: assets/cnn68.bin in front of assets/asm68.bin).
+    /// (default: assets/cnn68.bin in front of assets/asm68.bin, and
+    /// assets/cnn68_photo.bin in its place on photos).
     pub model: Option<PathBuf>,
     /// Landmarks searched on the frame and its mirror image, averaged
     /// ([`crate::asm::AsmModel::symmetric`]).
