@@ -9,6 +9,10 @@ Run from the repository root (the committed network: 71 minutes on one thread):
 
     python3 tools/train_cnn.py --threads 1 --out assets/cnn68.bin
 
+The photos' network, every layer 1.5 times as wide (53 minutes on two threads):
+
+    python3 tools/train_cnn.py --width 1.5 --threads 2 --out assets/cnn68_photo.bin --reference tests/data/cnn_photo_reference.json
+
 The network sees a 112 x 112 grey crop of the face, placed by a similarity from the
 mean shape (the face's position, size and roll, as a detector box or the last frame's
 points give it) and standardised to zero mean and unit variance. By default its head
