@@ -240,21 +240,20 @@ fn a_model_naming_a_file_as_its_cascade_is_refused() {
 #[test]
 fn the_committed_model_keeps_its_accuracy_on_val() {
     let lm = FaceLandmarker::new(None).expect("assets/asm68.bin and the networks are committed");
-    let dir = faces("val")[0].parent().unwrap().to_path_buf();
-    let s = evaluate(&lm, &dir, None, 0.0).unwrap();
-    assert_eq!(s.faces, 200);
     // Measured with the photo network and the ridge stages blended: mean 0.0372, median
     // 0.0348, 2.5 % failures, AUC 0.522, 5 faces not found (the README's figures); the
     // bounds sit just above, and below the tracked network's on photos (next test).
-    assert!(s.mean <= 0.039, "mean NME {:.4}", s.mean);
-    assert!(s.median <= 0.0353, "median NME {:.4}", s.median);
-    assert!(s.fail_008 <= 0.03, "failure rate {:.3}", s.fail_008);
-    assert!(s.auc_008 >= 0.518, "AUC {:.3}", s.auc_008);
-    assert!(
-        s.detection_failures <= 6,
-        "{} faces not found",
-        s.detection_failures
+    let s = val_within(
+        &lm,
+        ValBounds {
+            mean: 0.039,
+            median: 0.0353,
+            fail: 0.03,
+            auc: 0.518,
+            not_found: 6,
+        },
     );
+    assert_eq!(s.faces, 200);
 }
 
 #[test]
@@ -262,19 +261,43 @@ fn the_tracked_network_on_photos_keeps_its_accuracy_on_val() {
     let net = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/cnn68.bin");
     let lm = FaceLandmarker::new(Some(&net)).unwrap();
     assert!(lm.model.photo_cnn.is_none());
-    let dir = faces("val")[0].parent().unwrap().to_path_buf();
-    let s = evaluate(&lm, &dir, None, 0.0).unwrap();
     // Measured (the default on photos until stop 44): mean 0.0397, median 0.0356, 2.0 %
     // failures, AUC 0.514, 3 faces not found.
-    assert!(s.mean <= 0.041, "mean NME {:.4}", s.mean);
-    assert!(s.median <= 0.0365, "median NME {:.4}", s.median);
-    assert!(s.fail_008 <= 0.03, "failure rate {:.3}", s.fail_008);
-    assert!(s.auc_008 >= 0.505, "AUC {:.3}", s.auc_008);
+    val_within(
+        &lm,
+        ValBounds {
+            mean: 0.041,
+            median: 0.0365,
+            fail: 0.03,
+            auc: 0.505,
+            not_found: 4,
+        },
+    );
+}
+
+/// The most a landmarker may score on faces68/val (the least, for the AUC).
+struct ValBounds {
+    mean: f64,
+    median: f64,
+    fail: f64,
+    auc: f64,
+    not_found: usize,
+}
+
+/// `lm`'s figures on faces68/val, asserted within `b`.
+fn val_within(lm: &FaceLandmarker, b: ValBounds) -> facemirror::eval::EvalSummary {
+    let dir = faces("val")[0].parent().unwrap().to_path_buf();
+    let s = evaluate(lm, &dir, None, 0.0).unwrap();
+    assert!(s.mean <= b.mean, "mean NME {:.4}", s.mean);
+    assert!(s.median <= b.median, "median NME {:.4}", s.median);
+    assert!(s.fail_008 <= b.fail, "failure rate {:.3}", s.fail_008);
+    assert!(s.auc_008 >= b.auc, "AUC {:.3}", s.auc_008);
     assert!(
-        s.detection_failures <= 4,
+        s.detection_failures <= b.not_found,
         "{} faces not found",
         s.detection_failures
     );
+    s
 }
 
 #[test]

@@ -22,13 +22,6 @@ fn photo_network() -> LandmarkCnn {
         .expect("assets/cnn68_photo.bin is committed")
 }
 
-fn parameters(net: &LandmarkCnn) -> usize {
-    net.layers
-        .iter()
-        .map(|l| l.weights.len() + l.bias.len())
-        .sum()
-}
-
 fn photo_gray(folder: &str, stem: &str) -> image::GrayImage {
     let photo = common::data()
         .find(&format!("{folder}/{stem}.jpg"), "")
@@ -53,7 +46,7 @@ fn the_photo_network_gives_the_points_pytorch_gave() {
         photo.layers.last().unwrap().kind,
         facemirror::asm::LayerKind::PointCells
     );
-    let ratio = parameters(&photo) as f64 / parameters(&tracked) as f64;
+    let ratio = photo.parameters() as f64 / tracked.parameters() as f64;
     assert!((2.0..2.5).contains(&ratio), "{ratio:.2} times the weights");
     pytorch_parity(&photo, "tests/data/cnn_photo_reference.json");
 }

@@ -83,16 +83,12 @@ pub struct LandmarkCnn {
 
 impl std::fmt::Debug for LandmarkCnn {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        let params: usize = self
-            .layers
-            .iter()
-            .map(|l| l.weights.len() + l.bias.len())
-            .sum();
         write!(
             f,
-            "LandmarkCnn {{ crop: {}, layers: {}, parameters: {params} }}",
+            "LandmarkCnn {{ crop: {}, layers: {}, parameters: {} }}",
             self.crop,
-            self.layers.len()
+            self.layers.len(),
+            self.parameters()
         )
     }
 }
@@ -110,6 +106,14 @@ pub fn default_photo_cnn_paths() -> Vec<PathBuf> {
 }
 
 impl LandmarkCnn {
+    /// Weights and biases, all layers.
+    pub fn parameters(&self) -> usize {
+        self.layers
+            .iter()
+            .map(|l| l.weights.len() + l.bias.len())
+            .sum()
+    }
+
     /// Whether the file at `path` starts as a network file does (an unreadable one is not).
     pub fn is_network_file(path: &Path) -> bool {
         use std::io::Read;

@@ -355,28 +355,28 @@ impl AsmModel {
     /// its final move, a fraction of a pixel, of the result), which saves a descriptor
     /// pass per search.
     pub fn search(&self, pyr: &ImagePyramid, start: &[[f64; 2]], first: usize) -> AsmFit {
-        self.search_with(self.cnn.as_ref(), pyr, start, first)
+        self.search_with(self.cnn.as_ref(), CNN_PASSES, true, pyr, start, first)
     }
 
     /// [`Self::search`] for a photo: with [`Self::photo_cnn`] where there is one.
     pub fn photo_search(&self, pyr: &ImagePyramid, start: &[[f64; 2]], first: usize) -> AsmFit {
-        self.search_with(
-            self.photo_cnn.as_ref().or(self.cnn.as_ref()),
-            pyr,
-            start,
-            first,
-        )
+        let net = self.photo_cnn.as_ref().or(self.cnn.as_ref());
+        self.search_with(net, CNN_PASSES, true, pyr, start, first)
     }
 
+    /// The search with network `cnn` run `passes` times, both ways where
+    /// [`Self::symmetric`] is set ([`Self::search_passes`]).
     fn search_with(
         &self,
         cnn: Option<&LandmarkCnn>,
+        passes: usize,
+        confidence_at_blend: bool,
         pyr: &ImagePyramid,
         start: &[[f64; 2]],
         first: usize,
     ) -> AsmFit {
         self.both_ways(pyr, start, |pyr, start| {
-            self.search_passes(cnn, pyr, start, first, CNN_PASSES, true)
+            self.search_passes(cnn, pyr, start, first, passes, confidence_at_blend)
         })
     }
 
@@ -386,16 +386,14 @@ impl AsmModel {
     /// pass at the blended points (a sixth of the frame's descriptors; on the clips and
     /// moving sequences of `eval-track` the same figures to ±0.0002).
     pub fn track_search(&self, pyr: &ImagePyramid, start: &[[f64; 2]], first: usize) -> AsmFit {
-        self.both_ways(pyr, start, |pyr, start| {
-            self.search_passes(
-                self.cnn.as_ref(),
-                pyr,
-                start,
-                first,
-                TRACK_CNN_PASSES,
-                false,
-            )
-        })
+        self.search_with(
+            self.cnn.as_ref(),
+            TRACK_CNN_PASSES,
+            false,
+            pyr,
+            start,
+            first,
+        )
     }
 
     /// [`Self::track_search`] on the mirror image of the frame from the mirror image of
